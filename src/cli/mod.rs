@@ -1,0 +1,62 @@
+//! The `farm` command line: argument parsing, dispatch, and how errors reach the user.
+//!
+//! The binary is glue: every command parses its flags here and calls into the library.
+//! Errors are printed as `farm: {error:#}` (the whole context chain). Exit codes:
+//! 0 success, 1 a command failed, 2 bad usage or bad input (flags, config files).
+
+mod env_cmd;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// An experiment farm for reinforcement learning on AUV navigation.
+#[derive(Debug, Parser)]
+#[command(name = "farm", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Inspect, drive and draw the environments.
+    #[command(subcommand)]
+    Env(env_cmd::EnvCommand),
+}
+
+/// Input the user has to fix (exit code 2), as opposed to a failure while working.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+/// Runs the command line and returns the process exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Env(command) => env_cmd::run(command),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) if is_broken_pipe(&err) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("farm: {err:#}");
+            let usage = err
+                .chain()
+                .any(|cause| cause.is::<UsageError>() || cause.is::<crate::config::ConfigError>());
+            ExitCode::from(if usage { 2 } else { 1 })
+        }
+    }
+}
+
+/// A closed stdout (`farm env rollout | head`) is the reader's choice, not an error.
+fn is_broken_pipe(err: &anyhow::Error) -> bool {
+    use std::io::ErrorKind::BrokenPipe;
+    err.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == BrokenPipe)
+            || cause
+                .downcast_ref::<serde_json::Error>()
+                .is_some_and(|e| e.io_error_kind() == Some(BrokenPipe))
+    })
+}

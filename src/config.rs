@@ -1,0 +1,129 @@
+//! Loading and checking serde configs with errors that name the field.
+//!
+//! Every config struct in the crate is a plain serde type with `deny_unknown_fields`
+//! and defaults. Parsing reports the JSON path of a bad key (through
+//! `serde_path_to_error`), and each struct's `validate` reports the path of a value out
+//! of range, so the user always learns *which* field to fix.
+
+use serde::de::DeserializeOwned;
+use std::fmt;
+
+/// A config value that is malformed or out of range, with the dotted path to it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConfigError {
+    /// Dotted path of the field, e.g. `sonar.beams`; empty for the document itself.
+    pub path: String,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+impl ConfigError {
+    /// An error about the field at `path`.
+    pub fn new(path: impl Into<String>, message: impl Into<String>) -> Self {
+        ConfigError {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+
+    /// The same error seen from the parent struct, whose field `parent` holds the child.
+    pub fn within(mut self, parent: &str) -> Self {
+        self.path = if self.path.is_empty() {
+            parent.to_string()
+        } else {
+            format!("{parent}.{}", self.path)
+        };
+        self
+    }
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.path.is_empty() {
+            write!(f, "{}", self.message)
+        } else {
+            write!(f, "{}: {}", self.path, self.message)
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// Checks that `value` lies in `[low, high]` and is finite.
+pub fn check_range(path: &str, value: f64, low: f64, high: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value >= low && value <= high {
+        Ok(())
+    } else {
+        Err(ConfigError::new(
+            path,
+            format!("must be in [{low}, {high}], got {value}"),
+        ))
+    }
+}
+
+/// Checks that `value` is finite and strictly positive.
+pub fn check_positive(path: &str, value: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::new(
+            path,
+            format!("must be a positive number, got {value}"),
+        ))
+    }
+}
+
+/// Deserialises `T` from a JSON value, naming the path of the first bad field.
+pub fn from_value<T: DeserializeOwned>(value: serde_json::Value) -> Result<T, ConfigError> {
+    serde_path_to_error::deserialize(value).map_err(|err| {
+        let path = err.path().to_string();
+        let path = if path == "." { String::new() } else { path };
+        ConfigError::new(path, err.into_inner().to_string())
+    })
+}
+
+/// Deserialises `T` from JSON text, naming the path of the first bad field.
+pub fn from_str<T: DeserializeOwned>(text: &str) -> Result<T, ConfigError> {
+    let value: serde_json::Value = serde_json::from_str(text)
+        .map_err(|err| ConfigError::new("", format!("not valid JSON: {err}")))?;
+    from_value(value)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::Deserialize;
+
+    #[derive(Debug, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Inner {
+        beams: u32,
+    }
+
+    #[derive(Debug, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Outer {
+        sonar: Inner,
+    }
+
+    #[test]
+    fn unknown_nested_field_is_named() {
+        let err = from_str::<Outer>(r#"{"sonar": {"beams": 3, "bems": 4}}"#).unwrap_err();
+        assert_eq!(err.path, "sonar");
+        assert!(err.message.contains("unknown field `bems`"), "{err}");
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let err = from_str::<Outer>(r#"{"sonar": {"beams": "many"}}"#).unwrap_err();
+        assert_eq!(err.path, "sonar.beams");
+    }
+
+    #[test]
+    fn within_prefixes_the_path() {
+        let err = ConfigError::new("beams", "must be positive").within("sonar");
+        assert_eq!(err.to_string(), "sonar.beams: must be positive");
+    }
+}

@@ -1,0 +1,216 @@
+//! Environments: the [`Env`] trait the learners use, the AUV navigation task and Pendulum-v1.
+//!
+//! **Architecture invariant:** nothing under `env` does IO, spawns threads or reads a
+//! clock. An environment's trajectory depends only on its config, its layout seed and the
+//! reset RNG the caller passes in.
+//!
+//! **Architecture invariant:** [`Env::step`] does not allocate. Observations are written
+//! into a caller's buffer and the step result is a plain `Copy` value.
+
+pub mod auv;
+pub mod pendulum;
+mod vec_env;
+
+pub use vec_env::VecEnv;
+
+use crate::rng::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// How many reward terms an [`Info`] can carry; the names are in [`EnvSpec::reward_terms`].
+pub const MAX_REWARD_TERMS: usize = 3;
+
+/// The interface of an environment: sizes, bounds and names.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EnvSpec {
+    /// Name of each observation component, in order.
+    pub observation_names: Vec<String>,
+    /// Lower bound of each observation component (after the env's own normalisation).
+    pub observation_low: Vec<f32>,
+    /// Upper bound of each observation component.
+    pub observation_high: Vec<f32>,
+    /// Name of each action component.
+    pub action_names: Vec<String>,
+    /// Lower bound of each action component; actions below it are clipped.
+    pub action_low: Vec<f32>,
+    /// Upper bound of each action component; actions above it are clipped.
+    pub action_high: Vec<f32>,
+    /// Names of the reward terms reported in [`Info::reward_terms`].
+    pub reward_terms: Vec<String>,
+    /// Names of the physical state components returned by [`Env::state`].
+    pub state_names: Vec<String>,
+    /// Steps after which an episode is truncated.
+    pub max_episode_steps: u32,
+}
+
+impl EnvSpec {
+    /// Length of an observation vector.
+    pub fn observation_dim(&self) -> usize {
+        self.observation_names.len()
+    }
+
+    /// Length of an action vector.
+    pub fn action_dim(&self) -> usize {
+        self.action_names.len()
+    }
+}
+
+/// How an episode ended, or `Running` while it goes on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    /// The episode has not ended.
+    Running,
+    /// The last target was reached.
+    Goal,
+    /// The vehicle came closer than the safe distance to an obstacle or wall.
+    Collision,
+    /// The step limit was reached (a truncation, not a termination).
+    Timeout,
+}
+
+impl Outcome {
+    /// The lowercase name used in JSON and in the store.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Outcome::Running => "running",
+            Outcome::Goal => "goal",
+            Outcome::Collision => "collision",
+            Outcome::Timeout => "timeout",
+        }
+    }
+}
+
+impl fmt::Display for Outcome {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// What a step reports besides the observation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Info {
+    /// How the episode ended, if it did.
+    pub outcome: Outcome,
+    /// The unweighted reward terms, named by [`EnvSpec::reward_terms`]; unused slots are 0.
+    pub reward_terms: [f64; MAX_REWARD_TERMS],
+    /// Position in the plane after the step (AUV: x, y in metres; Pendulum: the tip).
+    pub position: [f64; 2],
+    /// Targets reached so far in this episode (always 0 for Pendulum).
+    pub targets_reached: u32,
+}
+
+/// The result of one [`Env::step`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// The (weighted) reward of the transition.
+    pub reward: f64,
+    /// The episode ended in a terminal state: do not bootstrap its value.
+    pub terminated: bool,
+    /// The episode was cut by the time limit: bootstrap from the final observation.
+    pub truncated: bool,
+    /// Outcome, reward terms and position.
+    pub info: Info,
+}
+
+impl Step {
+    /// Whether the episode is over, for either reason.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// An error from an environment call that got bad input.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EnvError {
+    /// `set_state` got the wrong number of values.
+    #[error("expected {expected} state values ({names}), got {got}")]
+    StateLength {
+        /// How many values the state has.
+        expected: usize,
+        /// How many were given.
+        got: usize,
+        /// The state's component names, comma-separated.
+        names: String,
+    },
+    /// `set_state` got a value the environment cannot hold.
+    #[error("invalid state: {0}")]
+    InvalidState(String),
+}
+
+/// A reinforcement-learning environment with continuous actions.
+///
+/// The caller owns the observation buffers (length [`EnvSpec::observation_dim`]) and the
+/// reset RNG; the environment owns its physical state. Actions outside the bounds are
+/// clipped to them. After a step with [`Step::done`], call [`Env::reset`] before stepping
+/// again.
+pub trait Env: Send {
+    /// Sizes, bounds and names.
+    fn spec(&self) -> &EnvSpec;
+
+    /// Starts a new episode, drawing its randomness from `rng`, and writes the first
+    /// observation.
+    fn reset(&mut self, rng: &mut ChaCha8Rng, observation: &mut [f32]);
+
+    /// Applies `action` for one time step and writes the next observation.
+    fn step(&mut self, action: &[f32], observation: &mut [f32]) -> Step;
+
+    /// The physical state, named by [`EnvSpec::state_names`].
+    fn state(&self) -> &[f64];
+
+    /// Replaces the physical state of the current episode (for tests and for comparing
+    /// against other simulators) and writes the matching observation.
+    fn set_state(&mut self, state: &[f64], observation: &mut [f32]) -> Result<(), EnvError>;
+}
+
+/// Which environment to build.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum EnvKind {
+    /// The AUV navigation task of the paper.
+    Auv,
+    /// Gymnasium's Pendulum-v1, for validating learners.
+    Pendulum,
+}
+
+/// Clips `action` into `[low, high]` component-wise, writing into `out`.
+pub(crate) fn clip_action(action: &[f32], low: &[f32], high: &[f32], out: &mut [f64]) {
+    for (((o, &a), &lo), &hi) in out.iter_mut().zip(action).zip(low).zip(high) {
+        // NaN actions become the lower bound instead of poisoning the physics.
+        *o = if a.is_nan() { lo } else { a.clamp(lo, hi) } as f64;
+    }
+}
+
+/// Wraps an angle into (−π, π].
+pub fn wrap_angle(angle: f64) -> f64 {
+    use std::f64::consts::PI;
+    let wrapped = (angle + PI).rem_euclid(2.0 * PI) - PI;
+    if wrapped == -PI { PI } else { wrapped }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn wrap_angle_maps_into_half_open_interval() {
+        assert_eq!(wrap_angle(PI), PI);
+        assert_eq!(wrap_angle(-PI), PI);
+        assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+        assert!((wrap_angle(-7.0 * PI / 2.0) - PI / 2.0).abs() < 1e-12);
+        assert_eq!(wrap_angle(0.25), 0.25);
+    }
+
+    #[test]
+    fn clip_action_clamps_and_neutralises_nan() {
+        let mut out = [0.0; 3];
+        clip_action(
+            &[2.0, -5.0, f32::NAN],
+            &[0.0, -1.0, -1.0],
+            &[1.0, 1.0, 1.0],
+            &mut out,
+        );
+        assert_eq!(out, [1.0, -1.0, -1.0]);
+    }
+}

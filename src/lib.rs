@@ -1,0 +1,20 @@
+//! `farm`: an experiment farm for reinforcement-learning research on AUV navigation.
+//!
+//! The crate reproduces "AUV Efficient Navigation Relying on Adaptive Proximal Policy
+//! Optimization" and lets researchers run their own sweeps. It is layered, and lower
+//! layers never import higher ones:
+//!
+//! * **sim** — [`env`]: the [`env::Env`] trait, the AUV navigation environment
+//!   ([`env::auv::AuvEnv`]) and Gymnasium's Pendulum-v1 ([`env::pendulum::Pendulum`]).
+//!   No IO, no threads, no global state.
+//! * **face** — [`plot`] (pictures, returned as strings) and [`cli`] (the `farm` command).
+//!
+//! [`rng`] and [`config`] are shared utilities of every layer.
+//!
+//! See `ARCHITECTURE.md` for the map and the invariants.
+
+pub mod cli;
+pub mod config;
+pub mod env;
+pub mod plot;
+pub mod rng;

@@ -1,0 +1,5 @@
+//! The `farm` binary; all the work is in the library (see `farm::cli`).
+
+fn main() -> std::process::ExitCode {
+    farm::cli::main()
+}

@@ -1,0 +1,3 @@
+//! Pictures, rendered to strings (SVG); writing them to disk is the caller's job.
+
+pub mod world;

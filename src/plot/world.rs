@@ -1,0 +1,286 @@
+//! A picture of the AUV site: walls, obstacles with their safety halos, the targets with
+//! their l_max circles, the sonar fan and, optionally, a path.
+//!
+//! The SVG is written by hand (it is a few dozen elements) so that it needs no fonts or
+//! libraries to produce, and opens in any browser.
+
+use crate::env::Env;
+use crate::env::auv::AuvEnv;
+use crate::env::auv::world::Obstacle;
+use std::fmt::Write;
+
+/// Everything drawn in one picture of the site, in world coordinates (m, y up).
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// Title line above the site.
+    pub title: String,
+    /// Site width and height.
+    pub size: [f64; 2],
+    /// Obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// Safe distance drawn around each obstacle.
+    pub l_safe: f64,
+    /// Target radius drawn around each target.
+    pub l_max: f64,
+    /// Targets in visiting order.
+    pub targets: Vec<[f64; 2]>,
+    /// Vehicle pose [x, y, ψ] at which the sonar fan is drawn.
+    pub pose: [f64; 3],
+    /// Sonar detection radius r_m.
+    pub detection_range: f64,
+    /// Each beam as (angle relative to the heading, reading).
+    pub beams: Vec<(f64, f64)>,
+    /// A path to draw (empty for none).
+    pub path: Vec<[f64; 2]>,
+}
+
+impl Scene {
+    /// The scene of `env` as it stands (call after a reset).
+    pub fn from_env(env: &AuvEnv, title: String) -> Scene {
+        let config = env.config();
+        let state = env.state();
+        Scene {
+            title,
+            size: [config.world.width, config.world.height],
+            obstacles: env.obstacles().to_vec(),
+            l_safe: config.l_safe,
+            l_max: config.l_max,
+            targets: env.episode_layout().targets.clone(),
+            pose: [state[0], state[1], state[2]],
+            detection_range: env.detection_range(),
+            beams: env
+                .beam_directions()
+                .iter()
+                .zip(env.beam_readings())
+                .map(|(d, &reading)| (d[1].atan2(d[0]), reading))
+                .collect(),
+            path: Vec::new(),
+        }
+    }
+}
+
+const SCALE: f64 = 20.0;
+const MARGIN: f64 = 40.0;
+const HEADER: f64 = 36.0;
+const LEGEND: f64 = 64.0;
+
+/// Renders `scene` as a standalone SVG document.
+pub fn render_svg(scene: &Scene) -> String {
+    let [w, h] = scene.size;
+    let width = 2.0 * MARGIN + w * SCALE;
+    let height = HEADER + 2.0 * MARGIN + h * SCALE + LEGEND;
+    let px = |x: f64| MARGIN + x * SCALE;
+    let py = |y: f64| HEADER + MARGIN + (h - y) * SCALE;
+    let mut svg = String::new();
+    let out = &mut svg;
+    // Writing to a String cannot fail.
+    let _ = writeln!(
+        out,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="{height:.0}" viewBox="0 0 {width:.0} {height:.0}" font-family="DejaVu Sans, Helvetica, Arial, sans-serif">"#
+    );
+    let _ = writeln!(out, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    let _ = writeln!(
+        out,
+        r##"<text x="{MARGIN}" y="24" font-size="16" fill="#1d3557">{}</text>"##,
+        escape(&scene.title)
+    );
+
+    // Water and grid, 5 m apart, labelled every 10 m.
+    let _ = writeln!(
+        out,
+        r##"<rect x="{}" y="{}" width="{}" height="{}" fill="#eaf4fa"/>"##,
+        px(0.0),
+        py(h),
+        w * SCALE,
+        h * SCALE
+    );
+    let mut x = 0.0;
+    while x <= w + 1e-9 {
+        let _ = writeln!(
+            out,
+            r##"<line x1="{0:.1}" y1="{1:.1}" x2="{0:.1}" y2="{2:.1}" stroke="#c9dde8" stroke-width="0.5"/>"##,
+            px(x),
+            py(0.0),
+            py(h)
+        );
+        if (x / 10.0).fract().abs() < 1e-9 {
+            let _ = writeln!(
+                out,
+                r##"<text x="{:.1}" y="{:.1}" font-size="11" text-anchor="middle" fill="#555">{x:.0}</text>"##,
+                px(x),
+                py(0.0) + 16.0
+            );
+        }
+        x += 5.0;
+    }
+    let mut y = 0.0;
+    while y <= h + 1e-9 {
+        let _ = writeln!(
+            out,
+            r##"<line x1="{1:.1}" y1="{0:.1}" x2="{2:.1}" y2="{0:.1}" stroke="#c9dde8" stroke-width="0.5"/>"##,
+            py(y),
+            px(0.0),
+            px(w)
+        );
+        if (y / 10.0).fract().abs() < 1e-9 {
+            let _ = writeln!(
+                out,
+                r##"<text x="{:.1}" y="{:.1}" font-size="11" text-anchor="end" fill="#555">{y:.0}</text>"##,
+                px(0.0) - 6.0,
+                py(y) + 4.0
+            );
+        }
+        y += 5.0;
+    }
+    let _ = writeln!(
+        out,
+        r##"<rect x="{}" y="{}" width="{}" height="{}" fill="none" stroke="#1d3557" stroke-width="4"/>"##,
+        px(0.0),
+        py(h),
+        w * SCALE,
+        h * SCALE
+    );
+
+    // Sonar fan under everything else, clipped to the site like the sound it stands for.
+    let [vx, vy, psi] = scene.pose;
+    let _ = writeln!(
+        out,
+        r#"<clipPath id="site"><rect x="{}" y="{}" width="{}" height="{}"/></clipPath>"#,
+        px(0.0),
+        py(h),
+        w * SCALE,
+        h * SCALE
+    );
+    let _ = writeln!(
+        out,
+        r##"<circle cx="{:.1}" cy="{:.1}" r="{:.1}" fill="#457b9d" fill-opacity="0.06" stroke="#457b9d" stroke-dasharray="2 4" clip-path="url(#site)"/>"##,
+        px(vx),
+        py(vy),
+        scene.detection_range * SCALE
+    );
+    for &(angle, reading) in &scene.beams {
+        let a = psi + angle;
+        let (ex, ey) = (vx + reading * a.cos(), vy + reading * a.sin());
+        let hit = reading < scene.detection_range - 1e-9;
+        let colour = if hit { "#e76f51" } else { "#8ecae6" };
+        let _ = writeln!(
+            out,
+            r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{colour}" stroke-width="1"/>"#,
+            px(vx),
+            py(vy),
+            px(ex),
+            py(ey)
+        );
+        if hit {
+            let _ = writeln!(
+                out,
+                r#"<circle cx="{:.1}" cy="{:.1}" r="2" fill="{colour}"/>"#,
+                px(ex),
+                py(ey)
+            );
+        }
+    }
+
+    for o in &scene.obstacles {
+        let (cx, cy) = (px(o.center[0]), py(o.center[1]));
+        let _ = writeln!(
+            out,
+            r##"<circle cx="{cx:.1}" cy="{cy:.1}" r="{:.1}" fill="none" stroke="#e63946" stroke-opacity="0.5" stroke-dasharray="4 3"/>"##,
+            (o.radius + scene.l_safe) * SCALE
+        );
+        let _ = writeln!(
+            out,
+            r##"<circle cx="{cx:.1}" cy="{cy:.1}" r="{:.1}" fill="#6c757d" stroke="#343a40"/>"##,
+            o.radius * SCALE
+        );
+    }
+
+    for (i, t) in scene.targets.iter().enumerate() {
+        let (cx, cy) = (px(t[0]), py(t[1]));
+        let _ = writeln!(
+            out,
+            r##"<circle cx="{cx:.1}" cy="{cy:.1}" r="{:.1}" fill="#2a9d8f" fill-opacity="0.12" stroke="#2a9d8f" stroke-width="2" stroke-dasharray="6 3"/>"##,
+            scene.l_max * SCALE
+        );
+        let _ = writeln!(
+            out,
+            r##"<circle cx="{cx:.1}" cy="{cy:.1}" r="4" fill="#2a9d8f"/>"##
+        );
+        let _ = writeln!(
+            out,
+            r##"<text x="{:.1}" y="{:.1}" font-size="13" fill="#1b6f65">T{}</text>"##,
+            cx + 7.0,
+            cy - 7.0,
+            i + 1
+        );
+    }
+
+    if scene.path.len() > 1 {
+        let points: Vec<String> = scene
+            .path
+            .iter()
+            .map(|p| format!("{:.1},{:.1}", px(p[0]), py(p[1])))
+            .collect();
+        let _ = writeln!(
+            out,
+            r##"<polyline points="{}" fill="none" stroke="#f4a261" stroke-width="2.5" stroke-linejoin="round"/>"##,
+            points.join(" ")
+        );
+    }
+
+    // The vehicle: a triangle along its heading, 1.2 m long.
+    let nose = (vx + 0.8 * psi.cos(), vy + 0.8 * psi.sin());
+    let left = (vx + 0.5 * (psi + 2.5).cos(), vy + 0.5 * (psi + 2.5).sin());
+    let right = (vx + 0.5 * (psi - 2.5).cos(), vy + 0.5 * (psi - 2.5).sin());
+    let _ = writeln!(
+        out,
+        r##"<polygon points="{:.1},{:.1} {:.1},{:.1} {:.1},{:.1}" fill="#1d3557" stroke="white" stroke-width="1"/>"##,
+        px(nose.0),
+        py(nose.1),
+        px(left.0),
+        py(left.1),
+        px(right.0),
+        py(right.1)
+    );
+
+    // Legend.
+    let ly = HEADER + 2.0 * MARGIN + h * SCALE + 10.0;
+    let items: [(&str, String); 5] = [
+        ("#1d3557", "vehicle (start pose)".into()),
+        (
+            "#6c757d",
+            format!("obstacle, dashed: + l_safe {} m", scene.l_safe),
+        ),
+        (
+            "#2a9d8f",
+            format!("target, dashed: l_max {} m", scene.l_max),
+        ),
+        (
+            "#e76f51",
+            format!("sonar beam hit (r_m {:.2} m)", scene.detection_range),
+        ),
+        ("#f4a261", "path".into()),
+    ];
+    for (i, (colour, label)) in items.iter().enumerate() {
+        let (lx, row) = (MARGIN + (i % 3) as f64 * 270.0, ly + (i / 3) as f64 * 22.0);
+        let _ = writeln!(
+            out,
+            r#"<rect x="{lx:.1}" y="{row:.1}" width="14" height="14" fill="{colour}"/>"#
+        );
+        let _ = writeln!(
+            out,
+            r##"<text x="{:.1}" y="{:.1}" font-size="12" fill="#333">{}</text>"##,
+            lx + 20.0,
+            row + 12.0,
+            escape(label)
+        );
+    }
+    svg.push_str("</svg>\n");
+    svg
+}
+
+fn escape(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
