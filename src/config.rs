@@ -111,7 +111,7 @@ mod tests {
     #[test]
     fn unknown_nested_field_is_named() {
         let err = from_str::<Outer>(r#"{"sonar": {"beams": 3, "bems": 4}}"#).unwrap_err();
-        assert_eq!(err.path, "sonar");
+        assert_eq!(err.path, "sonar.bems");
         assert!(err.message.contains("unknown field `bems`"), "{err}");
     }
 

@@ -1,0 +1,233 @@
+//! The `farm env` commands through the real binary.
+
+use serde_json::Value;
+use std::io::Write;
+use std::process::{Command, Output, Stdio};
+
+fn farm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_farm"))
+        .args(args)
+        .output()
+        .expect("farm runs")
+}
+
+fn farm_with_stdin(args: &[&str], stdin: &str) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_farm"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("farm runs");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(stdin.as_bytes())
+        .unwrap();
+    child.wait_with_output().unwrap()
+}
+
+fn json_lines(output: &Output) -> Vec<Value> {
+    assert!(
+        output.status.success(),
+        "farm failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    String::from_utf8(output.stdout.clone())
+        .unwrap()
+        .lines()
+        .map(|line| serde_json::from_str(line).expect("each line is JSON"))
+        .collect()
+}
+
+fn temp_file(name: &str, contents: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("farm-cli-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, contents).unwrap();
+    path
+}
+
+#[test]
+fn info_reports_the_resolved_config_and_derived_values() {
+    let output = farm(&["env", "info"]);
+    assert!(output.status.success());
+    let info: Value = serde_json::from_slice(&output.stdout).unwrap();
+    let derived = &info["derived"];
+    assert!((derived["detection_range_m"].as_f64().unwrap() - 15.0143).abs() < 1e-3);
+    assert_eq!(derived["observation"].as_array().unwrap().len(), 36);
+    assert_eq!(derived["observation"][32]["name"], "target_distance");
+    assert_eq!(derived["action"][1]["high"].as_f64().unwrap() as f32, 1.6);
+    assert_eq!(info["config"]["max_episode_steps"], 2000);
+    assert_eq!(info["config"]["vehicle"], "bluerov2");
+}
+
+#[test]
+fn info_applies_a_config_file_and_the_difficulty_flag() {
+    let path = temp_file(
+        "remus.json",
+        r#"{"vehicle": "remus100", "sonar": {"beams": 8}}"#,
+    );
+    let output = farm(&[
+        "env",
+        "info",
+        "--config",
+        path.to_str().unwrap(),
+        "--difficulty",
+        "hard",
+    ]);
+    let info: Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(info["config"]["difficulty"], "hard");
+    assert_eq!(info["derived"]["observation"].as_array().unwrap().len(), 12);
+    assert_eq!(info["derived"]["vehicle"]["mass"], 31.03);
+}
+
+#[test]
+fn unknown_keys_and_bad_values_name_the_field_and_exit_2() {
+    for (contents, expected) in [
+        (r#"{"sonar": {"bems": 8}}"#, "unknown field `bems`"),
+        (r#"{"sonar": {"beams": 0}}"#, "sonar.beams"),
+        (
+            r#"{"world": {"redraw_every": {"medium": 5, "hard": 9}}}"#,
+            "world.redraw_every.hard",
+        ),
+        (
+            r#"{"vehicle": {"custom": {"mass": -1}}}"#,
+            "vehicle.custom.mass",
+        ),
+        (
+            r#"{"difficulty": "nightmare"}"#,
+            "unknown variant `nightmare`",
+        ),
+        (r#"{"dt": "fast"}"#, "dt"),
+        ("{not json", "not valid JSON"),
+    ] {
+        let path = temp_file("bad.json", contents);
+        let output = farm(&["env", "info", "--config", path.to_str().unwrap()]);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{contents}: {stderr}");
+        assert!(
+            stderr.contains(expected),
+            "{contents}: expected {expected:?} in {stderr}"
+        );
+        assert!(output.stdout.is_empty());
+    }
+}
+
+#[test]
+fn rollout_writes_one_json_object_per_step() {
+    let lines = json_lines(&farm(&[
+        "env",
+        "rollout",
+        "--seed",
+        "1",
+        "--policy",
+        "toward-target",
+    ]));
+    assert_eq!(lines[0]["step"], 0);
+    assert!(lines[0]["action"].is_null());
+    let last = lines.last().unwrap();
+    assert_eq!(last["step"].as_u64().unwrap() as usize, lines.len() - 1);
+    assert!(last["terminated"].as_bool().unwrap() || last["truncated"].as_bool().unwrap());
+    for key in [
+        "observation",
+        "reward",
+        "reward_terms",
+        "outcome",
+        "x",
+        "y",
+        "theta",
+        "u",
+        "v",
+        "r",
+    ] {
+        assert!(!last[key].is_null(), "missing {key}");
+    }
+    assert_eq!(last["observation"].as_array().unwrap().len(), 36);
+}
+
+#[test]
+fn rollout_stops_after_the_requested_steps() {
+    let lines = json_lines(&farm(&[
+        "env", "rollout", "--policy", "zero", "--steps", "5",
+    ]));
+    assert_eq!(lines.len(), 6, "the reset line and five steps");
+    assert_eq!(
+        lines[5]["x"], lines[0]["x"],
+        "a zero command keeps the vehicle still"
+    );
+}
+
+#[test]
+fn rollout_is_reproducible() {
+    let a = farm(&["env", "rollout", "--seed", "7", "--difficulty", "hard"]);
+    let b = farm(&["env", "rollout", "--seed", "7", "--difficulty", "hard"]);
+    assert_eq!(a.stdout, b.stdout);
+    let c = farm(&["env", "rollout", "--seed", "8", "--difficulty", "hard"]);
+    assert_ne!(a.stdout, c.stdout);
+}
+
+#[test]
+fn pendulum_can_be_driven_from_stdin_with_an_exact_initial_state() {
+    let output = farm_with_stdin(
+        &[
+            "env",
+            "rollout",
+            "--env",
+            "pendulum",
+            "--init-state",
+            "1.0,0.5",
+            "--actions",
+            "-",
+        ],
+        "[1.5]\n\n[0.0]\n",
+    );
+    let lines = json_lines(&output);
+    assert_eq!(lines.len(), 3, "reset + two actions, then stdin ends");
+    assert_eq!(lines[0]["theta"], 1.0);
+    // Same numbers as the Gymnasium transcription in tests/pendulum.rs.
+    assert!((lines[1]["theta"].as_f64().unwrap() - 1.0678051619302962).abs() < 1e-12);
+    assert!((lines[1]["reward"].as_f64().unwrap() + 1.02725).abs() < 1e-12);
+}
+
+#[test]
+fn bad_action_lines_are_reported_with_their_line_number() {
+    let output = farm_with_stdin(
+        &["env", "rollout", "--env", "pendulum", "--actions", "-"],
+        "[1.0]\n[1.0, 2.0]\n",
+    );
+    assert_eq!(output.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("stdin:2: expected 1 action values (torque), got 2"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn render_draws_every_obstacle_and_target() {
+    let dir = std::env::temp_dir().join(format!("farm-render-{}", std::process::id()));
+    let out = dir.join("world.svg");
+    let output = farm(&[
+        "env",
+        "render",
+        "--seed",
+        "2",
+        "--policy",
+        "toward-target",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let svg = std::fs::read_to_string(&out).unwrap();
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    // Each obstacle is a filled disc plus a dashed safety halo.
+    assert_eq!(svg.matches(r##"fill="#6c757d" stroke"##).count(), 8);
+    assert!(svg.contains(">T1</text>"));
+    assert!(svg.contains("<polyline"), "the policy's path is drawn");
+}
