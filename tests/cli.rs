@@ -231,3 +231,23 @@ fn render_draws_every_obstacle_and_target() {
     assert!(svg.contains(">T1</text>"));
     assert!(svg.contains("<polyline"), "the policy's path is drawn");
 }
+
+#[test]
+fn a_python_program_driving_pendulum_over_stdin_agrees_with_gymnasium() {
+    // scripts/compare_pendulum.py sends one action at a time and waits for each answer,
+    // so this also proves the rollout answers line by line instead of buffering.
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/compare_pendulum.py");
+    for seed in ["0", "5"] {
+        let output = Command::new("python3")
+            .args([script, env!("CARGO_BIN_EXE_farm"), "--seed", seed])
+            .output()
+            .expect("python3 is on every machine this project supports");
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        assert!(
+            output.status.success(),
+            "{stdout}{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        assert!(stdout.contains("200 steps agree"), "{stdout}");
+    }
+}

@@ -330,6 +330,9 @@ fn rollout(args: &RolloutArgs) -> Result<()> {
 
     let mut out = BufWriter::new(std::io::stdout().lock());
     write_step(&mut out, env.as_ref(), 0, &observation, None, None)?;
+    out.flush()?;
+    // A program driving the env over stdin waits for each answer before its next action.
+    let interactive = matches!(source, ActionSource::Lines { .. });
     let limit = args.steps.unwrap_or(u32::MAX);
     let mut step_index = 0;
     while step_index < limit {
@@ -349,6 +352,9 @@ fn rollout(args: &RolloutArgs) -> Result<()> {
             Some(&action),
             Some(&step),
         )?;
+        if interactive {
+            out.flush()?;
+        }
         if step.done() {
             break;
         }
