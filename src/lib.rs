@@ -7,14 +7,18 @@
 //! * **sim** — [`env`]: the [`env::Env`] trait, the AUV navigation environment
 //!   ([`env::auv::AuvEnv`]) and Gymnasium's Pendulum-v1 ([`env::pendulum::Pendulum`]).
 //!   No IO, no threads, no global state.
+//! * **learn** — [`nn`] (MLPs with hand-written backprop, Adam, policy distributions,
+//!   normalisers) and [`algo`] (PPO, APPO, SAC behind [`algo::train`]). No IO.
 //! * **face** — [`plot`] (pictures, returned as strings) and [`cli`] (the `farm` command).
 //!
 //! [`rng`] and [`config`] are shared utilities of every layer.
 //!
 //! See `ARCHITECTURE.md` for the map and the invariants.
 
+pub mod algo;
 pub mod cli;
 pub mod config;
 pub mod env;
+pub mod nn;
 pub mod plot;
 pub mod rng;

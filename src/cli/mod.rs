@@ -5,6 +5,7 @@
 //! 0 success, 1 a command failed, 2 bad usage or bad input (flags, config files).
 
 mod env_cmd;
+pub mod train_cmd;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -22,6 +23,8 @@ enum Command {
     /// Inspect, drive and draw the environments.
     #[command(subcommand)]
     Env(env_cmd::EnvCommand),
+    /// Train one run (PPO, APPO or SAC) and write its curve, policy and summary.
+    Train(train_cmd::TrainArgs),
 }
 
 /// Input the user has to fix (exit code 2), as opposed to a failure while working.
@@ -34,6 +37,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Env(command) => env_cmd::run(command),
+        Command::Train(args) => train_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

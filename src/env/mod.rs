@@ -214,3 +214,79 @@ mod tests {
         assert_eq!(out, [1.0, -1.0, -1.0]);
     }
 }
+
+/// The config of any environment, tagged by `kind` (`{"kind": "auv", "difficulty": "hard"}`;
+/// `kind` defaults to `auv`).
+///
+/// Deserialisation goes through [`EnvConfig::from_value`] rather than serde's internally
+/// tagged enums, which buffer the content and lose the path of a bad nested field.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+#[allow(clippy::large_enum_variant)] // one per run; boxing buys nothing
+pub enum EnvConfig {
+    /// The AUV task.
+    Auv(auv::AuvConfig),
+    /// Pendulum-v1.
+    Pendulum(pendulum::PendulumConfig),
+}
+
+impl<'de> Deserialize<'de> for EnvConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let value = serde_json::Value::deserialize(deserializer)?;
+        EnvConfig::from_value(value).map_err(serde::de::Error::custom)
+    }
+}
+
+impl EnvConfig {
+    /// Parses `{"kind": …, <fields of that env's config>}`, naming the path of a bad field.
+    pub fn from_value(value: serde_json::Value) -> Result<Self, crate::config::ConfigError> {
+        use crate::config::{ConfigError, from_value};
+        let serde_json::Value::Object(mut fields) = value else {
+            return Err(ConfigError::new(
+                "",
+                "must be an object with a `kind` and that env's fields",
+            ));
+        };
+        let kind = match fields.remove("kind") {
+            None => EnvKind::Auv,
+            Some(kind) => from_value::<EnvKind>(kind).map_err(|e| e.within("kind"))?,
+        };
+        let rest = serde_json::Value::Object(fields);
+        Ok(match kind {
+            EnvKind::Auv => EnvConfig::Auv(from_value(rest)?),
+            EnvKind::Pendulum => EnvConfig::Pendulum(from_value(rest)?),
+        })
+    }
+
+    /// The default config of `kind`.
+    pub fn default_for(kind: EnvKind) -> Self {
+        match kind {
+            EnvKind::Auv => EnvConfig::Auv(auv::AuvConfig::default()),
+            EnvKind::Pendulum => EnvConfig::Pendulum(pendulum::PendulumConfig::default()),
+        }
+    }
+
+    /// Which environment this configures.
+    pub fn kind(&self) -> EnvKind {
+        match self {
+            EnvConfig::Auv(_) => EnvKind::Auv,
+            EnvConfig::Pendulum(_) => EnvKind::Pendulum,
+        }
+    }
+
+    /// Rejects out-of-range values, naming the field.
+    pub fn validate(&self) -> Result<(), crate::config::ConfigError> {
+        match self {
+            EnvConfig::Auv(c) => c.validate(),
+            EnvConfig::Pendulum(c) => c.validate(),
+        }
+    }
+
+    /// Builds the environment; `layout_seed` seeds the AUV's obstacle layouts.
+    pub fn build(&self, layout_seed: u64) -> Result<Box<dyn Env>, crate::config::ConfigError> {
+        Ok(match self {
+            EnvConfig::Auv(c) => Box::new(auv::AuvEnv::new(c.clone(), layout_seed)?),
+            EnvConfig::Pendulum(c) => Box::new(pendulum::Pendulum::new(c.clone())?),
+        })
+    }
+}

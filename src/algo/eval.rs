@@ -1,0 +1,93 @@
+//! Deterministic evaluation of a policy: K episodes stepped in lockstep, so the policy
+//! runs on a batch of K observations per step instead of K single rows.
+
+use super::policy::{PolicyRef, PolicyScratch};
+use crate::config::ConfigError;
+use crate::env::{Env, EnvConfig};
+use crate::rng::ChaCha8Rng;
+
+/// Evaluation envs with their own reset stream; reused across evaluations.
+pub struct Evaluator {
+    envs: Vec<Box<dyn Env>>,
+    rng: ChaCha8Rng,
+    observations: Vec<f32>,
+    actions: Vec<f32>,
+    active: Vec<bool>,
+    returns: Vec<f64>,
+    scratch: PolicyScratch,
+}
+
+impl Evaluator {
+    /// `episodes` envs of `env`, with layouts from `layout_seed` (the run's, so an `easy`
+    /// evaluation sees the training layout) and starts from `rng` (the run's evaluation
+    /// stream, never the training one).
+    pub fn new(
+        env: &EnvConfig,
+        layout_seed: u64,
+        episodes: usize,
+        rng: ChaCha8Rng,
+    ) -> Result<Self, ConfigError> {
+        let envs: Vec<Box<dyn Env>> = (0..episodes)
+            .map(|_| env.build(layout_seed))
+            .collect::<Result<_, _>>()?;
+        let (obs_dim, act_dim) = (
+            envs[0].spec().observation_dim(),
+            envs[0].spec().action_dim(),
+        );
+        Ok(Evaluator {
+            observations: vec![0.0; episodes * obs_dim],
+            actions: vec![0.0; episodes * act_dim],
+            active: vec![false; episodes],
+            returns: vec![0.0; episodes],
+            envs,
+            rng,
+            scratch: PolicyScratch::default(),
+        })
+    }
+
+    /// Runs one episode per env with `policy`; returns the episode returns and the env
+    /// steps taken.
+    pub fn run(&mut self, policy: PolicyRef<'_>) -> (&[f64], u64) {
+        let k = self.envs.len();
+        let obs_dim = self.envs[0].spec().observation_dim();
+        let act_dim = self.envs[0].spec().action_dim();
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            env.reset(
+                &mut self.rng,
+                &mut self.observations[i * obs_dim..(i + 1) * obs_dim],
+            );
+        }
+        self.active.fill(true);
+        self.returns.fill(0.0);
+        let mut steps = 0;
+        while self.active.iter().any(|&a| a) {
+            policy.act(&self.observations, k, &mut self.scratch, &mut self.actions);
+            for (i, env) in self.envs.iter_mut().enumerate() {
+                if !self.active[i] {
+                    continue;
+                }
+                let step = env.step(
+                    &self.actions[i * act_dim..(i + 1) * act_dim],
+                    &mut self.observations[i * obs_dim..(i + 1) * obs_dim],
+                );
+                steps += 1;
+                self.returns[i] += step.reward;
+                if step.done() {
+                    self.active[i] = false;
+                }
+            }
+        }
+        (&self.returns, steps)
+    }
+}
+
+/// Mean and (population) standard deviation.
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    if values.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}

@@ -1,0 +1,339 @@
+//! The learners of the paper (§4): PPO, APPO (PPO with a UCB bandit over clip bounds) and
+//! SAC, behind one entry point, [`train`].
+//!
+//! A run is a [`RunConfig`] (algorithm, env, seed, budget, hyperparameters). Training
+//! reports what happens through [`TrainEvent`]s sent to a sink the caller owns; the sink
+//! may ask the run to stop at the next episode boundary. Each algorithm lives in its own
+//! file, written to be read top to bottom in CleanRL's order (config, networks, rollout
+//! or replay, update).
+//!
+//! **Architecture invariant:** a run's events and final policy depend only on its
+//! `RunConfig` (seed included): every random draw comes from a [`crate::rng`] stream of
+//! the run seed, and nothing reads a clock, a thread id or global state.
+
+pub mod appo;
+pub mod bandit;
+pub mod eval;
+pub mod policy;
+pub mod ppo;
+pub mod sac;
+
+pub use policy::Policy;
+
+use crate::config::{ConfigError, from_value};
+use crate::env::{EnvConfig, EnvKind, Outcome};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::ops::ControlFlow;
+
+/// Which learner to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Algorithm {
+    /// Proximal policy optimisation with a fixed clip bound.
+    Ppo,
+    /// PPO whose clip bound is chosen per update by a UCB bandit (the paper's method).
+    Appo,
+    /// Soft actor-critic.
+    Sac,
+}
+
+impl Algorithm {
+    /// The lowercase name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Algorithm::Ppo => "ppo",
+            Algorithm::Appo => "appo",
+            Algorithm::Sac => "sac",
+        }
+    }
+}
+
+/// How long to train: stop at whichever limit comes first (at least one must be set).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Budget {
+    /// Training episodes (Table 1: 1000).
+    pub episodes: Option<u64>,
+    /// Training env steps (evaluation steps are not counted).
+    pub env_steps: Option<u64>,
+}
+
+impl Budget {
+    /// Rejects a budget with no limit or a zero one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        match (self.episodes, self.env_steps) {
+            (None, None) => Err(ConfigError::new(
+                "",
+                "set `episodes` or `env_steps` (or both)",
+            )),
+            (Some(0), _) => Err(ConfigError::new("episodes", "must be positive")),
+            (_, Some(0)) => Err(ConfigError::new("env_steps", "must be positive")),
+            _ => Ok(()),
+        }
+    }
+
+    /// Whether a run with this much done has used the budget up.
+    pub fn exhausted(&self, episodes: u64, env_steps: u64) -> bool {
+        self.episodes.is_some_and(|e| episodes >= e)
+            || self.env_steps.is_some_and(|s| env_steps >= s)
+    }
+
+    /// The fraction of the budget still left, for learning-rate annealing.
+    pub fn remaining_fraction(&self, episodes: u64, env_steps: u64) -> f64 {
+        let by_episodes = self.episodes.map(|e| 1.0 - episodes as f64 / e as f64);
+        let by_steps = self.env_steps.map(|s| 1.0 - env_steps as f64 / s as f64);
+        by_episodes
+            .into_iter()
+            .chain(by_steps)
+            .fold(1.0, f64::min)
+            .max(0.0)
+    }
+}
+
+/// Everything that defines a training run. Fields that do not apply to the chosen
+/// algorithm (e.g. `sac` for PPO) are kept at their defaults and ignored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// The learner.
+    pub algorithm: Algorithm,
+    /// The environment and its parameters.
+    pub env: EnvConfig,
+    /// The run seed; every random stream of the run derives from it.
+    pub seed: u64,
+    /// When to stop.
+    pub budget: Budget,
+    /// PPO hyperparameters (also APPO's).
+    pub ppo: ppo::PpoConfig,
+    /// The bandit of APPO.
+    pub appo: appo::AppoConfig,
+    /// SAC hyperparameters.
+    pub sac: sac::SacConfig,
+}
+
+impl RunConfig {
+    /// The defaults for `algorithm` on `env`: the paper's values on the AUV, and
+    /// documented, validated settings on Pendulum (see each config's `for_env`).
+    pub fn defaults(algorithm: Algorithm, env: EnvKind) -> Self {
+        let budget = match (env, algorithm) {
+            (EnvKind::Auv, _) => Budget {
+                episodes: Some(1000),
+                env_steps: None,
+            },
+            (EnvKind::Pendulum, Algorithm::Sac) => Budget {
+                episodes: None,
+                env_steps: Some(20_000),
+            },
+            (EnvKind::Pendulum, _) => Budget {
+                episodes: None,
+                env_steps: Some(200_000),
+            },
+        };
+        RunConfig {
+            algorithm,
+            env: EnvConfig::default_for(env),
+            seed: 0,
+            budget,
+            ppo: ppo::PpoConfig::for_env(env),
+            appo: appo::AppoConfig::default(),
+            sac: sac::SacConfig::for_env(env),
+        }
+    }
+
+    /// Resolves a (partial) JSON config: the defaults for its `algorithm` (default
+    /// `appo`) and `env.kind` (default `auv`), overridden field by field by `overrides`,
+    /// then validated. Errors name the dotted path of the offending field.
+    pub fn resolve(overrides: &Value) -> Result<Self, ConfigError> {
+        let Value::Object(fields) = overrides else {
+            return Err(ConfigError::new("", "a run config must be a JSON object"));
+        };
+        let algorithm = match fields.get("algorithm") {
+            Some(a) => from_value::<Algorithm>(a.clone()).map_err(|e| e.within("algorithm"))?,
+            None => Algorithm::Appo,
+        };
+        let env_kind = match fields.get("env").and_then(|e| e.get("kind")) {
+            Some(k) => from_value::<EnvKind>(k.clone()).map_err(|e| e.within("env.kind"))?,
+            None => EnvKind::Auv,
+        };
+        let defaults = RunConfig::defaults(algorithm, env_kind);
+        let mut merged = serde_json::to_value(&defaults).expect("configs serialise");
+        merge(&mut merged, overrides);
+        // The env goes through its own parser so that its errors keep their paths.
+        let env_value = merged
+            .as_object_mut()
+            .expect("object")
+            .remove("env")
+            .unwrap_or(Value::Null);
+        let env = EnvConfig::from_value(env_value).map_err(|e| e.within("env"))?;
+        merged.as_object_mut().expect("object").insert(
+            "env".into(),
+            serde_json::to_value(&env).expect("serialises"),
+        );
+        let config: RunConfig = from_value(merged)?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Rejects out-of-range values, naming the field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.env.validate().map_err(|e| e.within("env"))?;
+        self.budget.validate().map_err(|e| e.within("budget"))?;
+        match self.algorithm {
+            Algorithm::Ppo => self.ppo.validate().map_err(|e| e.within("ppo")),
+            Algorithm::Appo => {
+                self.ppo.validate().map_err(|e| e.within("ppo"))?;
+                self.appo.validate().map_err(|e| e.within("appo"))
+            }
+            Algorithm::Sac => self.sac.validate().map_err(|e| e.within("sac")),
+        }
+    }
+}
+
+/// Overwrites `base` with `overrides`, recursing into objects (other values replace).
+pub fn merge(base: &mut Value, overrides: &Value) {
+    match (base, overrides) {
+        (Value::Object(base), Value::Object(overrides)) => {
+            for (key, value) in overrides {
+                match base.get_mut(key) {
+                    Some(slot) => merge(slot, value),
+                    None => {
+                        base.insert(key.clone(), value.clone());
+                    }
+                }
+            }
+        }
+        (slot, value) => *slot = value.clone(),
+    }
+}
+
+/// One finished training episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// 0-based index among the run's training episodes.
+    pub index: u64,
+    /// Training env steps taken by the end of this episode (all envs of the run).
+    pub env_steps: u64,
+    /// Undiscounted, unscaled return.
+    pub episode_return: f64,
+    /// Steps in the episode.
+    pub length: u32,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Sum of each unweighted reward term over the episode.
+    pub reward_terms: [f64; crate::env::MAX_REWARD_TERMS],
+    /// Targets reached.
+    pub targets_reached: u32,
+}
+
+/// An evaluation of the current policy (deterministic actions, own seeds).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvaluationRecord {
+    /// The update after which it ran.
+    pub update: u64,
+    /// Training env steps at that point.
+    pub env_steps: u64,
+    /// Mean return.
+    pub mean_return: f64,
+    /// Standard deviation of the returns.
+    pub std_return: f64,
+    /// Episodes evaluated.
+    pub episodes: u32,
+    /// Evaluation env steps taken (never counted as training steps).
+    pub eval_steps: u64,
+}
+
+/// One choice of the APPO bandit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BanditPullRecord {
+    /// The PPO update the arm was used for (0-based).
+    pub update: u64,
+    /// Arm index.
+    pub arm: usize,
+    /// Its clip bound ε.
+    pub clip: f64,
+    /// The reward it got: the mean evaluation return after the update.
+    pub reward: f64,
+    /// Every arm's value estimate after this pull.
+    pub values: Vec<f64>,
+    /// Every arm's pull count after this pull.
+    pub counts: Vec<u64>,
+}
+
+/// Diagnostics of one policy update.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UpdateRecord {
+    /// 0-based update index.
+    pub update: u64,
+    /// Training env steps so far.
+    pub env_steps: u64,
+    /// Mean policy loss over the minibatches.
+    pub policy_loss: f64,
+    /// Mean value (or Q) loss.
+    pub value_loss: f64,
+    /// Mean entropy (PPO) or −log π (SAC).
+    pub entropy: f64,
+    /// PPO: approximate KL of the last epoch; SAC: the entropy coefficient α.
+    pub extra: f64,
+}
+
+/// What a run reports while it trains.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum TrainEvent {
+    /// A training episode ended.
+    EpisodeFinished(EpisodeRecord),
+    /// An evaluation ran.
+    Evaluation(EvaluationRecord),
+    /// The APPO bandit chose and was paid.
+    BanditPull(BanditPullRecord),
+    /// A policy update finished.
+    Update(UpdateRecord),
+}
+
+/// Why a run could not go on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrainError {
+    /// The config was rejected.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A loss or parameter became NaN or infinite.
+    #[error(
+        "non-finite {what} at update {update} (env step {env_steps}): lower the learning rate or check the reward scale"
+    )]
+    NonFinite {
+        /// Which quantity.
+        what: &'static str,
+        /// Update index.
+        update: u64,
+        /// Env steps so far.
+        env_steps: u64,
+    },
+}
+
+/// How a run ended.
+#[derive(Debug, Clone)]
+pub struct TrainOutcome {
+    /// The final policy.
+    pub policy: Policy,
+    /// Training episodes finished.
+    pub episodes: u64,
+    /// Training env steps taken.
+    pub env_steps: u64,
+    /// Evaluation env steps taken (APPO's bandit rewards).
+    pub eval_steps: u64,
+    /// Whether the sink asked to stop before the budget was used.
+    pub stopped: bool,
+}
+
+/// Receives a run's events; `ControlFlow::Break` stops the run at the next episode end.
+pub type EventSink<'a> = dyn FnMut(TrainEvent) -> ControlFlow<()> + 'a;
+
+/// Trains `config` to its budget, reporting to `sink`.
+pub fn train(config: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, TrainError> {
+    config.validate()?;
+    match config.algorithm {
+        Algorithm::Ppo => ppo::train(config, sink),
+        Algorithm::Appo => appo::train(config, sink),
+        Algorithm::Sac => sac::train(config, sink),
+    }
+}

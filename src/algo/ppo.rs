@@ -1,0 +1,821 @@
+//! Proximal policy optimisation (Schulman et al. 2017), as CleanRL's
+//! `ppo_continuous_action.py` and SB3's `PPO`, with SB3's value bootstrap at time-limit
+//! truncation.
+//!
+//! Read in order: [`PpoConfig`]; the networks (a tanh MLP for the Gaussian mean with a
+//! state-independent log-std, a tanh MLP for the value); [`Ppo::collect`] (the rollout
+//! into `[T × N]` storage); [`Ppo::update`] (GAE, then epochs of shuffled minibatches with
+//! the clipped surrogate of paper Eq. 20); [`train`], the loop. The losses are the free
+//! functions [`clipped_surrogate`] and [`value_loss`], written with their gradients.
+
+use super::policy::{Policy, PolicyRef};
+use super::{
+    Budget, EpisodeRecord, EventSink, RunConfig, TrainError, TrainEvent, TrainOutcome, UpdateRecord,
+};
+use crate::config::{ConfigError, check_positive, check_range};
+use crate::env::{Env, EnvKind, MAX_REWARD_TERMS};
+use crate::nn::dist::gaussian;
+use crate::nn::mlp::standard_normal;
+use crate::nn::{Activation, Adam, Mlp, MlpScratch, RewardScaler, RunningMeanStd, clip_grad_norm};
+use crate::rng::{self, ChaCha8Rng, Purpose};
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+/// How much experience one update uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Rollout {
+    /// A fixed number of steps per env (SB3's `n_steps`, CleanRL's `num_steps`).
+    Steps(usize),
+    /// One update per finished episode (paper §5.2); needs `num_envs` = 1.
+    Episode,
+}
+
+/// PPO hyperparameters. Defaults: CleanRL/SB3, with the paper's Table 1 where it has a
+/// value (γ 0.99, hidden 256); [`PpoConfig::for_env`] gives Pendulum its own.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Hidden layer widths of both networks (Table 1: 256).
+    pub hidden: Vec<usize>,
+    /// Hidden activation (CleanRL: tanh).
+    pub activation: Activation,
+    /// Adam step size (CleanRL: 3e-4).
+    pub learning_rate: f32,
+    /// Anneal the step size linearly to 0 over the budget (CleanRL: on; here off).
+    pub anneal_lr: bool,
+    /// Envs stepped in lockstep by one learner.
+    pub num_envs: usize,
+    /// Experience per update (default 2048 steps per env).
+    pub rollout: Rollout,
+    /// Discount γ (Table 1: 0.99).
+    pub gamma: f64,
+    /// GAE λ (0.95).
+    pub gae_lambda: f64,
+    /// Minibatch size (SB3: 64).
+    pub minibatch_size: usize,
+    /// Epochs over each rollout (10).
+    pub update_epochs: usize,
+    /// Normalise advantages per minibatch.
+    pub norm_adv: bool,
+    /// The clip bound ε of Eq. (20) (0.2); APPO's bandit replaces it per update.
+    pub clip_coef: f32,
+    /// Clip the value update to ±ε around the old value (SB3: off).
+    pub clip_vloss: bool,
+    /// Entropy bonus coefficient (0).
+    pub ent_coef: f32,
+    /// Value loss coefficient (0.5).
+    pub vf_coef: f32,
+    /// Global gradient-norm clip (0.5).
+    pub max_grad_norm: f32,
+    /// Adam ε (CleanRL and SB3: 1e-5).
+    pub adam_eps: f32,
+    /// Initial log-std of the Gaussian (0).
+    pub log_std_init: f32,
+    /// Running mean/std normalisation of observations (SB3's VecNormalize).
+    pub normalize_obs: bool,
+    /// Scale rewards by the std of the discounted return.
+    pub normalize_reward: bool,
+    /// Stop an update's epochs early when the approximate KL exceeds this.
+    pub target_kl: Option<f32>,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            hidden: vec![256, 256],
+            activation: Activation::Tanh,
+            learning_rate: 3e-4,
+            anneal_lr: false,
+            num_envs: 1,
+            rollout: Rollout::Steps(2048),
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            minibatch_size: 64,
+            update_epochs: 10,
+            norm_adv: true,
+            clip_coef: 0.2,
+            clip_vloss: false,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            adam_eps: 1e-5,
+            log_std_init: 0.0,
+            normalize_obs: true,
+            normalize_reward: true,
+            target_kl: None,
+        }
+    }
+}
+
+impl PpoConfig {
+    /// Defaults for `env`. Pendulum starts from rl-baselines3-zoo's Pendulum-v1 settings
+    /// with a plain Gaussian (no gSDE) — 4 envs, γ 0.9, λ 0.95, lr 1e-3, 10 epochs,
+    /// minibatch 64, 64-64 tanh networks — and changes two things, measured by
+    /// deterministic 10-episode evaluations after 200k steps (docs/LEARNERS.md):
+    /// * linear LR annealing (CleanRL's default): without it the plain Gaussian is
+    ///   unreliable across seeds (seeds 0–4: mean −404 without, −172 with);
+    /// * 256 steps per env per rollout instead of 1024: as good for PPO (seeds 0–3: −173)
+    ///   and four times the updates, hence bandit pulls, for APPO (arms6: −170 against −270).
+    pub fn for_env(env: EnvKind) -> Self {
+        match env {
+            EnvKind::Auv => PpoConfig::default(),
+            EnvKind::Pendulum => PpoConfig {
+                hidden: vec![64, 64],
+                learning_rate: 1e-3,
+                num_envs: 4,
+                rollout: Rollout::Steps(256),
+                gamma: 0.9,
+                anneal_lr: true,
+                ..PpoConfig::default()
+            },
+        }
+    }
+
+    /// Rejects out-of-range values, naming the field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h == 0 || h > 8192) {
+            return Err(ConfigError::new(
+                "hidden",
+                "must list one or more widths in [1, 8192]",
+            ));
+        }
+        check_positive("learning_rate", self.learning_rate as f64)?;
+        if !(1..=1024).contains(&self.num_envs) {
+            return Err(ConfigError::new("num_envs", "must be in [1, 1024]"));
+        }
+        match self.rollout {
+            Rollout::Steps(0) => return Err(ConfigError::new("rollout.steps", "must be positive")),
+            Rollout::Episode if self.num_envs != 1 => {
+                return Err(ConfigError::new(
+                    "rollout",
+                    "\"episode\" rollouts need num_envs = 1",
+                ));
+            }
+            _ => {}
+        }
+        check_range("gamma", self.gamma, 0.0, 1.0)?;
+        check_range("gae_lambda", self.gae_lambda, 0.0, 1.0)?;
+        if self.minibatch_size == 0 || self.update_epochs == 0 {
+            return Err(ConfigError::new(
+                "minibatch_size",
+                "minibatch_size and update_epochs must be positive",
+            ));
+        }
+        check_range("clip_coef", self.clip_coef as f64, 1e-6, 10.0)?;
+        check_range("ent_coef", self.ent_coef as f64, 0.0, 10.0)?;
+        check_range("vf_coef", self.vf_coef as f64, 0.0, 100.0)?;
+        check_positive("max_grad_norm", self.max_grad_norm as f64)?;
+        check_positive("adam_eps", self.adam_eps as f64)?;
+        check_range("log_std_init", self.log_std_init as f64, -20.0, 5.0)?;
+        if let Some(kl) = self.target_kl {
+            check_positive("target_kl", kl as f64)?;
+        }
+        Ok(())
+    }
+}
+
+/// Loss and diagnostics of the clipped surrogate on one minibatch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurrogateStats {
+    /// mean_i max(−Aᵢ rᵢ, −Aᵢ clip(rᵢ, 1 − ε, 1 + ε)), the negated Eq. (20).
+    pub loss: f32,
+    /// mean((r − 1) − log r), the low-variance KL estimator CleanRL reports.
+    pub approx_kl: f32,
+    /// Fraction of samples with |r − 1| > ε.
+    pub clip_fraction: f32,
+}
+
+/// The clipped surrogate (to minimise) and its gradient with respect to each sample's new
+/// log-probability, written into `d_new_log_prob`.
+///
+/// With r = exp(log π_new − log π_old): when the unclipped term is the larger of the two,
+/// ∂/∂log π_new = −A·r/B; otherwise the clipped term is active and constant in r.
+pub fn clipped_surrogate(
+    new_log_prob: &[f32],
+    old_log_prob: &[f32],
+    advantages: &[f32],
+    clip: f32,
+    d_new_log_prob: &mut [f32],
+) -> SurrogateStats {
+    let batch = new_log_prob.len() as f32;
+    let (mut loss, mut kl, mut clipped) = (0.0f64, 0.0f64, 0usize);
+    for i in 0..new_log_prob.len() {
+        let log_ratio = new_log_prob[i] - old_log_prob[i];
+        let ratio = log_ratio.exp();
+        let a = advantages[i];
+        let pg_loss1 = -a * ratio;
+        let pg_loss2 = -a * ratio.clamp(1.0 - clip, 1.0 + clip);
+        loss += pg_loss1.max(pg_loss2) as f64;
+        d_new_log_prob[i] = if pg_loss1 >= pg_loss2 {
+            -a * ratio / batch
+        } else {
+            0.0
+        };
+        kl += ((ratio - 1.0) - log_ratio) as f64;
+        clipped += ((ratio - 1.0).abs() > clip) as usize;
+    }
+    SurrogateStats {
+        loss: (loss / batch as f64) as f32,
+        approx_kl: (kl / batch as f64) as f32,
+        clip_fraction: clipped as f32 / batch,
+    }
+}
+
+/// The value loss ½·mean((V − R)²), or with `clip` = Some(ε) SB3's clipped form
+/// ½·mean(max((V − R)², (V_old + clip(V − V_old, ±ε) − R)²)); writes ∂loss/∂V.
+pub fn value_loss(
+    values: &[f32],
+    returns: &[f32],
+    old_values: &[f32],
+    clip: Option<f32>,
+    d_values: &mut [f32],
+) -> f32 {
+    let batch = values.len() as f32;
+    let mut loss = 0.0f64;
+    for i in 0..values.len() {
+        let unclipped = values[i] - returns[i];
+        match clip {
+            None => {
+                loss += 0.5 * (unclipped * unclipped) as f64;
+                d_values[i] = unclipped / batch;
+            }
+            Some(eps) => {
+                let delta = values[i] - old_values[i];
+                let clipped = old_values[i] + delta.clamp(-eps, eps) - returns[i];
+                if unclipped * unclipped >= clipped * clipped {
+                    loss += 0.5 * (unclipped * unclipped) as f64;
+                    d_values[i] = unclipped / batch;
+                } else {
+                    loss += 0.5 * (clipped * clipped) as f64;
+                    d_values[i] = if delta.abs() < eps {
+                        clipped / batch
+                    } else {
+                        0.0
+                    };
+                }
+            }
+        }
+    }
+    (loss / batch as f64) as f32
+}
+
+/// What stopped a rollout.
+pub(crate) enum Collected {
+    /// The rollout is full.
+    Full,
+    /// The budget is used up (the rollout may be partial).
+    BudgetDone,
+    /// The sink asked to stop.
+    Stopped,
+}
+
+/// The PPO learner: envs, networks, optimisers, normalisers and rollout storage.
+/// APPO drives the same learner with a bandit choosing `clip` for each [`Ppo::update`].
+pub(crate) struct Ppo {
+    config: PpoConfig,
+    envs: Vec<Box<dyn Env>>,
+    reset_rngs: Vec<ChaCha8Rng>,
+    action_rng: ChaCha8Rng,
+    minibatch_rng: ChaCha8Rng,
+    obs_dim: usize,
+    act_dim: usize,
+
+    actor: Mlp,
+    log_std: Vec<f32>,
+    critic: Mlp,
+    actor_opt: Adam,
+    log_std_opt: Adam,
+    critic_opt: Adam,
+    obs_rms: RunningMeanStd,
+    reward_scaler: RewardScaler,
+
+    // Rollout storage, [T × N] row-major (time-major), allocated once.
+    capacity: usize,
+    steps: usize,
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    log_probs: Vec<f32>,
+    rewards: Vec<f32>,
+    dones: Vec<f32>,
+    values: Vec<f32>,
+    advantages: Vec<f32>,
+    returns: Vec<f32>,
+    /// (flat index, normalised final observation) of each truncated transition.
+    truncations: Vec<usize>,
+    truncated_obs: Vec<f32>,
+
+    // The live state of the N envs.
+    raw_obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    next_values: Vec<f32>,
+    episode_return: Vec<f64>,
+    episode_length: Vec<u32>,
+    episode_terms: Vec<[f64; MAX_REWARD_TERMS]>,
+
+    // Scratch.
+    actor_scratch: MlpScratch,
+    critic_scratch: MlpScratch,
+    noise: Vec<f32>,
+    step_actions: Vec<f32>,
+    indices: Vec<u32>,
+    mb_obs: Vec<f32>,
+    mb_actions: Vec<f32>,
+    mb_log_probs: Vec<f32>,
+    mb_advantages: Vec<f32>,
+    mb_returns: Vec<f32>,
+    mb_values: Vec<f32>,
+    new_log_probs: Vec<f32>,
+    d_log_probs: Vec<f32>,
+    d_means: Vec<f32>,
+    d_values: Vec<f32>,
+    actor_grads: Vec<f32>,
+    log_std_grads: Vec<f32>,
+    critic_grads: Vec<f32>,
+
+    pub(crate) episodes: u64,
+    pub(crate) env_steps: u64,
+    pub(crate) updates: u64,
+}
+
+impl Ppo {
+    /// A learner for `run` (whose `ppo` section is used), all streams from `run.seed`.
+    pub(crate) fn new(run: &RunConfig) -> Result<Self, ConfigError> {
+        let config = run.ppo.clone();
+        let n = config.num_envs;
+        let envs: Vec<Box<dyn Env>> = (0..n)
+            .map(|i| run.env.build(rng::member_seed(run.seed, i as u64)))
+            .collect::<Result<_, _>>()?;
+        let spec = envs[0].spec().clone();
+        let (obs_dim, act_dim) = (spec.observation_dim(), spec.action_dim());
+        let horizon = match config.rollout {
+            Rollout::Steps(steps) => steps,
+            Rollout::Episode => spec.max_episode_steps as usize,
+        };
+        let capacity = horizon * n;
+
+        let mut init_rng = rng::stream(run.seed, Purpose::PolicyInit);
+        let sqrt2 = std::f64::consts::SQRT_2;
+        let mut sizes = vec![obs_dim];
+        sizes.extend(&config.hidden);
+        let actor = Mlp::new(
+            &[&sizes[..], &[act_dim]].concat(),
+            config.activation,
+            sqrt2,
+            0.01,
+            &mut init_rng,
+        );
+        let critic = Mlp::new(
+            &[&sizes[..], &[1]].concat(),
+            config.activation,
+            sqrt2,
+            1.0,
+            &mut init_rng,
+        );
+        let lr = config.learning_rate;
+        let eps = config.adam_eps;
+        let batch_capacity = capacity.max(config.minibatch_size).max(n);
+        Ok(Ppo {
+            actor_opt: Adam::new(actor.num_params(), lr, eps),
+            log_std_opt: Adam::new(act_dim, lr, eps),
+            critic_opt: Adam::new(critic.num_params(), lr, eps),
+            actor_scratch: MlpScratch::new(&actor, batch_capacity),
+            critic_scratch: MlpScratch::new(&critic, batch_capacity),
+            actor_grads: vec![0.0; actor.num_params()],
+            critic_grads: vec![0.0; critic.num_params()],
+            log_std: vec![config.log_std_init; act_dim],
+            log_std_grads: vec![0.0; act_dim],
+            obs_rms: RunningMeanStd::new(obs_dim),
+            reward_scaler: RewardScaler::new(n, config.gamma),
+            reset_rngs: (0..n as u64)
+                .map(|i| rng::substream(run.seed, Purpose::EnvReset, i))
+                .collect(),
+            action_rng: rng::stream(run.seed, Purpose::ActionSampling),
+            minibatch_rng: rng::stream(run.seed, Purpose::Minibatch),
+            capacity,
+            steps: 0,
+            obs: vec![0.0; capacity * obs_dim],
+            actions: vec![0.0; capacity * act_dim],
+            log_probs: vec![0.0; capacity],
+            rewards: vec![0.0; capacity],
+            dones: vec![0.0; capacity],
+            values: vec![0.0; capacity],
+            advantages: vec![0.0; capacity],
+            returns: vec![0.0; capacity],
+            truncations: Vec::with_capacity(capacity),
+            truncated_obs: vec![0.0; capacity * obs_dim],
+            raw_obs: vec![0.0; n * obs_dim],
+            next_obs: vec![0.0; n * obs_dim],
+            next_values: vec![0.0; n],
+            episode_return: vec![0.0; n],
+            episode_length: vec![0; n],
+            episode_terms: vec![[0.0; MAX_REWARD_TERMS]; n],
+            noise: vec![0.0; n * act_dim],
+            step_actions: vec![0.0; n * act_dim],
+            indices: (0..capacity as u32).collect(),
+            mb_obs: vec![0.0; config.minibatch_size * obs_dim],
+            mb_actions: vec![0.0; config.minibatch_size * act_dim],
+            mb_log_probs: vec![0.0; config.minibatch_size],
+            mb_advantages: vec![0.0; config.minibatch_size],
+            mb_returns: vec![0.0; config.minibatch_size],
+            mb_values: vec![0.0; config.minibatch_size],
+            new_log_probs: vec![0.0; config.minibatch_size],
+            d_log_probs: vec![0.0; config.minibatch_size],
+            d_means: vec![0.0; config.minibatch_size * act_dim],
+            d_values: vec![0.0; config.minibatch_size],
+            episodes: 0,
+            env_steps: 0,
+            updates: 0,
+            envs,
+            obs_dim,
+            act_dim,
+            actor,
+            critic,
+            config,
+        })
+    }
+
+    /// Resets every env and normalises the first observations.
+    pub(crate) fn start(&mut self) {
+        let d = self.obs_dim;
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            env.reset(
+                &mut self.reset_rngs[i],
+                &mut self.raw_obs[i * d..(i + 1) * d],
+            );
+        }
+        self.observe();
+    }
+
+    /// Merges the live raw observations into the statistics and normalises them.
+    fn observe(&mut self) {
+        if self.config.normalize_obs {
+            self.obs_rms.update_batch(&self.raw_obs, self.envs.len());
+            self.obs_rms.normalize(&self.raw_obs, &mut self.next_obs);
+        } else {
+            self.next_obs.copy_from_slice(&self.raw_obs);
+        }
+    }
+
+    /// The current policy, borrowed.
+    pub(crate) fn policy(&self) -> PolicyRef<'_> {
+        PolicyRef::Gaussian {
+            actor: &self.actor,
+            obs_norm: self.config.normalize_obs.then_some(&self.obs_rms),
+        }
+    }
+
+    /// The current policy, owned, for saving.
+    pub(crate) fn to_policy(&self) -> Policy {
+        Policy::Gaussian {
+            actor: self.actor.clone(),
+            log_std: self.log_std.clone(),
+            obs_norm: self.config.normalize_obs.then(|| self.obs_rms.clone()),
+        }
+    }
+
+    /// Collects experience until the rollout is full, the budget is used up, or the sink
+    /// stops the run.
+    pub(crate) fn collect(&mut self, budget: &Budget, sink: &mut EventSink<'_>) -> Collected {
+        let (n, d, a) = (self.envs.len(), self.obs_dim, self.act_dim);
+        self.steps = 0;
+        self.truncations.clear();
+        loop {
+            let t = self.steps;
+            let row = t * n;
+            self.obs[row * d..(row + n) * d].copy_from_slice(&self.next_obs);
+
+            // Sample a ~ N(μ(s), σ²) for every env at once.
+            let means = self
+                .actor
+                .forward(&self.next_obs, n, &mut self.actor_scratch);
+            for eps in self.noise.iter_mut() {
+                *eps = standard_normal(&mut self.action_rng) as f32;
+            }
+            for i in 0..n {
+                let (mean, noise) = (&means[i * a..(i + 1) * a], &self.noise[i * a..(i + 1) * a]);
+                let action = &mut self.step_actions[i * a..(i + 1) * a];
+                gaussian::sample(mean, &self.log_std, noise, action);
+                self.log_probs[row + i] = gaussian::log_prob(mean, &self.log_std, action);
+            }
+            self.actions[row * a..(row + n) * a].copy_from_slice(&self.step_actions);
+
+            let mut episode_ended = false;
+            let mut stop = false;
+            for i in 0..n {
+                let obs = &mut self.raw_obs[i * d..(i + 1) * d];
+                let step = self.envs[i].step(&self.step_actions[i * a..(i + 1) * a], obs);
+                self.env_steps += 1;
+                self.episode_return[i] += step.reward;
+                self.episode_length[i] += 1;
+                for (sum, term) in self.episode_terms[i].iter_mut().zip(step.info.reward_terms) {
+                    *sum += term;
+                }
+                let reward = if self.config.normalize_reward {
+                    self.reward_scaler.scale(i, step.reward, step.done())
+                } else {
+                    step.reward
+                };
+                self.rewards[row + i] = reward as f32;
+                self.dones[row + i] = if step.done() { 1.0 } else { 0.0 };
+                if step.done() {
+                    if step.truncated {
+                        // Bootstrap from the final observation (normalised in `update`).
+                        let k = self.truncations.len();
+                        self.truncated_obs[k * d..(k + 1) * d].copy_from_slice(obs);
+                        self.truncations.push(row + i);
+                    }
+                    let record = EpisodeRecord {
+                        index: self.episodes,
+                        env_steps: self.env_steps,
+                        episode_return: self.episode_return[i],
+                        length: self.episode_length[i],
+                        outcome: step.info.outcome,
+                        reward_terms: self.episode_terms[i],
+                        targets_reached: step.info.targets_reached,
+                    };
+                    self.episodes += 1;
+                    self.episode_return[i] = 0.0;
+                    self.episode_length[i] = 0;
+                    self.episode_terms[i] = [0.0; MAX_REWARD_TERMS];
+                    episode_ended = true;
+                    stop |= sink(TrainEvent::EpisodeFinished(record)).is_break();
+                    self.envs[i].reset(&mut self.reset_rngs[i], obs);
+                }
+            }
+            // Terminal observations are normalised with the statistics of this step, as
+            // SB3's VecNormalize does; their raw copies waited in `truncated_obs`.
+            let first_new = self.truncations.partition_point(|&idx| idx < row);
+            self.observe();
+            if self.config.normalize_obs {
+                for k in first_new..self.truncations.len() {
+                    self.obs_rms
+                        .normalize_in_place(&mut self.truncated_obs[k * d..(k + 1) * d]);
+                }
+            }
+            self.steps += 1;
+            if stop {
+                return Collected::Stopped;
+            }
+            if budget.exhausted(self.episodes, self.env_steps) {
+                return Collected::BudgetDone;
+            }
+            let full = match self.config.rollout {
+                Rollout::Steps(_) => self.steps * n >= self.capacity,
+                Rollout::Episode => episode_ended || self.steps * n >= self.capacity,
+            };
+            if full {
+                return Collected::Full;
+            }
+        }
+    }
+
+    /// GAE over the collected rollout, then `update_epochs` epochs of minibatch steps
+    /// with clip bound `clip` (Eq. 20).
+    pub(crate) fn update(
+        &mut self,
+        clip: f32,
+        budget: &Budget,
+    ) -> Result<UpdateRecord, TrainError> {
+        let (n, d, a) = (self.envs.len(), self.obs_dim, self.act_dim);
+        let len = self.steps * n;
+        let config = &self.config;
+        let gamma = config.gamma as f32;
+
+        // V(s_t) for the whole rollout in one batch: the critic has not changed since the
+        // observations were stored.
+        let values = self
+            .critic
+            .forward(&self.obs[..len * d], len, &mut self.critic_scratch);
+        self.values[..len].copy_from_slice(values);
+        // Time-limit truncation is not a terminal state: add γ·V(s_final) to its reward.
+        let truncated = self.truncations.len();
+        if truncated > 0 {
+            let v = self.critic.forward(
+                &self.truncated_obs[..truncated * d],
+                truncated,
+                &mut self.critic_scratch,
+            );
+            for (k, &idx) in self.truncations.iter().enumerate() {
+                self.rewards[idx] += gamma * v[k];
+            }
+        }
+        let next_values = self
+            .critic
+            .forward(&self.next_obs, n, &mut self.critic_scratch);
+        self.next_values.copy_from_slice(next_values);
+
+        // GAE(λ), reversed over time (Schulman et al. 2016).
+        let lambda = config.gae_lambda as f32;
+        for i in 0..n {
+            let mut last_gae_lam = 0.0;
+            for t in (0..self.steps).rev() {
+                let idx = t * n + i;
+                let next_non_terminal = 1.0 - self.dones[idx];
+                let next_value = if t + 1 == self.steps {
+                    self.next_values[i]
+                } else {
+                    self.values[idx + n]
+                };
+                let delta =
+                    self.rewards[idx] + gamma * next_value * next_non_terminal - self.values[idx];
+                last_gae_lam = delta + gamma * lambda * next_non_terminal * last_gae_lam;
+                self.advantages[idx] = last_gae_lam;
+                self.returns[idx] = last_gae_lam + self.values[idx];
+            }
+        }
+
+        let lr = if config.anneal_lr {
+            (budget.remaining_fraction(self.episodes, self.env_steps) as f32) * config.learning_rate
+        } else {
+            config.learning_rate
+        };
+        for opt in [
+            &mut self.actor_opt,
+            &mut self.log_std_opt,
+            &mut self.critic_opt,
+        ] {
+            opt.lr = lr;
+        }
+
+        let mb_size = config.minibatch_size;
+        let (mut pg_sum, mut v_sum, mut ent_sum, mut approx_kl, mut minibatches) =
+            (0.0, 0.0, 0.0, 0.0f32, 0);
+        let indices = &mut self.indices[..len];
+        for (i, slot) in indices.iter_mut().enumerate() {
+            *slot = i as u32;
+        }
+        'epochs: for _ in 0..config.update_epochs {
+            shuffle(indices, &mut self.minibatch_rng);
+            for chunk in indices.chunks(mb_size) {
+                let m = chunk.len();
+                for (j, &idx) in chunk.iter().enumerate() {
+                    let idx = idx as usize;
+                    self.mb_obs[j * d..(j + 1) * d]
+                        .copy_from_slice(&self.obs[idx * d..(idx + 1) * d]);
+                    self.mb_actions[j * a..(j + 1) * a]
+                        .copy_from_slice(&self.actions[idx * a..(idx + 1) * a]);
+                    self.mb_log_probs[j] = self.log_probs[idx];
+                    self.mb_advantages[j] = self.advantages[idx];
+                    self.mb_returns[j] = self.returns[idx];
+                    self.mb_values[j] = self.values[idx];
+                }
+                if config.norm_adv && m > 1 {
+                    let adv = &mut self.mb_advantages[..m];
+                    let mean = adv.iter().sum::<f32>() / m as f32;
+                    // torch.std is the unbiased estimate.
+                    let std = (adv.iter().map(|x| (x - mean).powi(2)).sum::<f32>()
+                        / (m - 1) as f32)
+                        .sqrt();
+                    adv.iter_mut().for_each(|x| *x = (*x - mean) / (std + 1e-8));
+                }
+
+                // Policy loss: the clipped surrogate, minus the entropy bonus.
+                let means = self
+                    .actor
+                    .forward(&self.mb_obs[..m * d], m, &mut self.actor_scratch);
+                for j in 0..m {
+                    let mean = &means[j * a..(j + 1) * a];
+                    self.new_log_probs[j] = gaussian::log_prob(
+                        mean,
+                        &self.log_std,
+                        &self.mb_actions[j * a..(j + 1) * a],
+                    );
+                }
+                let surrogate = clipped_surrogate(
+                    &self.new_log_probs[..m],
+                    &self.mb_log_probs[..m],
+                    &self.mb_advantages[..m],
+                    clip,
+                    &mut self.d_log_probs[..m],
+                );
+                let entropy = gaussian::entropy(&self.log_std);
+                self.d_means[..m * a].fill(0.0);
+                self.log_std_grads.fill(-config.ent_coef);
+                for j in 0..m {
+                    gaussian::add_log_prob_grad(
+                        &means[j * a..(j + 1) * a],
+                        &self.log_std,
+                        &self.mb_actions[j * a..(j + 1) * a],
+                        self.d_log_probs[j],
+                        &mut self.d_means[j * a..(j + 1) * a],
+                        &mut self.log_std_grads,
+                    );
+                }
+                self.actor.backward(
+                    &mut self.actor_scratch,
+                    &self.d_means[..m * a],
+                    Some(&mut self.actor_grads),
+                    None,
+                );
+
+                // Value loss, weighted by vf_coef.
+                let new_values =
+                    self.critic
+                        .forward(&self.mb_obs[..m * d], m, &mut self.critic_scratch);
+                let v_loss = value_loss(
+                    new_values,
+                    &self.mb_returns[..m],
+                    &self.mb_values[..m],
+                    config.clip_vloss.then_some(clip),
+                    &mut self.d_values[..m],
+                );
+                self.d_values[..m]
+                    .iter_mut()
+                    .for_each(|g| *g *= config.vf_coef);
+                self.critic.backward(
+                    &mut self.critic_scratch,
+                    &self.d_values[..m],
+                    Some(&mut self.critic_grads),
+                    None,
+                );
+
+                if !(surrogate.loss.is_finite() && v_loss.is_finite()) {
+                    return Err(TrainError::NonFinite {
+                        what: "PPO loss",
+                        update: self.updates,
+                        env_steps: self.env_steps,
+                    });
+                }
+                clip_grad_norm(
+                    &mut [
+                        &mut self.actor_grads,
+                        &mut self.log_std_grads,
+                        &mut self.critic_grads,
+                    ],
+                    config.max_grad_norm,
+                );
+                self.actor_opt
+                    .step(&mut self.actor.params, &self.actor_grads);
+                self.log_std_opt
+                    .step(&mut self.log_std, &self.log_std_grads);
+                self.critic_opt
+                    .step(&mut self.critic.params, &self.critic_grads);
+
+                pg_sum += surrogate.loss as f64;
+                v_sum += v_loss as f64;
+                ent_sum += entropy as f64;
+                approx_kl = surrogate.approx_kl;
+                minibatches += 1;
+            }
+            if config.target_kl.is_some_and(|target| approx_kl > target) {
+                break 'epochs;
+            }
+        }
+        let record = UpdateRecord {
+            update: self.updates,
+            env_steps: self.env_steps,
+            policy_loss: pg_sum / minibatches as f64,
+            value_loss: v_sum / minibatches as f64,
+            entropy: ent_sum / minibatches as f64,
+            extra: approx_kl as f64,
+        };
+        self.updates += 1;
+        Ok(record)
+    }
+
+    /// The outcome so far.
+    pub(crate) fn outcome(&self, eval_steps: u64, stopped: bool) -> TrainOutcome {
+        TrainOutcome {
+            policy: self.to_policy(),
+            episodes: self.episodes,
+            env_steps: self.env_steps,
+            eval_steps,
+            stopped,
+        }
+    }
+
+    /// Transitions in the current rollout.
+    pub(crate) fn collected(&self) -> usize {
+        self.steps * self.envs.len()
+    }
+}
+
+/// Fisher–Yates, from the run's minibatch stream.
+fn shuffle(indices: &mut [u32], rng: &mut ChaCha8Rng) {
+    for i in (1..indices.len()).rev() {
+        let j = rng.random_range(0..=i);
+        indices.swap(i, j);
+    }
+}
+
+/// PPO with the fixed clip bound `ppo.clip_coef`.
+pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, TrainError> {
+    let mut ppo = Ppo::new(run)?;
+    ppo.start();
+    loop {
+        let collected = ppo.collect(&run.budget, sink);
+        if let Collected::Stopped = collected {
+            return Ok(ppo.outcome(0, true));
+        }
+        if ppo.collected() > 0 {
+            let record = ppo.update(run.ppo.clip_coef, &run.budget)?;
+            if sink(TrainEvent::Update(record)).is_break() {
+                return Ok(ppo.outcome(0, true));
+            }
+        }
+        if let Collected::BudgetDone = collected {
+            return Ok(ppo.outcome(0, false));
+        }
+    }
+}

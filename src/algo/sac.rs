@@ -1,0 +1,670 @@
+//! Soft actor-critic (Haarnoja et al. 2018), as CleanRL's `sac_continuous_action.py`:
+//! twin Q networks with Polyak-averaged targets, a tanh-squashed Gaussian actor, automatic
+//! entropy tuning towards −|A|, delayed policy updates, a preallocated replay ring.
+//!
+//! Read in order: [`SacConfig`]; [`ReplayBuffer`]; [`Sac::new`] (networks, optimisers);
+//! [`Sac::gradient_step`] (critic, then actor and α); [`train`], the loop.
+
+use super::policy::Policy;
+use super::{
+    EpisodeRecord, EventSink, RunConfig, TrainError, TrainEvent, TrainOutcome, UpdateRecord,
+};
+use crate::config::{ConfigError, check_positive, check_range};
+use crate::env::{Env, EnvKind, MAX_REWARD_TERMS};
+use crate::nn::dist::squashed::{self, SampleCache};
+use crate::nn::mlp::standard_normal;
+use crate::nn::{Activation, Adam, Mlp, MlpScratch, polyak};
+use crate::rng::{self, ChaCha8Rng, Purpose};
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+/// SAC hyperparameters; defaults are CleanRL's, [`SacConfig::for_env`] gives Pendulum
+/// rl-baselines3-zoo's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacConfig {
+    /// Hidden widths of the actor and both Q networks (Table 1: 256).
+    pub hidden: Vec<usize>,
+    /// Hidden activation (ReLU).
+    pub activation: Activation,
+    /// Replay capacity (1e6; never more than the budget can fill).
+    pub buffer_size: usize,
+    /// Discount γ (Table 1: 0.99).
+    pub gamma: f64,
+    /// Polyak coefficient τ of the target networks (0.005).
+    pub tau: f32,
+    /// Minibatch size (256).
+    pub batch_size: usize,
+    /// Uniformly random actions for this many steps before learning (CleanRL: 5000).
+    pub learning_starts: u64,
+    /// Actor step size (3e-4).
+    pub policy_lr: f32,
+    /// Q-network and α step size (1e-3).
+    pub q_lr: f32,
+    /// Actor (and α) updates happen every this many steps, that many at a time (2).
+    pub policy_frequency: u64,
+    /// Target networks are averaged every this many steps (1).
+    pub target_network_frequency: u64,
+    /// Gradient steps per env step (the update-to-data ratio, 1).
+    pub gradient_steps: usize,
+    /// The entropy coefficient α if `autotune` is off, its initial value if on (1.0).
+    pub alpha: f32,
+    /// Tune α towards the target entropy.
+    pub autotune: bool,
+    /// Target entropy; `None` means −|A|.
+    pub target_entropy: Option<f32>,
+    /// Adam ε (PyTorch's default 1e-8).
+    pub adam_eps: f32,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        SacConfig {
+            hidden: vec![256, 256],
+            activation: Activation::Relu,
+            buffer_size: 1_000_000,
+            gamma: 0.99,
+            tau: 0.005,
+            batch_size: 256,
+            learning_starts: 5000,
+            policy_lr: 3e-4,
+            q_lr: 1e-3,
+            policy_frequency: 2,
+            target_network_frequency: 1,
+            gradient_steps: 1,
+            alpha: 1.0,
+            autotune: true,
+            target_entropy: None,
+            adam_eps: 1e-8,
+        }
+    }
+}
+
+impl SacConfig {
+    /// Defaults for `env`. Pendulum follows rl-baselines3-zoo's SAC Pendulum-v1 (lr 1e-3
+    /// everywhere, learning from step 100, one actor update per step).
+    pub fn for_env(env: EnvKind) -> Self {
+        match env {
+            EnvKind::Auv => SacConfig::default(),
+            EnvKind::Pendulum => SacConfig {
+                learning_starts: 100,
+                policy_lr: 1e-3,
+                policy_frequency: 1,
+                ..Default::default()
+            },
+        }
+    }
+
+    /// Rejects out-of-range values, naming the field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h == 0 || h > 8192) {
+            return Err(ConfigError::new(
+                "hidden",
+                "must list one or more widths in [1, 8192]",
+            ));
+        }
+        if self.buffer_size == 0 || self.batch_size == 0 {
+            return Err(ConfigError::new(
+                "batch_size",
+                "buffer_size and batch_size must be positive",
+            ));
+        }
+        check_range("gamma", self.gamma, 0.0, 1.0)?;
+        check_range("tau", self.tau as f64, 0.0, 1.0)?;
+        check_positive("policy_lr", self.policy_lr as f64)?;
+        check_positive("q_lr", self.q_lr as f64)?;
+        if self.policy_frequency == 0
+            || self.target_network_frequency == 0
+            || self.gradient_steps == 0
+        {
+            return Err(ConfigError::new(
+                "policy_frequency",
+                "policy_frequency, target_network_frequency and gradient_steps must be positive",
+            ));
+        }
+        check_positive("alpha", self.alpha as f64)?;
+        check_positive("adam_eps", self.adam_eps as f64)?;
+        Ok(())
+    }
+}
+
+/// Transitions in a ring of fixed capacity, allocated once.
+pub struct ReplayBuffer {
+    obs_dim: usize,
+    act_dim: usize,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    actions: Vec<f32>,
+    rewards: Vec<f32>,
+    terminated: Vec<f32>,
+}
+
+impl ReplayBuffer {
+    /// An empty buffer for `capacity` transitions.
+    pub fn new(capacity: usize, obs_dim: usize, act_dim: usize) -> Self {
+        ReplayBuffer {
+            obs_dim,
+            act_dim,
+            capacity,
+            len: 0,
+            next: 0,
+            obs: vec![0.0; capacity * obs_dim],
+            next_obs: vec![0.0; capacity * obs_dim],
+            actions: vec![0.0; capacity * act_dim],
+            rewards: vec![0.0; capacity],
+            terminated: vec![0.0; capacity],
+        }
+    }
+
+    /// Stores a transition, overwriting the oldest when full. `next_obs` is the real next
+    /// observation (the final one at an episode's end); `terminated` excludes truncation,
+    /// so time limits are bootstrapped.
+    pub fn push(
+        &mut self,
+        obs: &[f32],
+        action: &[f32],
+        reward: f64,
+        next_obs: &[f32],
+        terminated: bool,
+    ) {
+        let (i, d, a) = (self.next, self.obs_dim, self.act_dim);
+        self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
+        self.next_obs[i * d..(i + 1) * d].copy_from_slice(next_obs);
+        self.actions[i * a..(i + 1) * a].copy_from_slice(action);
+        self.rewards[i] = reward as f32;
+        self.terminated[i] = if terminated { 1.0 } else { 0.0 };
+        self.next = (self.next + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// Transitions stored.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether nothing is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+/// A sampled minibatch, gathered into contiguous buffers.
+struct Batch {
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    actions: Vec<f32>,
+    rewards: Vec<f32>,
+    terminated: Vec<f32>,
+}
+
+struct Sac {
+    config: SacConfig,
+    env: Box<dyn Env>,
+    reset_rng: ChaCha8Rng,
+    action_rng: ChaCha8Rng,
+    batch_rng: ChaCha8Rng,
+    obs_dim: usize,
+    act_dim: usize,
+    action_scale: Vec<f32>,
+    action_bias: Vec<f32>,
+    action_low: Vec<f32>,
+    action_high: Vec<f32>,
+
+    actor: Mlp,
+    qf1: Mlp,
+    qf2: Mlp,
+    qf1_target: Mlp,
+    qf2_target: Mlp,
+    actor_opt: Adam,
+    qf1_opt: Adam,
+    qf2_opt: Adam,
+    log_alpha: [f32; 1],
+    alpha_opt: Adam,
+    target_entropy: f32,
+
+    buffer: ReplayBuffer,
+    batch: Batch,
+
+    // Scratch.
+    actor_scratch: MlpScratch,
+    q1_scratch: MlpScratch,
+    q2_scratch: MlpScratch,
+    q_input: Vec<f32>,
+    d_q_input: Vec<f32>,
+    noise: Vec<f32>,
+    sampled_actions: Vec<f32>,
+    log_probs: Vec<f32>,
+    cache: Vec<SampleCache>,
+    targets: Vec<f32>,
+    q1_values: Vec<f32>,
+    d_q: Vec<f32>,
+    d_q2: Vec<f32>,
+    d_actions: Vec<f32>,
+    d_actor_out: Vec<f32>,
+    actor_grads: Vec<f32>,
+    q1_grads: Vec<f32>,
+    q2_grads: Vec<f32>,
+}
+
+/// Running sums of losses between two [`UpdateRecord`]s.
+#[derive(Default)]
+struct LossSums {
+    q: f64,
+    actor: f64,
+    entropy: f64,
+    actor_steps: u64,
+    steps: u64,
+}
+
+impl Sac {
+    fn new(run: &RunConfig) -> Result<Self, ConfigError> {
+        let config = run.sac.clone();
+        let env = run.env.build(run.seed)?;
+        let spec = env.spec().clone();
+        let (d, a) = (spec.observation_dim(), spec.action_dim());
+        let action_scale: Vec<f32> = (0..a)
+            .map(|i| (spec.action_high[i] - spec.action_low[i]) / 2.0)
+            .collect();
+        let action_bias: Vec<f32> = (0..a)
+            .map(|i| (spec.action_high[i] + spec.action_low[i]) / 2.0)
+            .collect();
+
+        let mut init_rng = rng::stream(run.seed, Purpose::PolicyInit);
+        let hidden = &config.hidden;
+        let actor = Mlp::new_uniform(
+            &[&[d][..], hidden, &[2 * a]].concat(),
+            config.activation,
+            &mut init_rng,
+        );
+        let q_sizes = [&[d + a][..], hidden, &[1]].concat();
+        let qf1 = Mlp::new_uniform(&q_sizes, config.activation, &mut init_rng);
+        let qf2 = Mlp::new_uniform(&q_sizes, config.activation, &mut init_rng);
+
+        let upper_bound = match (run.budget.env_steps, run.budget.episodes) {
+            (Some(steps), _) => steps as usize,
+            (None, Some(episodes)) => episodes as usize * spec.max_episode_steps as usize,
+            (None, None) => config.buffer_size,
+        };
+        let capacity = config.buffer_size.min(upper_bound).max(1);
+        let b = config.batch_size;
+        let eps = config.adam_eps;
+        Ok(Sac {
+            reset_rng: rng::substream(run.seed, Purpose::EnvReset, 0),
+            action_rng: rng::stream(run.seed, Purpose::ActionSampling),
+            batch_rng: rng::stream(run.seed, Purpose::Minibatch),
+            actor_opt: Adam::new(actor.num_params(), config.policy_lr, eps),
+            qf1_opt: Adam::new(qf1.num_params(), config.q_lr, eps),
+            qf2_opt: Adam::new(qf2.num_params(), config.q_lr, eps),
+            log_alpha: [config.alpha.ln()],
+            alpha_opt: Adam::new(1, config.q_lr, eps),
+            target_entropy: config.target_entropy.unwrap_or(-(a as f32)),
+            buffer: ReplayBuffer::new(capacity, d, a),
+            batch: Batch {
+                obs: vec![0.0; b * d],
+                next_obs: vec![0.0; b * d],
+                actions: vec![0.0; b * a],
+                rewards: vec![0.0; b],
+                terminated: vec![0.0; b],
+            },
+            actor_scratch: MlpScratch::new(&actor, b),
+            q1_scratch: MlpScratch::new(&qf1, b),
+            q2_scratch: MlpScratch::new(&qf2, b),
+            q_input: vec![0.0; b * (d + a)],
+            d_q_input: vec![0.0; b * (d + a)],
+            noise: vec![0.0; b * a],
+            sampled_actions: vec![0.0; b * a],
+            log_probs: vec![0.0; b],
+            cache: vec![SampleCache::default(); b * a],
+            targets: vec![0.0; b],
+            q1_values: vec![0.0; b],
+            d_q: vec![0.0; b],
+            d_q2: vec![0.0; b],
+            d_actions: vec![0.0; b * a],
+            d_actor_out: vec![0.0; b * 2 * a],
+            actor_grads: vec![0.0; actor.num_params()],
+            q1_grads: vec![0.0; qf1.num_params()],
+            q2_grads: vec![0.0; qf2.num_params()],
+            qf1_target: qf1.clone(),
+            qf2_target: qf2.clone(),
+            action_low: spec.action_low.clone(),
+            action_high: spec.action_high.clone(),
+            env,
+            obs_dim: d,
+            act_dim: a,
+            action_scale,
+            action_bias,
+            actor,
+            qf1,
+            qf2,
+            config,
+        })
+    }
+
+    fn alpha(&self) -> f32 {
+        self.log_alpha[0].exp()
+    }
+
+    /// Samples `rows` reparameterised actions for the observations `obs` with the actor,
+    /// into `sampled_actions`, `log_probs` and `cache` (the actor's scratch keeps the
+    /// forward pass for a backward).
+    fn sample_actions(&mut self, obs_are_next: bool, rows: usize) {
+        let a = self.act_dim;
+        let obs = if obs_are_next {
+            &self.batch.next_obs
+        } else {
+            &self.batch.obs
+        };
+        let out = self
+            .actor
+            .forward(&obs[..rows * self.obs_dim], rows, &mut self.actor_scratch);
+        for eps in &mut self.noise[..rows * a] {
+            *eps = standard_normal(&mut self.action_rng) as f32;
+        }
+        for j in 0..rows {
+            self.log_probs[j] = squashed::sample(
+                &out[j * 2 * a..(j + 1) * 2 * a],
+                &self.noise[j * a..(j + 1) * a],
+                &self.action_scale,
+                &self.action_bias,
+                &mut self.sampled_actions[j * a..(j + 1) * a],
+                &mut self.cache[j * a..(j + 1) * a],
+            );
+        }
+    }
+
+    /// Writes rows [obs, action] of the Q networks' input.
+    fn fill_q_input(&mut self, obs_are_next: bool, use_sampled: bool, rows: usize) {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        let obs = if obs_are_next {
+            &self.batch.next_obs
+        } else {
+            &self.batch.obs
+        };
+        let actions = if use_sampled {
+            &self.sampled_actions
+        } else {
+            &self.batch.actions
+        };
+        for j in 0..rows {
+            let row = &mut self.q_input[j * (d + a)..(j + 1) * (d + a)];
+            row[..d].copy_from_slice(&obs[j * d..(j + 1) * d]);
+            row[d..].copy_from_slice(&actions[j * a..(j + 1) * a]);
+        }
+    }
+
+    fn sample_batch(&mut self) {
+        let (d, a, b) = (self.obs_dim, self.act_dim, self.config.batch_size);
+        let buffer = &self.buffer;
+        for j in 0..b {
+            let i = self.batch_rng.random_range(0..buffer.len);
+            self.batch.obs[j * d..(j + 1) * d].copy_from_slice(&buffer.obs[i * d..(i + 1) * d]);
+            self.batch.next_obs[j * d..(j + 1) * d]
+                .copy_from_slice(&buffer.next_obs[i * d..(i + 1) * d]);
+            self.batch.actions[j * a..(j + 1) * a]
+                .copy_from_slice(&buffer.actions[i * a..(i + 1) * a]);
+            self.batch.rewards[j] = buffer.rewards[i];
+            self.batch.terminated[j] = buffer.terminated[i];
+        }
+    }
+
+    /// One SAC gradient step at env step `global_step`.
+    fn gradient_step(&mut self, global_step: u64, sums: &mut LossSums) -> Result<(), TrainError> {
+        let b = self.config.batch_size;
+        let gamma = self.config.gamma as f32;
+        self.sample_batch();
+
+        // Critic target: y = r + (1 − terminated)·γ·(min Q'(s', a') − α log π(a'|s')).
+        self.sample_actions(true, b);
+        self.fill_q_input(true, true, b);
+        let alpha = self.alpha();
+        let q1_next = self
+            .qf1_target
+            .forward(&self.q_input, b, &mut self.q1_scratch);
+        self.q1_values.copy_from_slice(q1_next);
+        let q2_next = self
+            .qf2_target
+            .forward(&self.q_input, b, &mut self.q2_scratch);
+        for j in 0..b {
+            let min_q = self.q1_values[j].min(q2_next[j]) - alpha * self.log_probs[j];
+            self.targets[j] =
+                self.batch.rewards[j] + (1.0 - self.batch.terminated[j]) * gamma * min_q;
+        }
+
+        // Critic loss: mse(Q1(s, a), y) + mse(Q2(s, a), y); ∂/∂Qᵢ = 2(Qᵢ − y)/B.
+        self.fill_q_input(false, false, b);
+        let mut q_loss = 0.0f64;
+        for (q, opt, grads, scratch) in [
+            (
+                &mut self.qf1,
+                &mut self.qf1_opt,
+                &mut self.q1_grads,
+                &mut self.q1_scratch,
+            ),
+            (
+                &mut self.qf2,
+                &mut self.qf2_opt,
+                &mut self.q2_grads,
+                &mut self.q2_scratch,
+            ),
+        ] {
+            let values = q.forward(&self.q_input, b, scratch);
+            for j in 0..b {
+                let error = values[j] - self.targets[j];
+                q_loss += (error * error) as f64 / b as f64;
+                self.d_q[j] = 2.0 * error / b as f32;
+            }
+            q.backward(scratch, &self.d_q, Some(grads), None);
+            opt.step(&mut q.params, grads);
+        }
+        if !q_loss.is_finite() {
+            return Err(TrainError::NonFinite {
+                what: "SAC critic loss",
+                update: global_step,
+                env_steps: global_step,
+            });
+        }
+        sums.q += q_loss;
+        sums.steps += 1;
+
+        // Delayed policy updates, compensated by doing `policy_frequency` of them.
+        if global_step % self.config.policy_frequency == 0 {
+            for _ in 0..self.config.policy_frequency {
+                self.actor_step(sums)?;
+            }
+        }
+        if global_step % self.config.target_network_frequency == 0 {
+            polyak(
+                &mut self.qf1_target.params,
+                &self.qf1.params,
+                self.config.tau,
+            );
+            polyak(
+                &mut self.qf2_target.params,
+                &self.qf2.params,
+                self.config.tau,
+            );
+        }
+        Ok(())
+    }
+
+    /// Actor loss mean(α log π(ã|s) − min Q(s, ã)) with ã reparameterised, then α.
+    fn actor_step(&mut self, sums: &mut LossSums) -> Result<(), TrainError> {
+        let (d, a, b) = (self.obs_dim, self.act_dim, self.config.batch_size);
+        let alpha = self.alpha();
+        self.sample_actions(false, b);
+        self.fill_q_input(false, true, b);
+        let q1 = self.qf1.forward(&self.q_input, b, &mut self.q1_scratch);
+        self.q1_values.copy_from_slice(q1);
+        let q2 = self.qf2.forward(&self.q_input, b, &mut self.q2_scratch);
+        let mut actor_loss = 0.0f64;
+        // ∂L/∂Q is −1/B on the smaller of the twins and 0 on the other.
+        for j in 0..b {
+            let (v1, v2) = (self.q1_values[j], q2[j]);
+            actor_loss += (alpha * self.log_probs[j] - v1.min(v2)) as f64 / b as f64;
+            self.d_q[j] = if v1 <= v2 { -1.0 / b as f32 } else { 0.0 };
+            self.d_q2[j] = if v1 <= v2 { 0.0 } else { -1.0 / b as f32 };
+        }
+        // ∂L/∂ã through each Q network's input (only the action columns matter).
+        self.d_actions[..b * a].fill(0.0);
+        for (q, scratch, d_out) in [
+            (&self.qf1, &mut self.q1_scratch, &self.d_q),
+            (&self.qf2, &mut self.q2_scratch, &self.d_q2),
+        ] {
+            q.backward(scratch, d_out, None, Some(&mut self.d_q_input));
+            for j in 0..b {
+                let row = &self.d_q_input[j * (d + a) + d..(j + 1) * (d + a)];
+                for (acc, &g) in self.d_actions[j * a..(j + 1) * a].iter_mut().zip(row) {
+                    *acc += g;
+                }
+            }
+        }
+        // Back through the squashed Gaussian into the actor's outputs; ∂L/∂log π = α/B.
+        let d_log_prob = alpha / b as f32;
+        for j in 0..b {
+            squashed::backward(
+                &self.cache[j * a..(j + 1) * a],
+                &self.action_scale,
+                &self.d_actions[j * a..(j + 1) * a],
+                d_log_prob,
+                &mut self.d_actor_out[j * 2 * a..(j + 1) * 2 * a],
+            );
+        }
+        self.actor.backward(
+            &mut self.actor_scratch,
+            &self.d_actor_out,
+            Some(&mut self.actor_grads),
+            None,
+        );
+        self.actor_opt
+            .step(&mut self.actor.params, &self.actor_grads);
+        if !actor_loss.is_finite() {
+            return Err(TrainError::NonFinite {
+                what: "SAC actor loss",
+                update: sums.steps,
+                env_steps: sums.steps,
+            });
+        }
+        let mean_log_prob = self.log_probs[..b].iter().map(|&l| l as f64).sum::<f64>() / b as f64;
+        sums.actor += actor_loss;
+        sums.entropy += -mean_log_prob;
+        sums.actor_steps += 1;
+
+        // α: minimise −log α · (log π + target entropy), as SB3 (gradient −mean(log π + H̄)).
+        if self.config.autotune {
+            let grad = [-(mean_log_prob as f32 + self.target_entropy)];
+            self.alpha_opt.step(&mut self.log_alpha, &grad);
+        }
+        Ok(())
+    }
+
+    fn policy(&self) -> Policy {
+        Policy::Squashed {
+            actor: self.actor.clone(),
+            action_scale: self.action_scale.clone(),
+            action_bias: self.action_bias.clone(),
+        }
+    }
+}
+
+/// SAC to the budget.
+pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, TrainError> {
+    let mut sac = Sac::new(run)?;
+    let (d, a) = (sac.obs_dim, sac.act_dim);
+    let mut obs = vec![0.0f32; d];
+    let mut next_obs = vec![0.0f32; d];
+    let mut action = vec![0.0f32; a];
+    sac.env.reset(&mut sac.reset_rng, &mut obs);
+    let (mut episodes, mut env_steps, mut updates) = (0u64, 0u64, 0u64);
+    let (mut episode_return, mut episode_length) = (0.0f64, 0u32);
+    let mut episode_terms = [0.0; MAX_REWARD_TERMS];
+    let mut sums = LossSums::default();
+    loop {
+        let global_step = env_steps;
+        if global_step < sac.config.learning_starts {
+            for i in 0..a {
+                action[i] = sac
+                    .action_rng
+                    .random_range(sac.action_low[i]..=sac.action_high[i]);
+            }
+        } else {
+            let out = sac.actor.forward(&obs, 1, &mut sac.actor_scratch);
+            for eps in &mut sac.noise[..a] {
+                *eps = standard_normal(&mut sac.action_rng) as f32;
+            }
+            squashed::sample(
+                out,
+                &sac.noise[..a],
+                &sac.action_scale,
+                &sac.action_bias,
+                &mut action,
+                &mut sac.cache[..a],
+            );
+        }
+        let step = sac.env.step(&action, &mut next_obs);
+        env_steps += 1;
+        episode_return += step.reward;
+        episode_length += 1;
+        for (sum, term) in episode_terms.iter_mut().zip(step.info.reward_terms) {
+            *sum += term;
+        }
+        sac.buffer
+            .push(&obs, &action, step.reward, &next_obs, step.terminated);
+        let mut stop = false;
+        if step.done() {
+            let record = EpisodeRecord {
+                index: episodes,
+                env_steps,
+                episode_return,
+                length: episode_length,
+                outcome: step.info.outcome,
+                reward_terms: episode_terms,
+                targets_reached: step.info.targets_reached,
+            };
+            episodes += 1;
+            (episode_return, episode_length, episode_terms) = (0.0, 0, [0.0; MAX_REWARD_TERMS]);
+            stop |= sink(TrainEvent::EpisodeFinished(record)).is_break();
+            if sums.steps > 0 {
+                let record = UpdateRecord {
+                    update: updates,
+                    env_steps,
+                    policy_loss: sums.actor / sums.actor_steps.max(1) as f64,
+                    value_loss: sums.q / sums.steps as f64,
+                    entropy: sums.entropy / sums.actor_steps.max(1) as f64,
+                    extra: sac.alpha() as f64,
+                };
+                updates += 1;
+                sums = LossSums::default();
+                stop |= sink(TrainEvent::Update(record)).is_break();
+            }
+            sac.env.reset(&mut sac.reset_rng, &mut obs);
+        } else {
+            obs.copy_from_slice(&next_obs);
+        }
+        if stop {
+            return Ok(TrainOutcome {
+                policy: sac.policy(),
+                episodes,
+                env_steps,
+                eval_steps: 0,
+                stopped: true,
+            });
+        }
+        if global_step >= sac.config.learning_starts {
+            for _ in 0..sac.config.gradient_steps {
+                sac.gradient_step(global_step, &mut sums)?;
+            }
+        }
+        if run.budget.exhausted(episodes, env_steps) {
+            return Ok(TrainOutcome {
+                policy: sac.policy(),
+                episodes,
+                env_steps,
+                eval_steps: 0,
+                stopped: false,
+            });
+        }
+    }
+}

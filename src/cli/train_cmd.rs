@@ -1,0 +1,244 @@
+//! `farm train`: one training run from flags, with live progress, a curve and a policy.
+
+use super::UsageError;
+use crate::algo::eval::{Evaluator, mean_std};
+use crate::algo::{self, Algorithm, BanditPullRecord, EpisodeRecord, RunConfig, TrainEvent};
+use crate::env::EnvKind;
+use crate::env::auv::world::Difficulty;
+use crate::rng::{self, Purpose};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use serde_json::{Value, json};
+use std::io::Write;
+use std::ops::ControlFlow;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// The learner.
+    #[arg(long, value_enum, default_value_t = Algorithm::Appo)]
+    algo: Algorithm,
+    /// The environment.
+    #[arg(long, value_enum, default_value_t = EnvKind::Auv)]
+    env: EnvKind,
+    /// AUV layout schedule.
+    #[arg(long, value_enum)]
+    difficulty: Option<Difficulty>,
+    /// The run seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Train for this many episodes (AUV default: 1000).
+    #[arg(long, conflicts_with = "steps")]
+    episodes: Option<u64>,
+    /// Train for this many env steps (Pendulum default: 200k for PPO/APPO, 20k for SAC).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// A JSON run config with overrides (e.g. `{"ppo": {"learning_rate": 1e-4}}`); flags win.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Where to write curve.csv, policy.json, config.json, summary.json (and pulls.csv).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Deterministic evaluation episodes of the final policy.
+    #[arg(long, default_value_t = 10)]
+    eval_episodes: usize,
+    /// Print the final summary as one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Mean and population variance of the last (up to) 100 episode returns, as the paper's
+/// Fig. 5 reports them.
+pub fn last100(episodes: &[EpisodeRecord]) -> (f64, f64) {
+    let tail: Vec<f64> = episodes
+        .iter()
+        .rev()
+        .take(100)
+        .map(|e| e.episode_return)
+        .collect();
+    let (mean, std) = mean_std(&tail);
+    (mean, std * std)
+}
+
+pub fn run(args: &TrainArgs) -> Result<()> {
+    let mut overrides = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("failed to read {}", path.display()))?;
+            serde_json::from_str::<Value>(&text)
+                .map_err(|e| UsageError(format!("{}: not valid JSON: {e}", path.display())))?
+        }
+        None => json!({}),
+    };
+    if !overrides.is_object() {
+        bail!(UsageError("a run config must be a JSON object".into()));
+    }
+    overrides["algorithm"] = json!(args.algo);
+    overrides["seed"] = json!(args.seed);
+    if !overrides["env"].is_object() {
+        overrides["env"] = json!({});
+    }
+    overrides["env"]["kind"] = json!(args.env);
+    if let Some(difficulty) = args.difficulty {
+        if args.env != EnvKind::Auv {
+            bail!(UsageError("--difficulty applies to --env auv only".into()));
+        }
+        overrides["env"]["difficulty"] = json!(difficulty);
+    }
+    if args.episodes.is_some() || args.steps.is_some() {
+        overrides["budget"] = json!({"episodes": args.episodes, "env_steps": args.steps});
+    }
+    if args.eval_episodes == 0 {
+        bail!(UsageError("--eval-episodes must be at least 1".into()));
+    }
+    let config = RunConfig::resolve(&overrides).context("invalid run config")?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "results/train/{}-{}-seed{}",
+            config.algorithm.as_str(),
+            env_name(args.env),
+            config.seed
+        ))
+    });
+
+    let started = Instant::now();
+    let mut episodes: Vec<EpisodeRecord> = Vec::new();
+    let mut pulls: Vec<BanditPullRecord> = Vec::new();
+    let mut last_print = Instant::now();
+    let budget = config.budget;
+    let interactive = !args.json;
+    let outcome = algo::train(&config, &mut |event| {
+        match event {
+            TrainEvent::EpisodeFinished(record) => {
+                episodes.push(record);
+                if interactive && last_print.elapsed().as_millis() >= 200 {
+                    last_print = Instant::now();
+                    let record = episodes.last().expect("just pushed");
+                    let (mean, _) = mean_std(
+                        &episodes
+                            .iter()
+                            .rev()
+                            .take(20)
+                            .map(|e| e.episode_return)
+                            .collect::<Vec<_>>(),
+                    );
+                    let of = match (budget.episodes, budget.env_steps) {
+                        (Some(e), _) => format!("episode {}/{e}", record.index + 1),
+                        (None, Some(s)) => format!("step {}/{s}", record.env_steps),
+                        _ => String::new(),
+                    };
+                    eprint!(
+                        "\r{of}  recent return {mean:9.1}  {:6.0} steps/s   ",
+                        record.env_steps as f64 / started.elapsed().as_secs_f64()
+                    );
+                }
+            }
+            TrainEvent::BanditPull(pull) => pulls.push(pull),
+            _ => {}
+        }
+        ControlFlow::Continue(())
+    })?;
+    let train_seconds = started.elapsed().as_secs_f64();
+    if interactive {
+        eprintln!();
+    }
+
+    let mut evaluator = Evaluator::new(
+        &config.env,
+        config.seed,
+        args.eval_episodes,
+        rng::substream(config.seed, Purpose::Evaluation, 1),
+    )?;
+    let (returns, _) = evaluator.run(outcome.policy.as_ref());
+    let (eval_mean, eval_std) = mean_std(returns);
+    let (last100_mean, last100_var) = last100(&episodes);
+    let tail = &episodes[episodes.len().saturating_sub(100)..];
+    let rate = |outcome: crate::env::Outcome| {
+        tail.iter().filter(|e| e.outcome == outcome).count() as f64 / tail.len().max(1) as f64
+    };
+    let summary = json!({
+        "algorithm": config.algorithm,
+        "env": args.env,
+        "seed": config.seed,
+        "env_steps": outcome.env_steps,
+        "episodes": outcome.episodes,
+        "eval_steps": outcome.eval_steps,
+        "last100_mean": last100_mean,
+        "last100_var": last100_var,
+        "last100_success_rate": rate(crate::env::Outcome::Goal),
+        "last100_collision_rate": rate(crate::env::Outcome::Collision),
+        "eval_mean": eval_mean,
+        "eval_std": eval_std,
+        "eval_episodes": args.eval_episodes,
+        "train_seconds": train_seconds,
+        "wall_seconds": started.elapsed().as_secs_f64(),
+        "out": out,
+    });
+
+    std::fs::create_dir_all(&out).with_context(|| format!("failed to create {}", out.display()))?;
+    let write = |name: &str, text: String| {
+        let path = out.join(name);
+        std::fs::write(&path, text).with_context(|| format!("failed to write {}", path.display()))
+    };
+    write("config.json", serde_json::to_string_pretty(&config)?)?;
+    write("policy.json", serde_json::to_string(&outcome.policy)?)?;
+    write("summary.json", serde_json::to_string_pretty(&summary)?)?;
+    let mut curve =
+        String::from("episode,env_steps,return,length,outcome,targets_reached,term0,term1,term2\n");
+    for e in &episodes {
+        let [a, b, c] = e.reward_terms;
+        curve.push_str(&format!(
+            "{},{},{},{},{},{},{a},{b},{c}\n",
+            e.index, e.env_steps, e.episode_return, e.length, e.outcome, e.targets_reached
+        ));
+    }
+    write("curve.csv", curve)?;
+    if !pulls.is_empty() {
+        let mut text = String::from("update,arm,clip,reward,values,counts\n");
+        for p in &pulls {
+            let values: Vec<String> = p.values.iter().map(|v| v.to_string()).collect();
+            let counts: Vec<String> = p.counts.iter().map(|c| c.to_string()).collect();
+            text.push_str(&format!(
+                "{},{},{},{},{},{}\n",
+                p.update,
+                p.arm,
+                p.clip,
+                p.reward,
+                values.join(";"),
+                counts.join(";")
+            ));
+        }
+        write("pulls.csv", text)?;
+    }
+
+    let mut stdout = std::io::stdout().lock();
+    if args.json {
+        writeln!(stdout, "{summary}")?;
+    } else {
+        writeln!(
+            stdout,
+            "{} on {} (seed {}): {} episodes, {} env steps in {:.1} s\n  last-100 return: mean {:.2}, variance {:.2}\n  evaluation ({} episodes, deterministic): {:.2} ± {:.2}\n  wrote {}",
+            config.algorithm.as_str(),
+            env_name(args.env),
+            config.seed,
+            outcome.episodes,
+            outcome.env_steps,
+            train_seconds,
+            last100_mean,
+            last100_var,
+            args.eval_episodes,
+            eval_mean,
+            eval_std,
+            out.display()
+        )?;
+    }
+    Ok(())
+}
+
+fn env_name(kind: EnvKind) -> &'static str {
+    match kind {
+        EnvKind::Auv => "auv",
+        EnvKind::Pendulum => "pendulum",
+    }
+}
