@@ -251,3 +251,71 @@ fn a_python_program_driving_pendulum_over_stdin_agrees_with_gymnasium() {
         assert!(stdout.contains("200 steps agree"), "{stdout}");
     }
 }
+
+#[test]
+fn train_writes_its_curve_policy_and_a_json_summary() {
+    let dir = std::env::temp_dir().join(format!("farm-train-{}", std::process::id()));
+    let output = farm(&[
+        "train",
+        "--algo",
+        "appo",
+        "--env",
+        "pendulum",
+        "--steps",
+        "2048",
+        "--eval-episodes",
+        "3",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let summary: Value = serde_json::from_slice(&output.stdout).unwrap();
+    for key in [
+        "env_steps",
+        "episodes",
+        "last100_mean",
+        "last100_var",
+        "eval_mean",
+        "eval_std",
+        "wall_seconds",
+    ] {
+        assert!(summary[key].is_number(), "summary lacks {key}: {summary}");
+    }
+    assert_eq!(summary["env_steps"], 2048);
+    let curve = std::fs::read_to_string(dir.join("curve.csv")).unwrap();
+    assert_eq!(
+        curve.lines().count() as u64,
+        1 + summary["episodes"].as_u64().unwrap()
+    );
+    assert!(
+        std::fs::read_to_string(dir.join("pulls.csv"))
+            .unwrap()
+            .lines()
+            .count()
+            >= 2
+    );
+    let policy: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("policy.json")).unwrap()).unwrap();
+    assert_eq!(policy["type"], "gaussian");
+}
+
+#[test]
+fn train_rejects_a_bad_config_with_exit_2() {
+    let path = temp_file("run.json", r#"{"ppo": {"clip_coef": -1}}"#);
+    let output = farm(&[
+        "train",
+        "--algo",
+        "ppo",
+        "--env",
+        "pendulum",
+        "--config",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("ppo.clip_coef"));
+}

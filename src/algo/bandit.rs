@@ -112,9 +112,11 @@ impl UcbBandit {
         &self.counts
     }
 
-    /// Value estimate U(εᵢ) per arm (NaN for an untried arm), in reward units.
-    pub fn values(&self) -> Vec<f64> {
-        (0..self.arms.len()).map(|i| self.value(i)).collect()
+    /// Value estimate U(εᵢ) per arm (`None` for an untried arm), in reward units.
+    pub fn values(&self) -> Vec<Option<f64>> {
+        (0..self.arms.len())
+            .map(|i| (self.counts[i] > 0).then(|| self.value(i)))
+            .collect()
     }
 
     fn value(&self, arm: usize) -> f64 {
@@ -219,10 +221,20 @@ mod tests {
             };
             let mut bandit = UcbBandit::new(vec![0.0; 4], config);
             let choices = play(&mut bandit, 1000, |arm, _| means[arm]);
-            let best = choices[500..].iter().filter(|&&a| a == 2).count();
+            // The paper's bonus λ√(N/Nᵢ) keeps each arm at a fixed share instead of a
+            // logarithmic one: an arm Δ below the best (on the [0, 1] rescaled values)
+            // settles where λ(√(N/Nᵢ) − √(N/N_best)) = Δ. With λ = 0.2 and Δ ≥ 0.375 here
+            // that is Nᵢ/N ≲ 0.1 per arm, so the best arm should take well over 60 %.
+            let pulls_of = |arm| choices[500..].iter().filter(|&&a| a == arm).count();
+            let best = pulls_of(2);
+            let runner_up = [0, 1, 3].into_iter().map(pulls_of).max().unwrap();
             assert!(
-                best > 400,
+                best > 300,
                 "{estimator:?}: best arm chosen {best} of the last 500"
+            );
+            assert!(
+                best > 4 * runner_up,
+                "{estimator:?}: best {best}, runner-up {runner_up}"
             );
             assert_eq!(bandit.counts().iter().sum::<u64>(), 1000);
         }
@@ -269,6 +281,6 @@ mod tests {
             bandit.update(0, r);
         }
         // (0.25·1 + 0.5·2 + 4) / (0.25 + 0.5 + 1)
-        assert!((bandit.values()[0] - 5.25 / 1.75).abs() < 1e-12);
+        assert!((bandit.values()[0].unwrap() - 5.25 / 1.75).abs() < 1e-12);
     }
 }

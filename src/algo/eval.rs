@@ -48,6 +48,7 @@ impl Evaluator {
     /// Runs one episode per env with `policy`; returns the episode returns and the env
     /// steps taken.
     pub fn run(&mut self, policy: PolicyRef<'_>) -> (&[f64], u64) {
+        let _flush = crate::nn::FlushSubnormals::new();
         let k = self.envs.len();
         let obs_dim = self.envs[0].spec().observation_dim();
         let act_dim = self.envs[0].spec().action_dim();

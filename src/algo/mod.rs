@@ -254,8 +254,8 @@ pub struct BanditPullRecord {
     pub clip: f64,
     /// The reward it got: the mean evaluation return after the update.
     pub reward: f64,
-    /// Every arm's value estimate after this pull.
-    pub values: Vec<f64>,
+    /// Every arm's value estimate after this pull (`None` while untried).
+    pub values: Vec<Option<f64>>,
     /// Every arm's pull count after this pull.
     pub counts: Vec<u64>,
 }
@@ -331,6 +331,7 @@ pub type EventSink<'a> = dyn FnMut(TrainEvent) -> ControlFlow<()> + 'a;
 /// Trains `config` to its budget, reporting to `sink`.
 pub fn train(config: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, TrainError> {
     config.validate()?;
+    let _flush = crate::nn::FlushSubnormals::new();
     match config.algorithm {
         Algorithm::Ppo => ppo::train(config, sink),
         Algorithm::Appo => appo::train(config, sink),

@@ -197,7 +197,11 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     if !pulls.is_empty() {
         let mut text = String::from("update,arm,clip,reward,values,counts\n");
         for p in &pulls {
-            let values: Vec<String> = p.values.iter().map(|v| v.to_string()).collect();
+            let values: Vec<String> = p
+                .values
+                .iter()
+                .map(|v| v.map_or(String::new(), |v| v.to_string()))
+                .collect();
             let counts: Vec<String> = p.counts.iter().map(|c| c.to_string()).collect();
             text.push_str(&format!(
                 "{},{},{},{},{},{}\n",

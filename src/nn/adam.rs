@@ -41,6 +41,22 @@ impl Adam {
 
     /// One update of `params` along `grads` (the gradient of the loss to *minimise*).
     pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if super::has_avx2() {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { self.step_avx2(params, grads) };
+        }
+        self.step_impl(params, grads)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn step_avx2(&mut self, params: &mut [f32], grads: &[f32]) {
+        self.step_impl(params, grads)
+    }
+
+    #[inline(always)]
+    fn step_impl(&mut self, params: &mut [f32], grads: &[f32]) {
         assert_eq!(params.len(), self.m.len());
         assert_eq!(grads.len(), self.m.len());
         self.t += 1;
@@ -66,11 +82,7 @@ impl Adam {
 /// Scales all `grads` together so their joint L2 norm is at most `max_norm` (PyTorch's
 /// `clip_grad_norm_`); returns the norm before clipping.
 pub fn clip_grad_norm(grads: &mut [&mut [f32]], max_norm: f32) -> f32 {
-    let norm = grads
-        .iter()
-        .map(|g| g.iter().map(|&x| (x as f64) * (x as f64)).sum::<f64>())
-        .sum::<f64>()
-        .sqrt() as f32;
+    let norm = grads.iter().map(|g| sum_of_squares(g)).sum::<f64>().sqrt() as f32;
     let scale = max_norm / (norm + 1e-6);
     if scale < 1.0 {
         for g in grads.iter_mut() {
@@ -78,6 +90,26 @@ pub fn clip_grad_norm(grads: &mut [&mut [f32]], max_norm: f32) -> f32 {
         }
     }
     norm
+}
+
+/// Σ x², in 16 f32 lanes (so it vectorises; a single f64 accumulator is a serial chain
+/// that cost a tenth of a PPO update), the lanes then summed in f64. The order is fixed,
+/// so the result is deterministic.
+fn sum_of_squares(x: &[f32]) -> f64 {
+    const LANES: usize = 16;
+    let mut lanes = [0.0f32; LANES];
+    let chunks = x.chunks_exact(LANES);
+    let rest: f64 = chunks
+        .remainder()
+        .iter()
+        .map(|&v| (v as f64) * (v as f64))
+        .sum();
+    for chunk in chunks {
+        for i in 0..LANES {
+            lanes[i] += chunk[i] * chunk[i];
+        }
+    }
+    lanes.iter().map(|&v| v as f64).sum::<f64>() + rest
 }
 
 /// `target ← (1 − τ)·target + τ·source`.

@@ -227,6 +227,34 @@ impl Mlp {
         &self,
         scratch: &mut MlpScratch,
         d_output: &[f32],
+        grads: Option<&mut [f32]>,
+        d_input: Option<&mut [f32]>,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if super::has_avx2() {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { self.backward_avx2(scratch, d_output, grads, d_input) };
+        }
+        self.backward_impl(scratch, d_output, grads, d_input)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn backward_avx2(
+        &self,
+        scratch: &mut MlpScratch,
+        d_output: &[f32],
+        grads: Option<&mut [f32]>,
+        d_input: Option<&mut [f32]>,
+    ) {
+        self.backward_impl(scratch, d_output, grads, d_input)
+    }
+
+    #[inline(always)]
+    fn backward_impl(
+        &self,
+        scratch: &mut MlpScratch,
+        d_output: &[f32],
         mut grads: Option<&mut [f32]>,
         d_input: Option<&mut [f32]>,
     ) {
@@ -261,11 +289,11 @@ impl Mlp {
             matmul_a_bt(batch, n_out, n_in, delta, &self.params[w..b], dx, false);
             match self.activation {
                 Activation::Tanh => dx.iter_mut().zip(x).for_each(|(d, &y)| *d *= 1.0 - y * y),
-                Activation::Relu => dx.iter_mut().zip(x).for_each(|(d, &y)| {
-                    if y <= 0.0 {
-                        *d = 0.0
-                    }
-                }),
+                // A select, not a branch, so the loop vectorises.
+                Activation::Relu => dx
+                    .iter_mut()
+                    .zip(x)
+                    .for_each(|(d, &y)| *d = if y > 0.0 { *d } else { 0.0 }),
             }
             std::mem::swap(&mut scratch.delta, &mut scratch.delta_next);
         }
@@ -278,18 +306,25 @@ impl Mlp {
 /// is branch-free and vectorises.
 #[inline]
 pub fn tanh(x: f32) -> f32 {
-    // tanh(±9) = ±(1 − 3e-8): beyond it the result is ±1 in f32.
-    let x = x.clamp(-9.0, 9.0);
+    // tanh(±9) = ±(1 − 3e-8): beyond it the result is ±1 in f32. (`max`/`min`, not
+    // `clamp`, which keeps a NaN check that stops vectorisation.)
+    #[allow(clippy::manual_clamp)]
+    let x = x.max(-9.0).min(9.0);
     1.0 - 2.0 / (exp(2.0 * x) + 1.0)
 }
 
 /// e^x for |x| ≤ 18 to ≈ 1e-7 relative: 2^(x·log₂e) split into 2ⁿ·2^f, f ∈ [−½, ½],
 /// with 2^f = e^{f ln 2} by its degree-7 Taylor polynomial (truncation < 5e-9).
+///
+/// n is never converted with `as i32` (a saturating, scalar conversion): adding
+/// 1.5·2²³ rounds t to an integer and leaves n in the low mantissa bits, so 2ⁿ is built
+/// with integer operations on the bit pattern, and the whole function vectorises.
 #[inline]
 fn exp(x: f32) -> f32 {
-    const ROUND: f32 = 12_582_912.0; // 1.5·2²³: adding and subtracting it rounds to an integer
+    const ROUND: f32 = 12_582_912.0; // 1.5·2²³
     let t = x * std::f32::consts::LOG2_E;
-    let n = (t + ROUND) - ROUND;
+    let shifted = t + ROUND;
+    let n = shifted - ROUND;
     let f = (t - n) * std::f32::consts::LN_2;
     let p = 1.0
         + f * (1.0
@@ -297,7 +332,9 @@ fn exp(x: f32) -> f32 {
                 + f * (1.0 / 6.0
                     + f * (1.0 / 24.0
                         + f * (1.0 / 120.0 + f * (1.0 / 720.0 + f * (1.0 / 5040.0)))))));
-    p * f32::from_bits(((n as i32 + 127) << 23) as u32)
+    // shifted's bits are 0x4B40_0000 + n; 2ⁿ's are (n + 127) << 23.
+    let n_bits = shifted.to_bits().wrapping_sub(0x4B40_0000);
+    p * f32::from_bits(n_bits.wrapping_add(127) << 23)
 }
 
 /// A random n_in×n_out matrix with orthonormal columns (or rows, if n_in < n_out): the

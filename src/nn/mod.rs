@@ -17,5 +17,68 @@ pub mod mlp;
 pub mod normalize;
 
 pub use adam::{Adam, clip_grad_norm, polyak};
+
+/// Whether this CPU has AVX2: hot element-wise loops (activations, the one-row forward,
+/// Adam) then run in a copy compiled for it, twice as wide as the crate's SSE2 baseline.
+/// AVX2 without FMA changes no result — every element sees the same IEEE operations in
+/// the same order — so runs stay bit-identical across x86 machines.
+#[inline]
+pub(crate) fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// While alive, the thread treats subnormal f32/f64 values as zero (x86 FTZ and DAZ);
+/// dropping it restores the previous mode.
+///
+/// Gradients of ReLU networks and Adam's moments drift into subnormal numbers, which cost
+/// ~100 cycles per operation on x86: measured on SAC (256-256, batch 256), setting this
+/// took a gradient step from 7.9 ms to 5.7 ms. The mode is part of the numerics of every
+/// run (set by `algo::train` and evaluations), so results stay deterministic.
+pub struct FlushSubnormals {
+    #[cfg(target_arch = "x86_64")]
+    previous: u32,
+}
+
+impl FlushSubnormals {
+    /// Sets FTZ and DAZ on this thread.
+    #[allow(deprecated)] // _mm_getcsr/_mm_setcsr: the only stable way to reach MXCSR
+    pub fn new() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_getcsr, _mm_setcsr};
+            const FTZ_DAZ: u32 = 0x8040;
+            // SAFETY: only the flush-to-zero and denormals-are-zero bits change.
+            let previous = unsafe { _mm_getcsr() };
+            unsafe { _mm_setcsr(previous | FTZ_DAZ) };
+            FlushSubnormals { previous }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        FlushSubnormals {}
+    }
+}
+
+impl Default for FlushSubnormals {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Drop for FlushSubnormals {
+    #[allow(deprecated)]
+    fn drop(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: restores the mode saved in `new`.
+        unsafe {
+            std::arch::x86_64::_mm_setcsr(self.previous)
+        };
+    }
+}
 pub use mlp::{Activation, Mlp, MlpScratch};
 pub use normalize::{RewardScaler, RunningMeanStd};
