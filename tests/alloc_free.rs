@@ -6,22 +6,33 @@ use farm::env::auv::{AuvConfig, AuvEnv};
 use farm::env::pendulum::{Pendulum, PendulumConfig};
 use farm::rng::{Purpose, stream};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // Per thread, so tests running in parallel do not count each other's allocations.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(|c| c.get())
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -39,14 +50,14 @@ fn allocations_while_stepping(env: &mut dyn Env, steps: usize, count_resets: boo
         let mut counted = 0;
         env.reset(&mut rng, obs);
         for _ in 0..steps {
-            let before = ALLOCATIONS.load(Ordering::Relaxed);
+            let before = allocations();
             let step = env.step(&action, obs);
-            counted += ALLOCATIONS.load(Ordering::Relaxed) - before;
+            counted += allocations() - before;
             if step.done() {
-                let before = ALLOCATIONS.load(Ordering::Relaxed);
+                let before = allocations();
                 env.reset(&mut rng, obs);
                 if count_resets {
-                    counted += ALLOCATIONS.load(Ordering::Relaxed) - before;
+                    counted += allocations() - before;
                 }
             }
         }
@@ -71,4 +82,48 @@ fn auv_step_and_reset_do_not_allocate() {
 fn pendulum_step_does_not_allocate() {
     let mut env = Pendulum::new(PendulumConfig::default()).unwrap();
     assert_eq!(allocations_while_stepping(&mut env, 2_000, true), 0);
+}
+
+/// A one-row forward (how a policy acts during rollouts) allocates nothing. Batched
+/// passes go through the gemm crate, which allocates its packing buffer on every product
+/// (`gemm-common`'s `MemBuffer::new` in `gemm_basic_generic`): one or two malloc/free
+/// pairs per product, not ours to remove. What we own — scratch, gradients, Adam, clipping — must
+/// add nothing, so a warm minibatch step allocates exactly as often as the first warm one,
+/// and never more than twice per product.
+#[test]
+fn mlp_passes_and_adam_allocate_nothing_of_their_own_once_warm() {
+    use farm::nn::{Activation, Adam, Mlp, MlpScratch, clip_grad_norm};
+    let mut rng = stream(0, Purpose::PolicyInit);
+    let mut mlp = Mlp::new(&[36, 256, 256, 2], Activation::Tanh, 1.4, 0.01, &mut rng);
+    let mut scratch = MlpScratch::new(&mlp, 64);
+    let mut grads = vec![0.0; mlp.num_params()];
+    let mut adam = Adam::new(mlp.num_params(), 3e-4, 1e-5);
+    let input = vec![0.1f32; 64 * 36];
+    let d_output = vec![0.01f32; 64 * 2];
+
+    mlp.forward(&input[..36], 1, &mut scratch);
+    let before = allocations();
+    for _ in 0..100 {
+        mlp.forward(&input[..36], 1, &mut scratch);
+    }
+    assert_eq!(allocations() - before, 0, "one-row forward");
+
+    let mut step = |mlp: &mut Mlp| {
+        let before = allocations();
+        mlp.forward(&input, 64, &mut scratch);
+        mlp.backward(&mut scratch, &d_output, Some(&mut grads), None);
+        clip_grad_norm(&mut [&mut grads], 0.5);
+        adam.step(&mut mlp.params, &grads);
+        allocations() - before
+    };
+    step(&mut mlp);
+    let warm = step(&mut mlp);
+    // 3 forward products, 3 weight-gradient and 2 input-gradient products.
+    assert!(
+        warm <= 16,
+        "{warm} allocations in a minibatch step of 8 products"
+    );
+    for _ in 0..20 {
+        assert_eq!(step(&mut mlp), warm);
+    }
 }

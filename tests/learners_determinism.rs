@@ -127,3 +127,22 @@ fn run_configs_name_bad_fields() {
     let err = RunConfig::resolve(&serde_json::json!({"budget": {"episodes": 0}})).unwrap_err();
     assert_eq!(err.path, "budget.episodes");
 }
+
+#[test]
+fn episode_rollouts_update_after_every_episode() {
+    let mut config = RunConfig::defaults(Algorithm::Ppo, EnvKind::Pendulum);
+    config.ppo.num_envs = 1;
+    config.ppo.rollout = farm::algo::ppo::Rollout::Episode;
+    config.budget.env_steps = None;
+    config.budget.episodes = Some(4);
+    let (events, _) = run(&config);
+    let kinds: Vec<&str> = events
+        .iter()
+        .map(|e| match e {
+            TrainEvent::EpisodeFinished(_) => "episode",
+            TrainEvent::Update(_) => "update",
+            _ => "other",
+        })
+        .collect();
+    assert_eq!(kinds, ["episode", "update"].repeat(4));
+}

@@ -17,6 +17,9 @@ pub enum Policy {
         log_std: Vec<f32>,
         /// Observation statistics, if the run normalised observations.
         obs_norm: Option<RunningMeanStd>,
+        /// Statistics of the discounted return that scaled the rewards, if the run
+        /// scaled them (not needed to act; kept so training can resume).
+        reward_norm: Option<RunningMeanStd>,
     },
     /// SAC: a tanh-squashed Gaussian; the mean action is scale·tanh(μ) + bias.
     Squashed {

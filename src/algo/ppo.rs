@@ -471,6 +471,10 @@ impl Ppo {
             actor: self.actor.clone(),
             log_std: self.log_std.clone(),
             obs_norm: self.config.normalize_obs.then(|| self.obs_rms.clone()),
+            reward_norm: self
+                .config
+                .normalize_reward
+                .then(|| self.reward_scaler.return_stats.clone()),
         }
     }
 

@@ -179,6 +179,32 @@ impl Mlp {
         batch: usize,
         scratch: &'s mut MlpScratch,
     ) -> &'s [f32] {
+        #[cfg(target_arch = "x86_64")]
+        if super::has_avx2() {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { self.forward_avx2(input, batch, scratch) };
+        }
+        self.forward_impl(input, batch, scratch)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn forward_avx2<'s>(
+        &self,
+        input: &[f32],
+        batch: usize,
+        scratch: &'s mut MlpScratch,
+    ) -> &'s [f32] {
+        self.forward_impl(input, batch, scratch)
+    }
+
+    #[inline(always)]
+    fn forward_impl<'s>(
+        &self,
+        input: &[f32],
+        batch: usize,
+        scratch: &'s mut MlpScratch,
+    ) -> &'s [f32] {
         assert_eq!(
             input.len(),
             batch * self.input_dim(),
