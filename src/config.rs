@@ -73,6 +73,17 @@ pub fn check_positive(path: &str, value: f64) -> Result<(), ConfigError> {
     }
 }
 
+/// Checks a list of hidden-layer widths: one or more, each in [1, 8192].
+pub fn check_hidden(path: &str, hidden: &[usize]) -> Result<(), ConfigError> {
+    if hidden.is_empty() || hidden.iter().any(|&h| h == 0 || h > 8192) {
+        return Err(ConfigError::new(
+            path,
+            format!("must list one or more widths in [1, 8192], got {hidden:?}"),
+        ));
+    }
+    Ok(())
+}
+
 /// Deserialises `T` from a JSON value, naming the path of the first bad field.
 pub fn from_value<T: DeserializeOwned>(value: serde_json::Value) -> Result<T, ConfigError> {
     serde_path_to_error::deserialize(value).map_err(|err| {

@@ -12,7 +12,7 @@ use super::policy::{Policy, PolicyRef};
 use super::{
     Budget, EpisodeRecord, EventSink, RunConfig, TrainError, TrainEvent, TrainOutcome, UpdateRecord,
 };
-use crate::config::{ConfigError, check_positive, check_range};
+use crate::config::{ConfigError, check_hidden, check_positive, check_range};
 use crate::env::{Env, EnvKind, MAX_REWARD_TERMS};
 use crate::nn::dist::gaussian;
 use crate::nn::mlp::standard_normal;
@@ -134,12 +134,7 @@ impl PpoConfig {
 
     /// Rejects out-of-range values, naming the field.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h == 0 || h > 8192) {
-            return Err(ConfigError::new(
-                "hidden",
-                "must list one or more widths in [1, 8192]",
-            ));
-        }
+        check_hidden("hidden", &self.hidden)?;
         check_positive("learning_rate", self.learning_rate as f64)?;
         if !(1..=1024).contains(&self.num_envs) {
             return Err(ConfigError::new("num_envs", "must be in [1, 1024]"));

@@ -9,7 +9,7 @@ use super::policy::Policy;
 use super::{
     EpisodeRecord, EventSink, RunConfig, TrainError, TrainEvent, TrainOutcome, UpdateRecord,
 };
-use crate::config::{ConfigError, check_positive, check_range};
+use crate::config::{ConfigError, check_hidden, check_positive, check_range};
 use crate::env::{Env, EnvKind, MAX_REWARD_TERMS};
 use crate::nn::dist::squashed::{self, SampleCache};
 use crate::nn::mlp::standard_normal;
@@ -97,12 +97,7 @@ impl SacConfig {
 
     /// Rejects out-of-range values, naming the field.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h == 0 || h > 8192) {
-            return Err(ConfigError::new(
-                "hidden",
-                "must list one or more widths in [1, 8192]",
-            ));
-        }
+        check_hidden("hidden", &self.hidden)?;
         if self.buffer_size == 0 || self.batch_size == 0 {
             return Err(ConfigError::new(
                 "batch_size",

@@ -94,43 +94,32 @@ pub fn render_svg(scene: &Scene) -> String {
         w * SCALE,
         h * SCALE
     );
-    let mut x = 0.0;
-    while x <= w + 1e-9 {
-        let _ = writeln!(
-            out,
-            r##"<line x1="{0:.1}" y1="{1:.1}" x2="{0:.1}" y2="{2:.1}" stroke="#c9dde8" stroke-width="0.5"/>"##,
-            px(x),
-            py(0.0),
-            py(h)
-        );
-        if (x / 10.0).fract().abs() < 1e-9 {
+    // Grid lines every 5 m, labelled every 10 m, first along x then along y.
+    for (extent, vertical) in [(w, true), (h, false)] {
+        let mut at = 0.0;
+        while at <= extent + 1e-9 {
+            let ((x1, y1), (x2, y2)) = if vertical {
+                ((px(at), py(0.0)), (px(at), py(h)))
+            } else {
+                ((px(0.0), py(at)), (px(w), py(at)))
+            };
             let _ = writeln!(
                 out,
-                r##"<text x="{:.1}" y="{:.1}" font-size="11" text-anchor="middle" fill="#555">{x:.0}</text>"##,
-                px(x),
-                py(0.0) + 16.0
+                r##"<line x1="{x1:.1}" y1="{y1:.1}" x2="{x2:.1}" y2="{y2:.1}" stroke="#c9dde8" stroke-width="0.5"/>"##
             );
+            if (at / 10.0).fract().abs() < 1e-9 {
+                let (tx, ty, anchor) = if vertical {
+                    (px(at), py(0.0) + 16.0, "middle")
+                } else {
+                    (px(0.0) - 6.0, py(at) + 4.0, "end")
+                };
+                let _ = writeln!(
+                    out,
+                    r##"<text x="{tx:.1}" y="{ty:.1}" font-size="11" text-anchor="{anchor}" fill="#555">{at:.0}</text>"##
+                );
+            }
+            at += 5.0;
         }
-        x += 5.0;
-    }
-    let mut y = 0.0;
-    while y <= h + 1e-9 {
-        let _ = writeln!(
-            out,
-            r##"<line x1="{1:.1}" y1="{0:.1}" x2="{2:.1}" y2="{0:.1}" stroke="#c9dde8" stroke-width="0.5"/>"##,
-            py(y),
-            px(0.0),
-            px(w)
-        );
-        if (y / 10.0).fract().abs() < 1e-9 {
-            let _ = writeln!(
-                out,
-                r##"<text x="{:.1}" y="{:.1}" font-size="11" text-anchor="end" fill="#555">{y:.0}</text>"##,
-                px(0.0) - 6.0,
-                py(y) + 4.0
-            );
-        }
-        y += 5.0;
     }
     let _ = writeln!(
         out,
