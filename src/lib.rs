@@ -9,6 +9,7 @@
 //!   No IO, no threads, no global state.
 //! * **learn** — [`nn`] (MLPs with hand-written backprop, Adam, policy distributions,
 //!   normalisers) and [`algo`] (PPO, APPO, SAC behind [`algo::train`]). No IO.
+//! * **farm** — [`farm`]: manifests expanded into jobs with stable keys.
 //! * **face** — [`plot`] (pictures, returned as strings) and [`cli`] (the `farm` command).
 //!
 //! [`rng`] and [`config`] are shared utilities of every layer.
@@ -19,6 +20,7 @@ pub mod algo;
 pub mod cli;
 pub mod config;
 pub mod env;
+pub mod farm;
 pub mod nn;
 pub mod plot;
 pub mod rng;

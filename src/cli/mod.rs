@@ -5,6 +5,7 @@
 //! 0 success, 1 a command failed, 2 bad usage or bad input (flags, config files).
 
 mod env_cmd;
+pub mod plan_cmd;
 pub mod train_cmd;
 
 use clap::{Parser, Subcommand};
@@ -25,6 +26,8 @@ enum Command {
     Env(env_cmd::EnvCommand),
     /// Train one run (PPO, APPO or SAC) and write its curve, policy and summary.
     Train(train_cmd::TrainArgs),
+    /// Expand an experiment manifest and list its jobs (validating everything first).
+    Plan(plan_cmd::PlanArgs),
 }
 
 /// Input the user has to fix (exit code 2), as opposed to a failure while working.
@@ -38,6 +41,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Env(command) => env_cmd::run(command),
         Command::Train(args) => train_cmd::run(&args),
+        Command::Plan(args) => plan_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,312 @@
+//! Experiment manifests: a base run config, a grid of axes to cross, and named variants.
+//!
+//! ```json
+//! {
+//!   "name": "ablation_arms",
+//!   "description": "APPO with 6, 9 and 12 arms (paper Fig. 3b)",
+//!   "base": {"algorithm": "appo", "env": {"kind": "auv"}, "budget": {"episodes": 1000}},
+//!   "grid": {"appo.arms": ["arms6", "arms9", "arms12"], "seed": {"range": [0, 5]}},
+//!   "variants": [{"name": "ppo", "set": {"algorithm": "ppo"}, "grid": {"seed": {"range": [0, 5]}}}]
+//! }
+//! ```
+//!
+//! Expansion: the base (unless `include_base` is false) and every variant each make a
+//! group; a group's config is the base with the variant's `set` paths applied, crossed
+//! with its grid (the variant's own `grid`, or else the top-level grid without the axes
+//! the variant sets). Every combination is resolved into a full `RunConfig` and validated
+//! before anything runs; all errors name the JSON path they are about.
+
+use crate::algo::RunConfig;
+use crate::config::ConfigError;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::collections::BTreeMap;
+
+/// The values one grid axis takes: a list, or `{"range": [start, end]}` (end exclusive).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Axis(pub Vec<Value>);
+
+impl<'de> Deserialize<'de> for Axis {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        match Value::deserialize(deserializer)? {
+            Value::Array(values) => Ok(Axis(values)),
+            Value::Object(map) if map.len() == 1 && map.contains_key("range") => {
+                let range: [i64; 2] = serde_json::from_value(map["range"].clone())
+                    .map_err(|_| D::Error::custom("`range` must be [start, end] with integers"))?;
+                if range[1] - range[0] > 100_000 {
+                    return Err(D::Error::custom("a range may hold at most 100000 values"));
+                }
+                Ok(Axis((range[0]..range[1]).map(Value::from).collect()))
+            }
+            _ => Err(D::Error::custom(
+                "an axis is a list of values or {\"range\": [start, end]}",
+            )),
+        }
+    }
+}
+
+/// A named group of jobs outside the main grid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Variant {
+    /// Its name, recorded with each of its jobs.
+    pub name: String,
+    /// Config paths set for this variant (e.g. `{"algorithm": "sac"}`).
+    #[serde(default)]
+    pub set: BTreeMap<String, Value>,
+    /// Its own grid; without one, the top-level grid minus the axes `set` fixes.
+    #[serde(default)]
+    pub grid: Option<BTreeMap<String, Axis>>,
+}
+
+/// An experiment manifest (see the module docs and `docs/MANIFEST.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    /// The sweep's name.
+    pub name: String,
+    /// What it is for.
+    #[serde(default)]
+    pub description: String,
+    /// A partial run config shared by every job.
+    #[serde(default = "empty_object")]
+    pub base: Value,
+    /// Axes crossed with each other: config path → values.
+    #[serde(default)]
+    pub grid: BTreeMap<String, Axis>,
+    /// Named groups outside the grid.
+    #[serde(default)]
+    pub variants: Vec<Variant>,
+    /// Whether the base itself (crossed with the grid) is a group.
+    #[serde(default = "yes")]
+    pub include_base: bool,
+}
+
+fn empty_object() -> Value {
+    Value::Object(Default::default())
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// One training run of a sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Job {
+    /// Stable identity: 32 hex digits of the FNV-1a-128 hash of the canonical config.
+    pub key: String,
+    /// The variant that produced it, or `None` for the base grid.
+    pub variant: Option<String>,
+    /// The axis values that distinguish it (grid path → value).
+    pub axes: BTreeMap<String, Value>,
+    /// The fully resolved config.
+    pub config: RunConfig,
+}
+
+impl Manifest {
+    /// Parses and checks a manifest's JSON text, naming the path of the first problem.
+    pub fn parse(text: &str) -> Result<Manifest, ConfigError> {
+        let manifest: Manifest = crate::config::from_str(text)?;
+        if manifest.name.trim().is_empty() {
+            return Err(ConfigError::new("name", "must not be empty"));
+        }
+        if !manifest.base.is_object() {
+            return Err(ConfigError::new(
+                "base",
+                "must be an object (a partial run config)",
+            ));
+        }
+        Ok(manifest)
+    }
+
+    /// Expands into jobs, in a deterministic order; every job is resolved and validated.
+    pub fn expand(&self) -> Result<Vec<Job>, ConfigError> {
+        // (variant, JSON path of its grid, the grid it is crossed with)
+        let mut groups: Vec<(Option<&Variant>, String, BTreeMap<String, Axis>)> = Vec::new();
+        if self.include_base {
+            groups.push((None, "grid".into(), self.grid.clone()));
+        }
+        for (i, variant) in self.variants.iter().enumerate() {
+            let grid = variant.grid.clone().unwrap_or_else(|| {
+                let mut grid = self.grid.clone();
+                grid.retain(|path, _| !variant.set.contains_key(path));
+                grid
+            });
+            groups.push((Some(variant), format!("variants[{i}].grid"), grid));
+        }
+        if groups.is_empty() {
+            return Err(ConfigError::new(
+                "",
+                "no jobs: include_base is false and there are no variants",
+            ));
+        }
+        let mut names = std::collections::BTreeSet::new();
+        for (i, variant) in self.variants.iter().enumerate() {
+            if variant.name.trim().is_empty() || !names.insert(variant.name.as_str()) {
+                return Err(ConfigError::new(
+                    format!("variants[{i}].name"),
+                    "must be a unique, non-empty name",
+                ));
+            }
+        }
+
+        let mut jobs: Vec<Job> = Vec::new();
+        let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+        for (variant, grid_path, grid) in groups {
+            let mut base = self.base.clone();
+            if let Some(variant) = variant {
+                for (path, value) in &variant.set {
+                    set_path(&mut base, path, value.clone());
+                }
+            }
+            for (path, axis) in &grid {
+                if axis.0.is_empty() {
+                    return Err(ConfigError::new(
+                        format!("{grid_path}.{path}"),
+                        "an axis needs at least one value",
+                    ));
+                }
+            }
+            for combination in cartesian(&grid) {
+                let mut config = base.clone();
+                for (path, value) in &combination {
+                    set_path(&mut config, path, value.clone());
+                }
+                let resolved = RunConfig::resolve(&config).map_err(|e| {
+                    let origin = match variant {
+                        Some(v) => format!("variant `{}`", v.name),
+                        None => "the base grid".into(),
+                    };
+                    let at = describe(&combination);
+                    ConfigError::new(e.path.clone(), format!("{} (in {origin}{at})", e.message))
+                })?;
+                let key = job_key(&resolved);
+                if let Some(&other) = seen.get(&key) {
+                    return Err(ConfigError::new(
+                        grid_path.clone(),
+                        format!(
+                            "duplicate job: {}{} resolves to the same config as job {other} ({}{})",
+                            variant.map_or("the base grid".to_string(), |v| format!(
+                                "variant `{}`",
+                                v.name
+                            )),
+                            describe(&combination),
+                            jobs[other]
+                                .variant
+                                .as_deref()
+                                .map_or("the base grid".to_string(), |v| format!("variant `{v}`")),
+                            describe(&jobs[other].axes),
+                        ),
+                    ));
+                }
+                seen.insert(key.clone(), jobs.len());
+                jobs.push(Job {
+                    key,
+                    variant: variant.map(|v| v.name.clone()),
+                    axes: combination,
+                    config: resolved,
+                });
+            }
+        }
+        Ok(jobs)
+    }
+}
+
+fn describe(axes: &BTreeMap<String, Value>) -> String {
+    if axes.is_empty() {
+        return String::new();
+    }
+    let parts: Vec<String> = axes.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    format!(" at {}", parts.join(", "))
+}
+
+/// Every combination of the axes' values, the last axis varying fastest.
+fn cartesian(grid: &BTreeMap<String, Axis>) -> Vec<BTreeMap<String, Value>> {
+    let mut combinations = vec![BTreeMap::new()];
+    for (path, axis) in grid {
+        combinations = combinations
+            .into_iter()
+            .flat_map(|partial| {
+                axis.0.iter().map(move |value| {
+                    let mut next = partial.clone();
+                    next.insert(path.clone(), value.clone());
+                    next
+                })
+            })
+            .collect();
+    }
+    combinations
+}
+
+/// Sets the dotted `path` (e.g. `appo.bandit.lambda`) in `config`, creating objects.
+pub fn set_path(config: &mut Value, path: &str, value: Value) {
+    let mut node = config;
+    let mut parts = path.split('.').peekable();
+    while let Some(part) = parts.next() {
+        if !node.is_object() {
+            *node = empty_object();
+        }
+        let map = node.as_object_mut().expect("made an object");
+        if parts.peek().is_none() {
+            map.insert(part.to_string(), value);
+            return;
+        }
+        node = map.entry(part.to_string()).or_insert_with(empty_object);
+    }
+}
+
+/// The job key: FNV-1a-128 over the canonical JSON of the resolved config — every object's
+/// keys sorted, at every depth — so it depends on the config alone, never on how it was
+/// written or which crate features order serde_json's maps.
+pub fn job_key(config: &RunConfig) -> String {
+    let mut canonical = String::new();
+    write_canonical(
+        &serde_json::to_value(config).expect("configs serialise"),
+        &mut canonical,
+    );
+    const OFFSET: u128 = 0x6c62272e07bb014262b821756295c58d;
+    const PRIME: u128 = 0x0000000001000000000000000000013B;
+    let mut hash = canonical
+        .bytes()
+        .fold(OFFSET, |h, byte| (h ^ byte as u128).wrapping_mul(PRIME));
+    // FNV's last bytes barely reach the high digits; a final xorshift-multiply mix makes
+    // every digit depend on every byte, so short key prefixes tell jobs apart.
+    const MIX: u128 = 0x9E37_79B9_7F4A_7C15_F39C_C060_5CED_C835;
+    hash ^= hash >> 64;
+    hash = hash.wrapping_mul(MIX);
+    hash ^= hash >> 61;
+    hash = hash.wrapping_mul(MIX);
+    hash ^= hash >> 64;
+    format!("{hash:032x}")
+}
+
+fn write_canonical(value: &Value, out: &mut String) {
+    match value {
+        Value::Object(map) => {
+            let mut keys: Vec<&String> = map.keys().collect();
+            keys.sort();
+            out.push('{');
+            for (i, key) in keys.into_iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                out.push_str(&Value::String(key.clone()).to_string());
+                out.push(':');
+                write_canonical(&map[key], out);
+            }
+            out.push('}');
+        }
+        Value::Array(items) => {
+            out.push('[');
+            for (i, item) in items.iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                write_canonical(item, out);
+            }
+            out.push(']');
+        }
+        scalar => out.push_str(&scalar.to_string()),
+    }
+}

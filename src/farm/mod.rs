@@ -1,0 +1,9 @@
+//! The farm: experiment manifests expanded into jobs (and, to come, the scheduler and the
+//! SQLite store).
+//!
+//! **Architecture invariant:** a job's identity is its [`manifest::Job::key`], a hash of
+//! its canonical resolved `RunConfig`. It does not depend on the order of keys in the
+//! manifest, on which axis or variant produced the job, or on the manifest's name, so
+//! editing a manifest to add seeds leaves the existing jobs' keys unchanged.
+
+pub mod manifest;
