@@ -7,3 +7,4 @@
 //! editing a manifest to add seeds leaves the existing jobs' keys unchanged.
 
 pub mod manifest;
+pub mod store;

@@ -1,0 +1,640 @@
+//! The SQLite store: sweeps, jobs and everything they produce (DESIGN.md §5).
+//!
+//! **Architecture invariant:** only this module knows SQL. Workers never touch the store;
+//! the farm's single writer calls these methods. The store offers a blocking API over
+//! sqlx and owns the current-thread tokio runtime sqlx needs.
+//!
+//! Semantics that make interruption safe:
+//! * Every row is keyed ((job, episode), (job, update), …), so nothing can be stored twice.
+//! * [`Store::claim`] takes a job in one `BEGIN IMMEDIATE` transaction — SQLite's write
+//!   lock serialises claims across processes, so two `farm run`s never take the same job —
+//!   and in the same transaction deletes whatever partial rows an interrupted attempt
+//!   left, so a redone job starts clean.
+//! * A job left `running` is taken again once its owner is gone: its heartbeat is older
+//!   than the stale limit, or its owner was a process on this host that no longer exists.
+
+use super::manifest::{Job, Manifest};
+use crate::algo::{EpisodeRecord, RunConfig, TrainEvent};
+use crate::env::{EnvConfig, Outcome};
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
+};
+use sqlx::{Row, Sqlite, Transaction};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+/// A store operation that failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// SQLite or sqlx said no.
+    #[error("store {path}: {source}")]
+    Sql {
+        /// The database file.
+        path: PathBuf,
+        /// What went wrong.
+        #[source]
+        source: sqlx::Error,
+    },
+    /// The schema migration failed.
+    #[error("store {path}: migrating the schema failed: {source}")]
+    Migrate {
+        /// The database file.
+        path: PathBuf,
+        /// What went wrong.
+        #[source]
+        source: sqlx::migrate::MigrateError,
+    },
+    /// Anything else (IO, a corrupt row).
+    #[error("store {path}: {message}")]
+    Other {
+        /// The database file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// Jobs of a sweep by status.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct JobCounts {
+    /// Not started, or released after an interruption.
+    pub pending: u64,
+    /// Claimed by a live (or not yet known dead) process.
+    pub running: u64,
+    /// Finished with a summary.
+    pub done: u64,
+    /// Failed with a stored reason.
+    pub failed: u64,
+}
+
+/// A job handed out by [`Store::claim`].
+#[derive(Debug, Clone)]
+pub struct Claim {
+    /// The job key.
+    pub key: String,
+    /// Its resolved config.
+    pub config: RunConfig,
+    /// Attempts so far, this one included.
+    pub attempts: i64,
+}
+
+/// What a finished job leaves in `summaries`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// Mean return of the last (up to) 100 episodes.
+    pub last100_mean: f64,
+    /// Population variance of those returns.
+    pub last100_var: f64,
+    /// Fraction of them that reached the last target.
+    pub success_rate: f64,
+    /// Fraction of them that ended in a collision.
+    pub collision_rate: f64,
+    /// Training episodes.
+    pub episodes: u64,
+    /// Training env steps.
+    pub env_steps: u64,
+    /// Evaluation env steps.
+    pub eval_steps: u64,
+    /// Wall time of the attempt that finished.
+    pub wall_seconds: f64,
+}
+
+impl Summary {
+    /// The summary of a run's episodes.
+    pub fn of(
+        episodes: &[EpisodeRecord],
+        env_steps: u64,
+        eval_steps: u64,
+        wall_seconds: f64,
+    ) -> Summary {
+        let tail = &episodes[episodes.len().saturating_sub(100)..];
+        let n = tail.len().max(1) as f64;
+        let mean = tail.iter().map(|e| e.episode_return).sum::<f64>() / n;
+        let var = tail
+            .iter()
+            .map(|e| (e.episode_return - mean).powi(2))
+            .sum::<f64>()
+            / n;
+        let rate = |o: Outcome| tail.iter().filter(|e| e.outcome == o).count() as f64 / n;
+        Summary {
+            last100_mean: mean,
+            last100_var: var,
+            success_rate: rate(Outcome::Goal),
+            collision_rate: rate(Outcome::Collision),
+            episodes: episodes.len() as u64,
+            env_steps,
+            eval_steps,
+            wall_seconds,
+        }
+    }
+}
+
+/// An open store.
+pub struct Store {
+    runtime: tokio::runtime::Runtime,
+    pool: SqlitePool,
+    path: PathBuf,
+    owner: String,
+}
+
+fn now() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+fn host() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|_| std::env::var("HOSTNAME").unwrap_or_else(|_| "localhost".into()))
+}
+
+/// Whether the owner string `host:pid:start` names a process that is certainly gone:
+/// one on this host whose pid no longer exists. Elsewhere only the heartbeat can tell.
+fn owner_is_gone(owner: &str) -> bool {
+    let mut parts = owner.split(':');
+    let (Some(owner_host), Some(pid)) = (parts.next(), parts.next()) else {
+        return true;
+    };
+    owner_host == host()
+        && Path::new("/proc/self").exists()
+        && !Path::new(&format!("/proc/{pid}")).exists()
+}
+
+impl Store {
+    /// Opens (creating if needed) the store at `path`: WAL, a busy timeout, migrations.
+    pub fn open(path: &Path) -> Result<Store, StoreError> {
+        let err = |source| StoreError::Sql {
+            path: path.to_path_buf(),
+            source,
+        };
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|e| StoreError::Other {
+                path: path.to_path_buf(),
+                message: format!("failed to create {}: {e}", parent.display()),
+            })?;
+        }
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_time()
+            .build()
+            .map_err(|e| StoreError::Other {
+                path: path.to_path_buf(),
+                message: format!("failed to start the store's runtime: {e}"),
+            })?;
+        let options = SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .busy_timeout(Duration::from_secs(60))
+            .foreign_keys(true);
+        // One connection: the store has one writer, and one connection keeps its
+        // transactions strictly ordered.
+        let pool = runtime
+            .block_on(
+                SqlitePoolOptions::new()
+                    .max_connections(1)
+                    .connect_with(options),
+            )
+            .map_err(err)?;
+        runtime
+            .block_on(sqlx::migrate!("./migrations").run(&pool))
+            .map_err(|source| StoreError::Migrate {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        let owner = format!(
+            "{}:{}:{}",
+            host(),
+            std::process::id(),
+            SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map(|d| d.as_nanos())
+                .unwrap_or(0)
+        );
+        Ok(Store {
+            runtime,
+            pool,
+            path: path.to_path_buf(),
+            owner,
+        })
+    }
+
+    /// This process's owner tag, `host:pid:start`.
+    pub fn owner(&self) -> &str {
+        &self.owner
+    }
+
+    fn sql(&self, source: sqlx::Error) -> StoreError {
+        StoreError::Sql {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Records a sweep and its jobs (existing jobs — same key — are kept as they are).
+    pub fn register(
+        &self,
+        manifest: &Manifest,
+        text: &str,
+        jobs: &[Job],
+    ) -> Result<(), StoreError> {
+        self.runtime.block_on(async {
+            let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+            sqlx::query(
+                "INSERT INTO sweeps (name, description, manifest, manifest_hash, created_at)
+                 VALUES (?, ?, ?, ?, datetime('now'))
+                 ON CONFLICT(name) DO UPDATE SET description = excluded.description,
+                     manifest = excluded.manifest, manifest_hash = excluded.manifest_hash",
+            )
+            .bind(&manifest.name)
+            .bind(&manifest.description)
+            .bind(text)
+            .bind(text_hash(text))
+            .execute(&mut *tx)
+            .await?;
+            for (position, job) in jobs.iter().enumerate() {
+                let config = serde_json::to_string(&job.config).expect("configs serialise");
+                let (env, difficulty) = match &job.config.env {
+                    EnvConfig::Auv(auv) => ("auv", Some(auv.difficulty.as_str())),
+                    EnvConfig::Pendulum(_) => ("pendulum", None),
+                };
+                let arms = (job.config.algorithm == crate::algo::Algorithm::Appo)
+                    .then(|| serde_json::to_value(&job.config.appo.arms).expect("serialises"))
+                    .map(|v| v.as_str().map(String::from).unwrap_or_else(|| v.to_string()));
+                sqlx::query(
+                    "INSERT INTO jobs (key, algorithm, env, difficulty, arms, seed, config, farm_version)
+                     VALUES (?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT(key) DO NOTHING",
+                )
+                .bind(&job.key)
+                .bind(job.config.algorithm.as_str())
+                .bind(env)
+                .bind(difficulty)
+                .bind(arms)
+                .bind(job.config.seed as i64)
+                .bind(config)
+                .bind(env!("CARGO_PKG_VERSION"))
+                .execute(&mut *tx)
+                .await?;
+                sqlx::query(
+                    "INSERT INTO sweep_jobs (sweep, key, position, variant, axes) VALUES (?, ?, ?, ?, ?)
+                     ON CONFLICT(sweep, key) DO UPDATE SET position = excluded.position,
+                         variant = excluded.variant, axes = excluded.axes",
+                )
+                .bind(&manifest.name)
+                .bind(&job.key)
+                .bind(position as i64)
+                .bind(&job.variant)
+                .bind(serde_json::to_string(&job.axes).expect("serialises"))
+                .execute(&mut *tx)
+                .await?;
+            }
+            tx.commit().await
+        })
+        .map_err(|e| self.sql(e))
+    }
+
+    /// Takes the next job of `sweep` for this process: a pending one, else one whose owner
+    /// is gone (stale heartbeat, or a dead process on this host), else — with
+    /// `retry_failed` — a failed one. Partial rows of earlier attempts are deleted in the
+    /// same transaction.
+    pub fn claim(
+        &self,
+        sweep: &str,
+        stale_after: Duration,
+        retry_failed: bool,
+    ) -> Result<Option<Claim>, StoreError> {
+        let claimed = self
+            .runtime
+            .block_on(async {
+                let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+                let rows = sqlx::query(
+                    "SELECT j.key, j.status, j.owner, j.heartbeat FROM jobs j JOIN sweep_jobs s ON s.key = j.key
+                     WHERE s.sweep = ? AND j.status != 'done' ORDER BY s.position",
+                )
+                .bind(sweep)
+                .fetch_all(&mut *tx)
+                .await?;
+                let stale_before = now() - stale_after.as_secs_f64();
+                let candidates: Vec<(String, String, Option<String>, Option<f64>)> =
+                    rows.iter().map(|r| (r.get(0), r.get(1), r.get(2), r.get(3))).collect();
+                let pick = candidates
+                    .iter()
+                    .find(|c| c.1 == "pending")
+                    .or_else(|| {
+                        candidates.iter().find(|(_, status, owner, heartbeat)| {
+                            status == "running"
+                                && owner.as_deref() != Some(self.owner.as_str())
+                                && (heartbeat.is_none_or(|h| h < stale_before) || owner.as_deref().is_none_or(owner_is_gone))
+                        })
+                    })
+                    .or_else(|| if retry_failed { candidates.iter().find(|c| c.1 == "failed") } else { None });
+                let Some((key, ..)) = pick else {
+                    tx.commit().await?;
+                    return Ok(None);
+                };
+                let key = key.clone();
+                discard_partial(&mut tx, &key).await?;
+                let row = sqlx::query(
+                    "UPDATE jobs SET status = 'running', owner = ?, heartbeat = ?, started_at = ?,
+                         attempts = attempts + 1, error = NULL, finished_at = NULL
+                     WHERE key = ? RETURNING config, attempts",
+                )
+                .bind(&self.owner)
+                .bind(now())
+                .bind(now())
+                .bind(&key)
+                .fetch_one(&mut *tx)
+                .await?;
+                let (config, attempts): (String, i64) = (row.get(0), row.get(1));
+                tx.commit().await?;
+                Ok(Some((key, config, attempts)))
+            })
+            .map_err(|e| self.sql(e))?;
+        claimed
+            .map(|(key, config, attempts)| {
+                let config: RunConfig =
+                    serde_json::from_str(&config).map_err(|e| StoreError::Other {
+                        path: self.path.clone(),
+                        message: format!("job {key}: stored config does not parse: {e}"),
+                    })?;
+                Ok(Claim {
+                    key,
+                    config,
+                    attempts,
+                })
+            })
+            .transpose()
+    }
+
+    /// Marks `keys` (running here) as alive now.
+    pub fn heartbeat(&self, keys: &[String]) -> Result<(), StoreError> {
+        self.runtime
+            .block_on(async {
+                let mut tx = self.pool.begin().await?;
+                for key in keys {
+                    sqlx::query("UPDATE jobs SET heartbeat = ? WHERE key = ? AND owner = ?")
+                        .bind(now())
+                        .bind(key)
+                        .bind(&self.owner)
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                tx.commit().await
+            })
+            .map_err(|e| self.sql(e))
+    }
+
+    /// Stores a batch of events, each for its job, in one transaction.
+    pub fn record(&self, events: &[(String, TrainEvent)]) -> Result<(), StoreError> {
+        self.runtime
+            .block_on(async {
+                let mut tx = self.pool.begin().await?;
+                for (key, event) in events {
+                    insert_event(&mut tx, key, event).await?;
+                }
+                tx.commit().await
+            })
+            .map_err(|e| self.sql(e))
+    }
+
+    /// Marks a job done with its summary.
+    pub fn finish(&self, key: &str, summary: &Summary) -> Result<(), StoreError> {
+        self.runtime
+            .block_on(async {
+                let mut tx = self.pool.begin().await?;
+                sqlx::query(
+                    "INSERT INTO summaries (job, last100_mean, last100_var, success_rate, collision_rate,
+                         episodes, env_steps, eval_steps, wall_seconds) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                )
+                .bind(key)
+                .bind(summary.last100_mean)
+                .bind(summary.last100_var)
+                .bind(summary.success_rate)
+                .bind(summary.collision_rate)
+                .bind(summary.episodes as i64)
+                .bind(summary.env_steps as i64)
+                .bind(summary.eval_steps as i64)
+                .bind(summary.wall_seconds)
+                .execute(&mut *tx)
+                .await?;
+                sqlx::query(
+                    "UPDATE jobs SET status = 'done', finished_at = ?, env_steps = ?, episodes = ?, owner = NULL
+                     WHERE key = ?",
+                )
+                .bind(now())
+                .bind(summary.env_steps as i64)
+                .bind(summary.episodes as i64)
+                .bind(key)
+                .execute(&mut *tx)
+                .await?;
+                tx.commit().await
+            })
+            .map_err(|e| self.sql(e))
+    }
+
+    /// Marks a job failed with its reason (its partial rows stay, for diagnosis, until a
+    /// retry claims it).
+    pub fn fail(&self, key: &str, error: &str) -> Result<(), StoreError> {
+        self.runtime
+            .block_on(
+                sqlx::query("UPDATE jobs SET status = 'failed', error = ?, finished_at = ?, owner = NULL WHERE key = ?")
+                    .bind(error)
+                    .bind(now())
+                    .bind(key)
+                    .execute(&self.pool),
+            )
+            .map(|_| ())
+            .map_err(|e| self.sql(e))
+    }
+
+    /// Gives an interrupted job back: pending again, its partial rows deleted.
+    pub fn release(&self, key: &str) -> Result<(), StoreError> {
+        self.runtime
+            .block_on(async {
+                let mut tx = self.pool.begin().await?;
+                discard_partial(&mut tx, key).await?;
+                sqlx::query("UPDATE jobs SET status = 'pending', owner = NULL, heartbeat = NULL WHERE key = ?")
+                    .bind(key)
+                    .execute(&mut *tx)
+                    .await?;
+                tx.commit().await
+            })
+            .map_err(|e| self.sql(e))
+    }
+
+    /// Jobs of `sweep` by status.
+    pub fn counts(&self, sweep: &str) -> Result<JobCounts, StoreError> {
+        let rows = self
+            .runtime
+            .block_on(
+                sqlx::query(
+                    "SELECT j.status, COUNT(*) FROM jobs j JOIN sweep_jobs s ON s.key = j.key
+                     WHERE s.sweep = ? GROUP BY j.status",
+                )
+                .bind(sweep)
+                .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.sql(e))?;
+        let mut counts = JobCounts::default();
+        for row in rows {
+            let (status, n): (String, i64) = (row.get(0), row.get(1));
+            match status.as_str() {
+                "pending" => counts.pending = n as u64,
+                "running" => counts.running = n as u64,
+                "done" => counts.done = n as u64,
+                _ => counts.failed = n as u64,
+            }
+        }
+        Ok(counts)
+    }
+
+    /// The stored episodes of a job, in order.
+    pub fn episodes(&self, key: &str) -> Result<Vec<EpisodeRecord>, StoreError> {
+        let rows = self
+            .runtime
+            .block_on(
+                sqlx::query(
+                    "SELECT episode, env_steps, episode_return, length, outcome, term0, term1, term2, targets_reached
+                     FROM episodes WHERE job = ? ORDER BY episode",
+                )
+                .bind(key)
+                .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.sql(e))?;
+        rows.iter()
+            .map(|r| {
+                let outcome: String = r.get(4);
+                Ok(EpisodeRecord {
+                    index: r.get::<i64, _>(0) as u64,
+                    env_steps: r.get::<i64, _>(1) as u64,
+                    episode_return: r.get(2),
+                    length: r.get::<i64, _>(3) as u32,
+                    outcome: serde_json::from_value(serde_json::Value::String(outcome.clone()))
+                        .map_err(|_| StoreError::Other {
+                            path: self.path.clone(),
+                            message: format!("unknown outcome {outcome:?}"),
+                        })?,
+                    reward_terms: [r.get(5), r.get(6), r.get(7)],
+                    targets_reached: r.get::<i64, _>(8) as u32,
+                })
+            })
+            .collect()
+    }
+
+    /// Rewrites a running job's owner and heartbeat, to stage a dead or silent owner in
+    /// tests of the recovery rules. Not for anything else.
+    #[doc(hidden)]
+    pub fn stage_owner_for_tests(
+        &self,
+        key: &str,
+        owner: &str,
+        heartbeat: f64,
+    ) -> Result<(), StoreError> {
+        self.runtime
+            .block_on(
+                sqlx::query("UPDATE jobs SET owner = ?, heartbeat = ? WHERE key = ?")
+                    .bind(owner)
+                    .bind(heartbeat)
+                    .bind(key)
+                    .execute(&self.pool),
+            )
+            .map(|_| ())
+            .map_err(|e| self.sql(e))
+    }
+
+    /// (status, attempts, error) of a job.
+    pub fn job_status(
+        &self,
+        key: &str,
+    ) -> Result<Option<(String, i64, Option<String>)>, StoreError> {
+        self.runtime
+            .block_on(
+                sqlx::query("SELECT status, attempts, error FROM jobs WHERE key = ?")
+                    .bind(key)
+                    .fetch_optional(&self.pool),
+            )
+            .map(|row| row.map(|r| (r.get(0), r.get(1), r.get(2))))
+            .map_err(|e| self.sql(e))
+    }
+}
+
+async fn discard_partial(tx: &mut Transaction<'_, Sqlite>, key: &str) -> Result<(), sqlx::Error> {
+    for statement in [
+        "DELETE FROM episodes WHERE job = ?",
+        "DELETE FROM evaluations WHERE job = ?",
+        "DELETE FROM bandit_pulls WHERE job = ?",
+        "DELETE FROM summaries WHERE job = ?",
+    ] {
+        sqlx::query(statement).bind(key).execute(&mut **tx).await?;
+    }
+    Ok(())
+}
+
+async fn insert_event(
+    tx: &mut Transaction<'_, Sqlite>,
+    key: &str,
+    event: &TrainEvent,
+) -> Result<(), sqlx::Error> {
+    match event {
+        TrainEvent::EpisodeFinished(e) => {
+            sqlx::query(
+                "INSERT INTO episodes (job, episode, env_steps, episode_return, length, outcome, term0, term1, term2,
+                     targets_reached) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(key)
+            .bind(e.index as i64)
+            .bind(e.env_steps as i64)
+            .bind(e.episode_return)
+            .bind(e.length as i64)
+            .bind(e.outcome.as_str())
+            .bind(e.reward_terms[0])
+            .bind(e.reward_terms[1])
+            .bind(e.reward_terms[2])
+            .bind(e.targets_reached as i64)
+            .execute(&mut **tx)
+            .await?;
+        }
+        TrainEvent::Evaluation(e) => {
+            sqlx::query(
+                "INSERT INTO evaluations (job, update_index, env_steps, mean_return, std_return, episodes, eval_steps)
+                 VALUES (?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(key)
+            .bind(e.update as i64)
+            .bind(e.env_steps as i64)
+            .bind(e.mean_return)
+            .bind(e.std_return)
+            .bind(e.episodes as i64)
+            .bind(e.eval_steps as i64)
+            .execute(&mut **tx)
+            .await?;
+        }
+        TrainEvent::BanditPull(p) => {
+            sqlx::query(
+                "INSERT INTO bandit_pulls (job, update_index, arm, clip, reward, arm_values, arm_counts)
+                 VALUES (?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(key)
+            .bind(p.update as i64)
+            .bind(p.arm as i64)
+            .bind(p.clip)
+            .bind(p.reward)
+            .bind(serde_json::to_string(&p.values).expect("serialises"))
+            .bind(serde_json::to_string(&p.counts).expect("serialises"))
+            .execute(&mut **tx)
+            .await?;
+        }
+        TrainEvent::Update(_) => {}
+    }
+    Ok(())
+}
+
+/// FNV-1a-64 of a text, in hex (the manifest's fingerprint).
+fn text_hash(text: &str) -> String {
+    let hash = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    });
+    format!("{hash:016x}")
+}

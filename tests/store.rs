@@ -1,0 +1,190 @@
+//! The store's claim, record, finish and recovery rules.
+
+use farm::algo::{EpisodeRecord, TrainEvent};
+use farm::env::Outcome;
+use farm::farm::manifest::Manifest;
+use farm::farm::store::{JobCounts, Store, Summary};
+use std::collections::BTreeSet;
+use std::time::Duration;
+
+const MANIFEST: &str = r#"{"name": "tiny", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+  "budget": {"env_steps": 400}}, "grid": {"seed": {"range": [0, 4]}}}"#;
+const STALE: Duration = Duration::from_secs(60);
+
+fn fresh_store(name: &str) -> (Store, std::path::PathBuf) {
+    let dir = std::env::temp_dir().join(format!("farm-store-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let path = dir.join("farm.sqlite");
+    let store = Store::open(&path).unwrap();
+    let manifest = Manifest::parse(MANIFEST).unwrap();
+    store
+        .register(&manifest, MANIFEST, &manifest.expand().unwrap())
+        .unwrap();
+    (store, path)
+}
+
+fn episode(index: u64) -> TrainEvent {
+    TrainEvent::EpisodeFinished(EpisodeRecord {
+        index,
+        env_steps: 200 * (index + 1),
+        episode_return: -100.0 - index as f64,
+        length: 200,
+        outcome: Outcome::Timeout,
+        reward_terms: [1.0, 2.0, 3.0],
+        targets_reached: 0,
+    })
+}
+
+#[test]
+fn claim_record_finish() {
+    let (store, _) = fresh_store("basic");
+    assert_eq!(
+        store.counts("tiny").unwrap(),
+        JobCounts {
+            pending: 4,
+            ..Default::default()
+        }
+    );
+    let claim = store.claim("tiny", STALE, false).unwrap().unwrap();
+    assert_eq!(claim.config.seed, 0, "jobs are claimed in manifest order");
+    assert_eq!(claim.attempts, 1);
+    store
+        .record(&[
+            (claim.key.clone(), episode(0)),
+            (claim.key.clone(), episode(1)),
+        ])
+        .unwrap();
+    let episodes = store.episodes(&claim.key).unwrap();
+    assert_eq!(episodes.len(), 2);
+    assert_eq!(episodes[1].episode_return, -101.0);
+    assert_eq!(episodes[1].reward_terms, [1.0, 2.0, 3.0]);
+    // Keys make a duplicate row impossible.
+    assert!(store.record(&[(claim.key.clone(), episode(1))]).is_err());
+    store
+        .finish(&claim.key, &Summary::of(&episodes, 400, 0, 1.0))
+        .unwrap();
+    assert_eq!(
+        store.counts("tiny").unwrap(),
+        JobCounts {
+            pending: 3,
+            done: 1,
+            ..Default::default()
+        }
+    );
+    // Registering the sweep again (a resumed run) keeps what is done.
+    let manifest = Manifest::parse(MANIFEST).unwrap();
+    store
+        .register(&manifest, MANIFEST, &manifest.expand().unwrap())
+        .unwrap();
+    assert_eq!(store.counts("tiny").unwrap().done, 1);
+}
+
+#[test]
+fn a_released_job_is_redone_from_scratch() {
+    let (store, _) = fresh_store("release");
+    let claim = store.claim("tiny", STALE, false).unwrap().unwrap();
+    store.record(&[(claim.key.clone(), episode(0))]).unwrap();
+    store.release(&claim.key).unwrap();
+    assert!(
+        store.episodes(&claim.key).unwrap().is_empty(),
+        "partial rows are discarded"
+    );
+    let again = store.claim("tiny", STALE, false).unwrap().unwrap();
+    assert_eq!(again.key, claim.key);
+    assert_eq!(again.attempts, 2);
+}
+
+#[test]
+fn jobs_of_a_dead_or_silent_owner_are_taken_back_and_cleaned() {
+    let (store, _) = fresh_store("recover");
+    let mut claims = vec![];
+    while let Some(claim) = store.claim("tiny", STALE, false).unwrap() {
+        store.record(&[(claim.key.clone(), episode(0))]).unwrap();
+        claims.push(claim);
+    }
+    assert_eq!(claims.len(), 4);
+    assert!(
+        store.claim("tiny", STALE, false).unwrap().is_none(),
+        "our own running jobs are not stale"
+    );
+
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .unwrap()
+        .trim()
+        .to_string();
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64();
+    // A process on this host that no longer exists (pid beyond pid_max), fresh heartbeat.
+    store
+        .stage_owner_for_tests(&claims[1].key, &format!("{host}:4194999:1"), now)
+        .unwrap();
+    // A process elsewhere that stopped beating two minutes ago.
+    store
+        .stage_owner_for_tests(&claims[2].key, "other-host:12:1", now - 120.0)
+        .unwrap();
+    // A process elsewhere that is still beating: not to be touched.
+    store
+        .stage_owner_for_tests(&claims[3].key, "other-host:13:1", now)
+        .unwrap();
+
+    let taken: BTreeSet<String> = std::iter::from_fn(|| store.claim("tiny", STALE, false).unwrap())
+        .map(|c| c.key)
+        .collect();
+    assert_eq!(
+        taken,
+        BTreeSet::from([claims[1].key.clone(), claims[2].key.clone()])
+    );
+    for key in &taken {
+        assert!(
+            store.episodes(key).unwrap().is_empty(),
+            "the dead attempt's rows are gone"
+        );
+    }
+    assert_eq!(store.episodes(&claims[3].key).unwrap().len(), 1);
+}
+
+#[test]
+fn failed_jobs_keep_their_reason_and_are_retried_only_when_asked() {
+    let (store, _) = fresh_store("fail");
+    let claim = store.claim("tiny", STALE, false).unwrap().unwrap();
+    store
+        .fail(&claim.key, "non-finite PPO loss at update 3")
+        .unwrap();
+    let (status, _, error) = store.job_status(&claim.key).unwrap().unwrap();
+    assert_eq!(status, "failed");
+    assert_eq!(error.as_deref(), Some("non-finite PPO loss at update 3"));
+    let mut others = 0;
+    while let Some(c) = store.claim("tiny", STALE, false).unwrap() {
+        assert_ne!(c.key, claim.key);
+        others += 1;
+    }
+    assert_eq!(others, 3);
+    let retried = store.claim("tiny", STALE, true).unwrap().unwrap();
+    assert_eq!(retried.key, claim.key);
+    assert_eq!(retried.attempts, 2);
+}
+
+#[test]
+fn two_writers_on_one_file_never_claim_the_same_job() {
+    let (_, path) = fresh_store("race");
+    let claimed: Vec<Vec<String>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..2)
+            .map(|_| {
+                let path = path.clone();
+                scope.spawn(move || {
+                    let store = Store::open(&path).unwrap();
+                    std::iter::from_fn(|| store.claim("tiny", STALE, false).unwrap())
+                        .map(|c| c.key)
+                        .collect()
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let all: Vec<&String> = claimed.iter().flatten().collect();
+    let unique: BTreeSet<&String> = all.iter().copied().collect();
+    assert_eq!(all.len(), 4);
+    assert_eq!(unique.len(), 4, "a job was claimed twice: {claimed:?}");
+}
