@@ -6,6 +6,7 @@
 
 mod env_cmd;
 pub mod plan_cmd;
+pub mod run_cmd;
 pub mod train_cmd;
 
 use clap::{Parser, Subcommand};
@@ -28,6 +29,8 @@ enum Command {
     Train(train_cmd::TrainArgs),
     /// Expand an experiment manifest and list its jobs (validating everything first).
     Plan(plan_cmd::PlanArgs),
+    /// Run a manifest's jobs on all cores into the store; rerun to resume.
+    Run(run_cmd::RunArgs),
 }
 
 /// Input the user has to fix (exit code 2), as opposed to a failure while working.
@@ -42,6 +45,7 @@ pub fn main() -> ExitCode {
         Command::Env(command) => env_cmd::run(command),
         Command::Train(args) => train_cmd::run(&args),
         Command::Plan(args) => plan_cmd::run(&args),
+        Command::Run(args) => run_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,4 +7,5 @@
 //! editing a manifest to add seeds leaves the existing jobs' keys unchanged.
 
 pub mod manifest;
+pub mod runner;
 pub mod store;

@@ -1,0 +1,265 @@
+//! The runner: claims a sweep's jobs from the store, trains them on a thread pool, and
+//! writes what they report through the one store writer.
+//!
+//! ```text
+//! dispatcher (this thread, owns the Store) ──claim──▶ rayon pool: one job per thread
+//!        ▲                                                   │ algo::train(config, sink)
+//!        └──────────── crossbeam channel of WorkerEvents ◀───┘
+//! ```
+//!
+//! **Architecture invariant:** workers never touch the store; the dispatcher alone writes,
+//! in batched transactions. A job's results depend only on its config: the pool size and
+//! the order jobs finish in change nothing that is stored except timings.
+
+use super::store::{Claim, Store, StoreError, Summary};
+use crate::algo::{self, EpisodeRecord, TrainEvent};
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
+use std::collections::BTreeMap;
+use std::ops::ControlFlow;
+use std::panic::AssertUnwindSafe;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// How a run behaves.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Worker threads (one job each).
+    pub jobs: usize,
+    /// Also redo jobs that failed before.
+    pub retry_failed: bool,
+    /// A running job whose heartbeat is older than this is taken back.
+    pub stale_after: Duration,
+    /// How often running jobs' heartbeats are refreshed.
+    pub heartbeat_every: Duration,
+    /// Events buffered before a write transaction (also written at least every second).
+    pub batch_size: usize,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            retry_failed: false,
+            stale_after: Duration::from_secs(60),
+            heartbeat_every: Duration::from_secs(10),
+            batch_size: 512,
+        }
+    }
+}
+
+/// What workers tell the dispatcher.
+enum WorkerEvent {
+    Train { key: String, event: TrainEvent },
+    Finished { key: String, summary: Summary },
+    Failed { key: String, error: String },
+    Stopped { key: String },
+}
+
+/// What the run tells its reporter (the display), in order.
+#[derive(Debug, Clone)]
+pub enum RunEvent {
+    /// A job was claimed and started.
+    JobStarted {
+        /// Job key.
+        key: String,
+        /// A short description: algorithm, env, seed.
+        label: String,
+    },
+    /// A job's episode finished.
+    JobProgress {
+        /// Job key.
+        key: String,
+        /// The episode.
+        episode: EpisodeRecord,
+    },
+    /// A job is done.
+    JobFinished {
+        /// Job key.
+        key: String,
+        /// Its summary.
+        summary: Summary,
+    },
+    /// A job failed; the others go on.
+    JobFailed {
+        /// Job key.
+        key: String,
+        /// Why.
+        error: String,
+    },
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RunStats {
+    /// Jobs finished by this run.
+    pub finished: u64,
+    /// Jobs that failed in this run.
+    pub failed: u64,
+    /// Jobs interrupted and given back (Ctrl-C).
+    pub released: u64,
+}
+
+/// Runs the pending jobs of `sweep` until none is left or `stop` is set; `report` sees
+/// every [`RunEvent`].
+pub fn run(
+    store: &Store,
+    sweep: &str,
+    options: &RunOptions,
+    stop: Arc<AtomicBool>,
+    report: &mut dyn FnMut(RunEvent),
+) -> Result<RunStats, StoreError> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.jobs.max(1))
+        .thread_name(|i| format!("farm-worker-{i}"))
+        .build()
+        .expect("a thread pool can be built");
+    let (sender, receiver): (Sender<WorkerEvent>, Receiver<WorkerEvent>) =
+        crossbeam_channel::unbounded();
+    let mut running: BTreeMap<String, ()> = BTreeMap::new();
+    let mut stats = RunStats::default();
+    let mut batch: Vec<(String, TrainEvent)> = Vec::with_capacity(options.batch_size);
+    let mut last_flush = Instant::now();
+    let mut last_heartbeat = Instant::now();
+    let mut exhausted = false;
+
+    loop {
+        // Keep every worker busy while there is work and no stop.
+        while !exhausted && !stop.load(Ordering::SeqCst) && running.len() < options.jobs.max(1) {
+            match store.claim(sweep, options.stale_after, options.retry_failed)? {
+                Some(claim) => {
+                    report(RunEvent::JobStarted {
+                        key: claim.key.clone(),
+                        label: label(&claim),
+                    });
+                    running.insert(claim.key.clone(), ());
+                    let (sender, stop) = (sender.clone(), stop.clone());
+                    pool.spawn(move || run_job(claim, sender, stop));
+                }
+                None => exhausted = true,
+            }
+        }
+        if running.is_empty() {
+            break;
+        }
+        match receiver.recv_timeout(Duration::from_millis(200)) {
+            Ok(WorkerEvent::Train { key, event }) => {
+                if let TrainEvent::EpisodeFinished(episode) = &event {
+                    report(RunEvent::JobProgress {
+                        key: key.clone(),
+                        episode: episode.clone(),
+                    });
+                }
+                batch.push((key, event));
+                if batch.len() >= options.batch_size {
+                    store.record(&batch)?;
+                    batch.clear();
+                    last_flush = Instant::now();
+                }
+            }
+            Ok(done) => {
+                // A job's rows are all written before its status changes.
+                store.record(&batch)?;
+                batch.clear();
+                match done {
+                    WorkerEvent::Finished { key, summary } => {
+                        store.finish(&key, &summary)?;
+                        running.remove(&key);
+                        stats.finished += 1;
+                        report(RunEvent::JobFinished { key, summary });
+                    }
+                    WorkerEvent::Failed { key, error } => {
+                        store.fail(&key, &error)?;
+                        running.remove(&key);
+                        stats.failed += 1;
+                        report(RunEvent::JobFailed { key, error });
+                    }
+                    WorkerEvent::Stopped { key } => {
+                        store.release(&key)?;
+                        running.remove(&key);
+                        stats.released += 1;
+                    }
+                    WorkerEvent::Train { .. } => unreachable!("handled above"),
+                }
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => unreachable!("the dispatcher holds a sender"),
+        }
+        if !batch.is_empty() && last_flush.elapsed() >= Duration::from_secs(1) {
+            store.record(&batch)?;
+            batch.clear();
+            last_flush = Instant::now();
+        }
+        if last_heartbeat.elapsed() >= options.heartbeat_every {
+            let keys: Vec<String> = running.keys().cloned().collect();
+            store.heartbeat(&keys)?;
+            last_heartbeat = Instant::now();
+        }
+    }
+    Ok(stats)
+}
+
+fn label(claim: &Claim) -> String {
+    let c = &claim.config;
+    let env = match &c.env {
+        crate::env::EnvConfig::Auv(auv) => format!("auv/{}", auv.difficulty.as_str()),
+        crate::env::EnvConfig::Pendulum(_) => "pendulum".into(),
+    };
+    format!("{} {env} seed {}", c.algorithm.as_str(), c.seed)
+}
+
+/// One job on a worker thread: train, forwarding events; a panic or an error fails the
+/// job, a stop request releases it.
+fn run_job(claim: Claim, sender: Sender<WorkerEvent>, stop: Arc<AtomicBool>) {
+    let started = Instant::now();
+    let key = claim.key.clone();
+    let mut episodes: Vec<EpisodeRecord> = Vec::new();
+    let result = std::panic::catch_unwind(AssertUnwindSafe(|| {
+        algo::train(&claim.config, &mut |event| {
+            if let TrainEvent::EpisodeFinished(e) = &event {
+                episodes.push(e.clone());
+            }
+            // A closed channel means the dispatcher is gone: stop.
+            if sender
+                .send(WorkerEvent::Train {
+                    key: key.clone(),
+                    event,
+                })
+                .is_err()
+                || stop.load(Ordering::SeqCst)
+            {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        })
+    }));
+    let event = match result {
+        Ok(Ok(outcome)) if outcome.stopped => WorkerEvent::Stopped { key },
+        Ok(Ok(outcome)) => WorkerEvent::Finished {
+            summary: Summary::of(
+                &episodes,
+                outcome.env_steps,
+                outcome.eval_steps,
+                started.elapsed().as_secs_f64(),
+            ),
+            key,
+        },
+        Ok(Err(error)) => WorkerEvent::Failed {
+            key,
+            error: error.to_string(),
+        },
+        Err(panic) => {
+            let message = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "unknown panic".into());
+            WorkerEvent::Failed {
+                key,
+                error: format!("panicked: {message}"),
+            }
+        }
+    };
+    let _ = sender.send(event);
+}

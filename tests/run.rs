@@ -1,0 +1,218 @@
+//! `farm run` through the real binary: determinism across pool sizes, kill -9 and resume,
+//! concurrent runs on one store, and a failing job.
+
+use farm::farm::manifest::Manifest;
+use farm::farm::store::Store;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+
+fn farm() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_farm"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("farm-run-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// PPO and APPO on Pendulum, small nets; `steps` sets how long each job takes.
+fn manifest(dir: &Path, steps: u64) -> PathBuf {
+    let text = format!(
+        r#"{{"name": "tiny", "base": {{"algorithm": "ppo", "env": {{"kind": "pendulum"}},
+            "budget": {{"env_steps": {steps}}}, "ppo": {{"hidden": [32, 32]}}}},
+            "grid": {{"seed": {{"range": [0, 3]}}}},
+            "variants": [{{"name": "appo", "set": {{"algorithm": "appo", "appo.arms": [0.1, 0.2]}}}}]}}"#
+    );
+    let path = dir.join("tiny.json");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn run(manifest: &Path, db: &Path, jobs: &str) -> Output {
+    farm()
+        .args([
+            "run",
+            manifest.to_str().unwrap(),
+            "--db",
+            db.to_str().unwrap(),
+            "--jobs",
+            jobs,
+            "--quiet",
+        ])
+        .output()
+        .unwrap()
+}
+
+/// Every job's episodes, keyed by job, and each job's (status, attempts).
+fn contents(
+    manifest: &Path,
+    db: &Path,
+) -> Vec<(String, String, i64, Vec<farm::algo::EpisodeRecord>)> {
+    let jobs = Manifest::parse(&std::fs::read_to_string(manifest).unwrap())
+        .unwrap()
+        .expand()
+        .unwrap();
+    let store = Store::open(db).unwrap();
+    jobs.iter()
+        .map(|job| {
+            let (status, attempts, _) = store.job_status(&job.key).unwrap().unwrap();
+            (
+                job.key.clone(),
+                status,
+                attempts,
+                store.episodes(&job.key).unwrap(),
+            )
+        })
+        .collect()
+}
+
+fn episodes_only(
+    c: &[(String, String, i64, Vec<farm::algo::EpisodeRecord>)],
+) -> Vec<(String, Vec<farm::algo::EpisodeRecord>)> {
+    c.iter()
+        .map(|(k, _, _, e)| (k.clone(), e.clone()))
+        .collect()
+}
+
+#[test]
+fn one_worker_and_two_workers_store_identical_episodes() {
+    let dir = scratch("jobs");
+    let manifest = manifest(&dir, 3000);
+    let (one, two) = (dir.join("one.sqlite"), dir.join("two.sqlite"));
+    assert!(run(&manifest, &one, "1").status.success());
+    assert!(run(&manifest, &two, "2").status.success());
+    let (a, b) = (contents(&manifest, &one), contents(&manifest, &two));
+    assert!(
+        a.iter()
+            .all(|(_, status, attempts, episodes)| status == "done"
+                && *attempts == 1
+                && !episodes.is_empty())
+    );
+    assert_eq!(episodes_only(&a), episodes_only(&b));
+    // Running again does nothing: everything is done.
+    let again = run(&manifest, &two, "2");
+    assert!(again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("6 already done"));
+    assert_eq!(contents(&manifest, &two), b);
+}
+
+#[test]
+fn kill_minus_nine_at_any_point_then_resume_loses_and_duplicates_nothing() {
+    let dir = scratch("kill");
+    // Each job takes about half a second, the sweep about 1.6 s on two cores, so every
+    // kill lands mid-sweep.
+    let manifest = manifest(&dir, 100_000);
+    let reference = dir.join("reference.sqlite");
+    assert!(run(&manifest, &reference, "2").status.success());
+    let expected = episodes_only(&contents(&manifest, &reference));
+
+    for (i, delay_ms) in [150u64, 600, 1100].into_iter().enumerate() {
+        let db = dir.join(format!("killed-{i}.sqlite"));
+        let mut child = farm()
+            .args([
+                "run",
+                manifest.to_str().unwrap(),
+                "--db",
+                db.to_str().unwrap(),
+                "--jobs",
+                "2",
+                "--quiet",
+            ])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        if i == 0 {
+            let interrupted = Store::open(&db).unwrap().counts("tiny").unwrap();
+            assert!(
+                interrupted.done < 6,
+                "the kill came after the sweep ended: {interrupted:?}"
+            );
+        }
+        let resumed = run(&manifest, &db, "2");
+        assert!(
+            resumed.status.success(),
+            "{}",
+            String::from_utf8_lossy(&resumed.stderr)
+        );
+        let got = contents(&manifest, &db);
+        assert!(got.iter().all(|(_, status, _, _)| status == "done"));
+        assert!(
+            got.iter().all(|(_, _, attempts, _)| *attempts <= 2),
+            "a job was redone more than once"
+        );
+        assert_eq!(episodes_only(&got), expected, "killed after {delay_ms} ms");
+    }
+}
+
+#[test]
+fn two_concurrent_runs_on_one_store_run_every_job_exactly_once() {
+    let dir = scratch("concurrent");
+    let manifest = manifest(&dir, 20_000);
+    let db = dir.join("shared.sqlite");
+    // Create the store first so the two runs do not race to create the schema.
+    Store::open(&db).unwrap();
+    let spawn = || {
+        farm()
+            .args([
+                "run",
+                manifest.to_str().unwrap(),
+                "--db",
+                db.to_str().unwrap(),
+                "--jobs",
+                "1",
+                "--quiet",
+            ])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (spawn(), spawn());
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    assert!(a.status.success() && b.status.success());
+    let got = contents(&manifest, &db);
+    assert!(
+        got.iter()
+            .all(|(_, status, attempts, _)| status == "done" && *attempts == 1),
+        "{got:?}"
+    );
+    let finished = |o: &Output| String::from_utf8_lossy(&o.stderr).matches("done] ").count();
+    assert_eq!(
+        finished(&a) + finished(&b),
+        6,
+        "each job finished by exactly one of the runs"
+    );
+}
+
+#[test]
+fn a_job_that_goes_non_finite_fails_with_its_reason_and_the_others_finish() {
+    let dir = scratch("fail");
+    let text = r#"{"name": "bad", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+        "budget": {"env_steps": 2048}, "ppo": {"hidden": [16, 16]}}, "grid": {"seed": [0, 1]},
+        "variants": [{"name": "nan", "set": {"ppo.learning_rate": 1e30, "ppo.max_grad_norm": 1e30},
+                      "grid": {"seed": [0]}}]}"#;
+    let manifest = dir.join("bad.json");
+    std::fs::write(&manifest, text).unwrap();
+    let db = dir.join("bad.sqlite");
+    let output = run(&manifest, &db, "2");
+    assert_eq!(output.status.code(), Some(1));
+    let jobs = Manifest::parse(text).unwrap().expand().unwrap();
+    let store = Store::open(&db).unwrap();
+    for job in &jobs {
+        let (status, _, error) = store.job_status(&job.key).unwrap().unwrap();
+        if job.variant.as_deref() == Some("nan") {
+            assert_eq!(status, "failed");
+            assert!(
+                error.unwrap().contains("non-finite"),
+                "the reason is stored"
+            );
+        } else {
+            assert_eq!(status, "done");
+        }
+    }
+}
