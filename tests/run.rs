@@ -216,3 +216,87 @@ fn a_job_that_goes_non_finite_fails_with_its_reason_and_the_others_finish() {
         }
     }
 }
+
+#[test]
+fn a_bad_manifest_is_refused_before_the_store_is_touched() {
+    let dir = scratch("badmanifest");
+    let manifest = dir.join("bad.json");
+    std::fs::write(
+        &manifest,
+        r#"{"name": "x", "grid": {"appo.arms": ["arms7"]}}"#,
+    )
+    .unwrap();
+    let db = dir.join("never.sqlite");
+    let output = run(&manifest, &db, "1");
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("unknown arm set `arms7`"));
+    assert!(
+        !db.exists(),
+        "the store was created for a manifest that was refused"
+    );
+}
+
+#[test]
+fn status_and_report_summarise_the_store() {
+    let dir = scratch("report");
+    let manifest = manifest(&dir, 2048);
+    let db = dir.join("report.sqlite");
+    assert!(run(&manifest, &db, "2").status.success());
+
+    let status = farm()
+        .args(["status", "--db", db.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&status.stdout);
+    assert!(
+        text.contains("tiny: 6 jobs — 6 done, 0 running, 0 pending, 0 failed"),
+        "{text}"
+    );
+
+    let report = farm()
+        .args(["report", "--db", db.to_str().unwrap(), "--format", "json"])
+        .output()
+        .unwrap();
+    assert!(
+        report.status.success(),
+        "{}",
+        String::from_utf8_lossy(&report.stderr)
+    );
+    let rows: Vec<serde_json::Value> = serde_json::from_slice(&report.stdout).unwrap();
+    assert_eq!(
+        rows.len(),
+        2,
+        "PPO and the APPO variant, seeds pooled: {rows:?}"
+    );
+    // Check one group's statistics against the stored summaries.
+    let store = Store::open(&db).unwrap();
+    let ppo: Vec<f64> = store
+        .jobs("tiny")
+        .unwrap()
+        .iter()
+        .filter(|j| j.algorithm == "ppo")
+        .map(|j| j.summary.as_ref().unwrap().last100_mean)
+        .collect();
+    let mean = ppo.iter().sum::<f64>() / 3.0;
+    let std = (ppo.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / 2.0).sqrt();
+    let row = rows.iter().find(|r| r["algorithm"] == "ppo").unwrap();
+    assert_eq!(row["seeds_done"], 3);
+    assert!((row["last100_mean"].as_f64().unwrap() - mean).abs() < 1e-9);
+    assert!((row["last100_mean_std"].as_f64().unwrap() - std).abs() < 1e-9);
+
+    let by_seed = farm()
+        .args([
+            "report",
+            "--db",
+            db.to_str().unwrap(),
+            "--format",
+            "csv",
+            "--group-by",
+            "seed",
+        ])
+        .output()
+        .unwrap();
+    let csv = String::from_utf8_lossy(&by_seed.stdout);
+    assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
+    assert!(csv.starts_with("sweep,seed,seeds_done"));
+}

@@ -6,6 +6,7 @@
 
 mod env_cmd;
 pub mod plan_cmd;
+pub mod report_cmd;
 pub mod run_cmd;
 pub mod train_cmd;
 
@@ -31,6 +32,11 @@ enum Command {
     Plan(plan_cmd::PlanArgs),
     /// Run a manifest's jobs on all cores into the store; rerun to resume.
     Run(run_cmd::RunArgs),
+    /// Per sweep: jobs by status, env steps, throughput, failures with their reasons.
+    Status(report_cmd::StatusArgs),
+    /// One row per group of jobs: seeds done, last-100 mean ± std across seeds, variance,
+    /// success rate, env steps, wall time.
+    Report(report_cmd::ReportArgs),
 }
 
 /// Input the user has to fix (exit code 2), as opposed to a failure while working.
@@ -46,6 +52,8 @@ pub fn main() -> ExitCode {
         Command::Train(args) => train_cmd::run(&args),
         Command::Plan(args) => plan_cmd::run(&args),
         Command::Run(args) => run_cmd::run(&args),
+        Command::Status(args) => report_cmd::status(&args),
+        Command::Report(args) => report_cmd::report(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

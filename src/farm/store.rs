@@ -560,6 +560,111 @@ impl Store {
     }
 }
 
+/// A job as `farm status` and `farm report` see it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobRow {
+    /// Job key.
+    pub key: String,
+    /// Variant, if the job came from one.
+    pub variant: Option<String>,
+    /// Grid axis values (JSON object).
+    pub axes: serde_json::Map<String, serde_json::Value>,
+    /// Algorithm name.
+    pub algorithm: String,
+    /// Env name.
+    pub env: String,
+    /// AUV difficulty.
+    pub difficulty: Option<String>,
+    /// APPO arm set.
+    pub arms: Option<String>,
+    /// Seed.
+    pub seed: i64,
+    /// pending / running / done / failed.
+    pub status: String,
+    /// Attempts.
+    pub attempts: i64,
+    /// Failure reason.
+    pub error: Option<String>,
+    /// Training env steps stored so far (done: total; running: up to the last episode).
+    pub env_steps: i64,
+    /// Episodes stored so far.
+    pub episodes: i64,
+    /// Summary of a done job.
+    pub summary: Option<Summary>,
+    /// When the current or last attempt started (unix s).
+    pub started_at: Option<f64>,
+    /// When it finished (unix s).
+    pub finished_at: Option<f64>,
+}
+
+impl Store {
+    /// Names of the sweeps in the store, oldest first.
+    pub fn sweeps(&self) -> Result<Vec<String>, StoreError> {
+        self.runtime
+            .block_on(
+                sqlx::query("SELECT name FROM sweeps ORDER BY created_at, name")
+                    .fetch_all(&self.pool),
+            )
+            .map(|rows| rows.iter().map(|r| r.get(0)).collect())
+            .map_err(|e| self.sql(e))
+    }
+
+    /// Every job of `sweep` in manifest order, with progress and summary.
+    pub fn jobs(&self, sweep: &str) -> Result<Vec<JobRow>, StoreError> {
+        let rows = self
+            .runtime
+            .block_on(
+                sqlx::query(
+                    "SELECT j.key, s.variant, s.axes, j.algorithm, j.env, j.difficulty, j.arms, j.seed, j.status,
+                            j.attempts, j.error, j.started_at, j.finished_at,
+                            (SELECT COALESCE(MAX(e.env_steps), 0) FROM episodes e WHERE e.job = j.key),
+                            (SELECT COUNT(*) FROM episodes e WHERE e.job = j.key),
+                            m.last100_mean, m.last100_var, m.success_rate, m.collision_rate, m.episodes,
+                            m.env_steps, m.eval_steps, m.wall_seconds
+                     FROM jobs j JOIN sweep_jobs s ON s.key = j.key LEFT JOIN summaries m ON m.job = j.key
+                     WHERE s.sweep = ? ORDER BY s.position",
+                )
+                .bind(sweep)
+                .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.sql(e))?;
+        Ok(rows
+            .iter()
+            .map(|r| {
+                let axes: String = r.get(2);
+                let summary = r.get::<Option<f64>, _>(15).map(|last100_mean| Summary {
+                    last100_mean,
+                    last100_var: r.get(16),
+                    success_rate: r.get(17),
+                    collision_rate: r.get(18),
+                    episodes: r.get::<i64, _>(19) as u64,
+                    env_steps: r.get::<i64, _>(20) as u64,
+                    eval_steps: r.get::<i64, _>(21) as u64,
+                    wall_seconds: r.get(22),
+                });
+                JobRow {
+                    key: r.get(0),
+                    variant: r.get(1),
+                    axes: serde_json::from_str(&axes).unwrap_or_default(),
+                    algorithm: r.get(3),
+                    env: r.get(4),
+                    difficulty: r.get(5),
+                    arms: r.get(6),
+                    seed: r.get(7),
+                    status: r.get(8),
+                    attempts: r.get(9),
+                    error: r.get(10),
+                    started_at: r.get(11),
+                    finished_at: r.get(12),
+                    env_steps: r.get(13),
+                    episodes: r.get(14),
+                    summary,
+                }
+            })
+            .collect())
+    }
+}
+
 async fn discard_partial(tx: &mut Transaction<'_, Sqlite>, key: &str) -> Result<(), sqlx::Error> {
     for statement in [
         "DELETE FROM episodes WHERE job = ?",
