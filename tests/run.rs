@@ -300,3 +300,61 @@ fn status_and_report_summarise_the_store() {
     assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
     assert!(csv.starts_with("sweep,seed,seeds_done"));
 }
+
+#[test]
+fn ctrl_c_stops_at_an_episode_boundary_and_the_rerun_completes_the_sweep() {
+    let dir = scratch("sigint");
+    let manifest = manifest(&dir, 100_000);
+    let reference = dir.join("reference.sqlite");
+    assert!(run(&manifest, &reference, "2").status.success());
+    let expected = episodes_only(&contents(&manifest, &reference));
+
+    let db = dir.join("interrupted.sqlite");
+    let child = farm()
+        .args([
+            "run",
+            manifest.to_str().unwrap(),
+            "--db",
+            db.to_str().unwrap(),
+            "--jobs",
+            "2",
+            "--quiet",
+        ])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(400));
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let output = child.wait_with_output().unwrap();
+    assert_eq!(
+        output.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stopped = contents(&manifest, &db);
+    assert!(
+        stopped
+            .iter()
+            .all(|(_, status, _, _)| status == "done" || status == "pending"),
+        "{stopped:?}"
+    );
+    assert!(
+        stopped.iter().any(|(_, status, _, _)| status == "pending"),
+        "the interrupt came too late to test"
+    );
+    for (_, status, _, episodes) in &stopped {
+        if status == "pending" {
+            assert!(
+                episodes.is_empty(),
+                "a stopped job's partial rows are discarded"
+            );
+        }
+    }
+    assert!(run(&manifest, &db, "2").status.success());
+    assert_eq!(episodes_only(&contents(&manifest, &db)), expected);
+}

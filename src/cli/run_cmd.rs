@@ -2,13 +2,16 @@
 
 use crate::farm::runner::{self, RunEvent, RunOptions};
 use crate::farm::store::Store;
+use crate::farm::store::Summary;
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::collections::BTreeMap;
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
@@ -48,6 +51,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let text = std::fs::read_to_string(&args.manifest)?;
     let store = Store::open(&args.db)
         .with_context(|| format!("failed to open the store {}", args.db.display()))?;
+    init_logging(&args.db)?;
+    tracing::info!(sweep = %manifest.name, jobs = jobs.len(), db = %args.db.display(), "run started");
     store.register(&manifest, &text, &jobs)?;
     let before = store.counts(&manifest.name)?;
     let total = jobs.len() as u64;
@@ -72,63 +77,27 @@ pub fn run(args: &RunArgs) -> Result<()> {
     install_interrupt(stop.clone());
 
     let started = Instant::now();
-    let mut done = before.done;
-    let mut progress: BTreeMap<String, (String, u64)> = BTreeMap::new();
-    let mut last_print = Instant::now();
-    let quiet = args.quiet;
+    let mut reporter = Reporter::new(total, before.done, args.quiet);
     let stats = runner::run(
         &store,
         &manifest.name,
         &options,
         stop.clone(),
-        &mut |event| match event {
-            RunEvent::JobStarted { key, label } => {
-                progress.insert(key, (label, 0));
-            }
-            RunEvent::JobProgress { key, episode } => {
-                if let Some(entry) = progress.get_mut(&key) {
-                    entry.1 = episode.index + 1;
-                }
-                if !quiet && last_print.elapsed().as_millis() >= 1000 {
-                    last_print = Instant::now();
-                    let running: Vec<String> = progress
-                        .values()
-                        .map(|(l, e)| format!("{l}: {e} ep"))
-                        .collect();
-                    eprintln!(
-                        "[{done}/{total} done, {:.0} s] {}",
-                        started.elapsed().as_secs_f64(),
-                        running.join(" | ")
-                    );
-                }
-            }
-            RunEvent::JobFinished { key, summary } => {
-                done += 1;
-                let label = progress.remove(&key).map(|p| p.0).unwrap_or_default();
-                eprintln!(
-                    "[{done}/{total} done] {label} ({}): last-100 return {:.1} ± {:.1}, {} episodes in {:.1} s",
-                    &key[..12],
-                    summary.last100_mean,
-                    summary.last100_var.sqrt(),
-                    summary.episodes,
-                    summary.wall_seconds
-                );
-            }
-            RunEvent::JobFailed { key, error } => {
-                let label = progress.remove(&key).map(|p| p.0).unwrap_or_default();
-                eprintln!("farm: job {label} ({}) failed: {error}", &key[..12]);
-            }
-        },
+        &mut |event| reporter.report(event),
     )?;
+    reporter.finish();
     let after = store.counts(&manifest.name)?;
+    let wall = started.elapsed().as_secs_f64();
     eprintln!(
-        "farm: sweep {}: {} done, {} failed, {} pending, {} running elsewhere ({:.1} s)",
+        "farm: sweep {}: {} done, {} failed, {} pending, {} running elsewhere ({:.1} s; store {:.3} s = {:.2} %)",
         manifest.name,
         after.done,
         after.failed,
         after.pending,
         after.running,
-        started.elapsed().as_secs_f64()
+        wall,
+        stats.store_seconds,
+        100.0 * stats.store_seconds / wall.max(1e-9)
     );
     if stop.load(Ordering::SeqCst) {
         std::process::exit(130);
@@ -139,5 +108,150 @@ pub fn run(args: &RunArgs) -> Result<()> {
             after.failed
         );
     }
+    Ok(())
+}
+
+/// The display of a run: an overall bar (jobs done of total, ETA) and one line per running
+/// job on a terminal; plain log lines otherwise, or with `--quiet`. It changes only in
+/// response to run events.
+struct Reporter {
+    bars: Option<(MultiProgress, ProgressBar)>,
+    running: BTreeMap<String, (String, Option<ProgressBar>, Vec<f64>)>,
+    done: u64,
+    total: u64,
+}
+
+impl Reporter {
+    fn new(total: u64, done: u64, quiet: bool) -> Self {
+        let bars = (!quiet && std::io::stderr().is_terminal()).then(|| {
+            let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
+            let overall = multi.add(ProgressBar::new(total));
+            overall.set_style(
+                ProgressStyle::with_template("{prefix:.bold} [{bar:30}] {pos}/{len} jobs  {elapsed_precise} elapsed, ETA {eta}")
+                    .expect("valid template")
+                    .progress_chars("=> "),
+            );
+            overall.set_prefix("sweep");
+            overall.set_position(done);
+            overall.enable_steady_tick(Duration::from_millis(500));
+            (multi, overall)
+        });
+        Reporter {
+            bars,
+            running: BTreeMap::new(),
+            done,
+            total,
+        }
+    }
+
+    fn line(&self, text: String) {
+        match &self.bars {
+            Some((multi, _)) => {
+                let _ = multi.println(text);
+            }
+            None => eprintln!("{text}"),
+        }
+    }
+
+    fn report(&mut self, event: RunEvent) {
+        match event {
+            RunEvent::JobStarted { key, label } => {
+                let bar = self.bars.as_ref().map(|(multi, _)| {
+                    let bar = multi.add(ProgressBar::new_spinner());
+                    bar.set_style(
+                        ProgressStyle::with_template("  {spinner} {msg}").expect("valid template"),
+                    );
+                    bar.set_message(format!("{label}: starting"));
+                    bar.enable_steady_tick(Duration::from_millis(200));
+                    bar
+                });
+                self.running.insert(key, (label, bar, Vec::new()));
+            }
+            RunEvent::JobProgress { key, episode } => {
+                if let Some((label, bar, returns)) = self.running.get_mut(&key) {
+                    returns.push(episode.episode_return);
+                    if let Some(bar) = bar {
+                        let recent = &returns[returns.len().saturating_sub(20)..];
+                        let mean = recent.iter().sum::<f64>() / recent.len() as f64;
+                        bar.set_message(format!(
+                            "{label}: episode {}, {} env steps, recent return {mean:.1}",
+                            episode.index + 1,
+                            episode.env_steps
+                        ));
+                    }
+                }
+            }
+            RunEvent::JobFinished { key, summary } => {
+                self.done += 1;
+                let label = self.close(&key);
+                self.line(finished_line(self.done, self.total, &label, &key, &summary));
+                if let Some((_, overall)) = &self.bars {
+                    overall.inc(1);
+                }
+            }
+            RunEvent::JobFailed { key, error } => {
+                let label = self.close(&key);
+                self.line(format!(
+                    "farm: job {label} ({}) failed: {error}",
+                    &key[..12]
+                ));
+            }
+        }
+    }
+
+    fn close(&mut self, key: &str) -> String {
+        match self.running.remove(key) {
+            Some((label, bar, _)) => {
+                if let (Some(bar), Some((multi, _))) = (bar, &self.bars) {
+                    bar.finish_and_clear();
+                    multi.remove(&bar);
+                }
+                label
+            }
+            None => String::new(),
+        }
+    }
+
+    fn finish(&mut self) {
+        if let Some((_, overall)) = &self.bars {
+            overall.finish_and_clear();
+        }
+    }
+}
+
+fn finished_line(done: u64, total: u64, label: &str, key: &str, summary: &Summary) -> String {
+    format!(
+        "[{done}/{total} done] {label} ({}): last-100 return {:.1} ± {:.1}, {} episodes in {:.1} s",
+        &key[..12],
+        summary.last100_mean,
+        summary.last100_var.sqrt(),
+        summary.episodes,
+        summary.wall_seconds
+    )
+}
+
+/// tracing to stderr, filtered by `RUST_LOG` (default: warnings), and at `info` to
+/// `farm.log` beside the store, appended across runs.
+fn init_logging(db: &std::path::Path) -> Result<()> {
+    use tracing_subscriber::prelude::*;
+    use tracing_subscriber::{EnvFilter, fmt};
+    let path = db.with_file_name("farm.log");
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .with_context(|| format!("failed to open the log {}", path.display()))?;
+    let stderr = fmt::layer()
+        .with_writer(std::io::stderr)
+        .with_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn")));
+    let log = fmt::layer()
+        .with_ansi(false)
+        .with_writer(std::sync::Mutex::new(file))
+        .with_filter(EnvFilter::new("info"));
+    // A second initialisation (tests driving run() twice in one process) keeps the first.
+    let _ = tracing_subscriber::registry()
+        .with(stderr)
+        .with(log)
+        .try_init();
     Ok(())
 }

@@ -90,7 +90,7 @@ pub enum RunEvent {
 }
 
 /// How a run ended.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RunStats {
     /// Jobs finished by this run.
     pub finished: u64,
@@ -98,6 +98,16 @@ pub struct RunStats {
     pub failed: u64,
     /// Jobs interrupted and given back (Ctrl-C).
     pub released: u64,
+    /// Wall time spent in store calls (claims, writes, heartbeats): the farm's overhead.
+    pub store_seconds: f64,
+}
+
+/// Runs `f`, adding its wall time to `total`.
+fn timed<T>(total: &mut f64, f: impl FnOnce() -> T) -> T {
+    let start = Instant::now();
+    let value = f();
+    *total += start.elapsed().as_secs_f64();
+    value
 }
 
 /// Runs the pending jobs of `sweep` until none is left or `stop` is set; `report` sees
@@ -126,8 +136,11 @@ pub fn run(
     loop {
         // Keep every worker busy while there is work and no stop.
         while !exhausted && !stop.load(Ordering::SeqCst) && running.len() < options.jobs.max(1) {
-            match store.claim(sweep, options.stale_after, options.retry_failed)? {
+            match timed(&mut stats.store_seconds, || {
+                store.claim(sweep, options.stale_after, options.retry_failed)
+            })? {
                 Some(claim) => {
+                    tracing::info!(job = %claim.key, attempt = claim.attempts, "claimed {}", label(&claim));
                     report(RunEvent::JobStarted {
                         key: claim.key.clone(),
                         label: label(&claim),
@@ -152,32 +165,36 @@ pub fn run(
                 }
                 batch.push((key, event));
                 if batch.len() >= options.batch_size {
-                    store.record(&batch)?;
+                    timed(&mut stats.store_seconds, || store.record(&batch))?;
                     batch.clear();
                     last_flush = Instant::now();
                 }
             }
             Ok(done) => {
                 // A job's rows are all written before its status changes.
-                store.record(&batch)?;
+                timed(&mut stats.store_seconds, || store.record(&batch))?;
                 batch.clear();
                 match done {
                     WorkerEvent::Finished { key, summary } => {
-                        store.finish(&key, &summary)?;
+                        timed(&mut stats.store_seconds, || store.finish(&key, &summary))?;
                         running.remove(&key);
                         stats.finished += 1;
+                        tracing::info!(job = %key, episodes = summary.episodes, env_steps = summary.env_steps,
+                            last100_mean = summary.last100_mean, "finished");
                         report(RunEvent::JobFinished { key, summary });
                     }
                     WorkerEvent::Failed { key, error } => {
-                        store.fail(&key, &error)?;
+                        timed(&mut stats.store_seconds, || store.fail(&key, &error))?;
                         running.remove(&key);
                         stats.failed += 1;
+                        tracing::info!(job = %key, "failed: {error}");
                         report(RunEvent::JobFailed { key, error });
                     }
                     WorkerEvent::Stopped { key } => {
-                        store.release(&key)?;
+                        timed(&mut stats.store_seconds, || store.release(&key))?;
                         running.remove(&key);
                         stats.released += 1;
+                        tracing::info!(job = %key, "stopped; released to be redone");
                     }
                     WorkerEvent::Train { .. } => unreachable!("handled above"),
                 }
@@ -186,13 +203,13 @@ pub fn run(
             Err(RecvTimeoutError::Disconnected) => unreachable!("the dispatcher holds a sender"),
         }
         if !batch.is_empty() && last_flush.elapsed() >= Duration::from_secs(1) {
-            store.record(&batch)?;
+            timed(&mut stats.store_seconds, || store.record(&batch))?;
             batch.clear();
             last_flush = Instant::now();
         }
         if last_heartbeat.elapsed() >= options.heartbeat_every {
             let keys: Vec<String> = running.keys().cloned().collect();
-            store.heartbeat(&keys)?;
+            timed(&mut stats.store_seconds, || store.heartbeat(&keys))?;
             last_heartbeat = Instant::now();
         }
     }
