@@ -218,21 +218,93 @@ fn a_job_that_goes_non_finite_fails_with_its_reason_and_the_others_finish() {
 }
 
 #[test]
-fn a_bad_manifest_is_refused_before_the_store_is_touched() {
+fn every_class_of_bad_manifest_exits_2_with_its_message_and_leaves_the_store_alone() {
     let dir = scratch("badmanifest");
-    let manifest = dir.join("bad.json");
-    std::fs::write(
-        &manifest,
-        r#"{"name": "x", "grid": {"appo.arms": ["arms7"]}}"#,
-    )
-    .unwrap();
-    let db = dir.join("never.sqlite");
-    let output = run(&manifest, &db, "1");
-    assert_eq!(output.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&output.stderr).contains("unknown arm set `arms7`"));
-    assert!(
-        !db.exists(),
-        "the store was created for a manifest that was refused"
+    // A store with a finished sweep in it, which no refused manifest may change.
+    let good = manifest(&dir, 1024);
+    let db = dir.join("existing.sqlite");
+    assert!(run(&good, &db, "2").status.success());
+    let before = contents(&good, &db);
+    for (text, expected) in [
+        (r#"{"name": "x", "grdi": {}}"#, "unknown field `grdi`"),
+        (
+            r#"{"name": "x", "grid": {"ppo.learning_rat": [0.1]}}"#,
+            "ppo.learning_rat: unknown field `learning_rat`",
+        ),
+        (r#"{"name": "x", "base": {"seed": "zero"}}"#, "seed"),
+        (
+            r#"{"name": "x", "base": {"algorithm": "dqn"}}"#,
+            "algorithm: unknown variant `dqn`",
+        ),
+        (
+            r#"{"name": "x", "grid": {"env.difficulty": ["brutal"]}}"#,
+            "unknown variant `brutal`, expected one of `easy`, `medium`, `hard`",
+        ),
+        (
+            r#"{"name": "x", "grid": {"appo.arms": ["arms7"]}}"#,
+            "unknown arm set `arms7`: expected arms6, arms9, arms12",
+        ),
+        (
+            r#"{"name": "x", "grid": {"seed": []}}"#,
+            "grid.seed: an axis needs at least one value",
+        ),
+        (
+            r#"{"name": "x", "grid": {"seed": [3, 3]}}"#,
+            "duplicate job",
+        ),
+        (
+            r#"{"name": "x", "base": {"budget": {"env_steps": 0}}}"#,
+            "budget.env_steps: must be positive",
+        ),
+        ("{not json", "not valid JSON"),
+    ] {
+        let path = dir.join("bad.json");
+        std::fs::write(&path, text).unwrap();
+        for store in [db.clone(), dir.join("never.sqlite")] {
+            let output = run(&path, &store, "1");
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            assert_eq!(output.status.code(), Some(2), "{text}: {stderr}");
+            assert!(
+                stderr.contains(expected),
+                "{text}: expected {expected:?} in {stderr}"
+            );
+        }
+        assert!(
+            !dir.join("never.sqlite").exists(),
+            "{text}: a store was created"
+        );
+    }
+    assert_eq!(contents(&good, &db), before);
+}
+
+#[test]
+fn plan_shows_what_the_store_already_has() {
+    let dir = scratch("plan");
+    let manifest = manifest(&dir, 1024);
+    let db = dir.join("plan.sqlite");
+    let plan = |db: &Path| {
+        let output = farm()
+            .args([
+                "plan",
+                manifest.to_str().unwrap(),
+                "--db",
+                db.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&output.stdout).to_string()
+    };
+    assert!(plan(&db).contains("6 jobs, 0 already done"));
+    assert!(!db.exists(), "plan never creates a store");
+    assert!(run(&manifest, &db, "2").status.success());
+    let after = plan(&db);
+    assert!(after.contains("6 jobs, 6 already done"), "{after}");
+    assert_eq!(
+        after
+            .lines()
+            .filter(|l| l.split_whitespace().nth(2) == Some("done"))
+            .count(),
+        6
     );
 }
 

@@ -1,10 +1,12 @@
-//! `farm plan`: the jobs a manifest expands into.
+//! `farm plan`: the jobs a manifest expands into, and what the store already has of them.
 
 use super::UsageError;
-use crate::farm::manifest::Manifest;
+use crate::farm::manifest::{Job, Manifest};
+use crate::farm::store::Store;
 use anyhow::{Context, Result};
 use clap::Args;
 use serde_json::json;
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -15,10 +17,13 @@ pub struct PlanArgs {
     /// Print the jobs as JSON (one array, with full resolved configs).
     #[arg(long)]
     json: bool,
+    /// The store to look up what is already done (read if it exists, never created).
+    #[arg(long, default_value = "results/farm.sqlite")]
+    db: PathBuf,
 }
 
 /// Reads, validates and expands a manifest; errors name the file and the JSON path.
-pub fn load(path: &PathBuf) -> Result<(Manifest, Vec<crate::farm::manifest::Job>)> {
+pub fn load(path: &PathBuf) -> Result<(Manifest, Vec<Job>)> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("failed to read manifest {}", path.display()))?;
     let manifest =
@@ -31,13 +36,25 @@ pub fn load(path: &PathBuf) -> Result<(Manifest, Vec<crate::farm::manifest::Job>
 
 pub fn run(args: &PlanArgs) -> Result<()> {
     let (manifest, jobs) = load(&args.manifest)?;
+    // Each job's status in the store, or "new".
+    let mut known: BTreeMap<String, String> = BTreeMap::new();
+    if args.db.exists() {
+        let store = Store::open(&args.db)?;
+        for job in &jobs {
+            if let Some((status, _, _)) = store.job_status(&job.key)? {
+                known.insert(job.key.clone(), status);
+            }
+        }
+    }
+    let status_of = |key: &str| known.get(key).map_or("new", String::as_str);
     let mut out = std::io::stdout().lock();
     if args.json {
         let rows: Vec<_> = jobs
             .iter()
-            .map(
-                |j| json!({"key": j.key, "variant": j.variant, "axes": j.axes, "config": j.config}),
-            )
+            .map(|j| {
+                json!({"key": j.key, "variant": j.variant, "axes": j.axes, "status": status_of(&j.key),
+                       "config": j.config})
+            })
             .collect();
         writeln!(
             out,
@@ -46,20 +63,28 @@ pub fn run(args: &PlanArgs) -> Result<()> {
         )?;
         return Ok(());
     }
-    writeln!(out, "sweep {}: {} jobs", manifest.name, jobs.len())?;
+    let done = jobs.iter().filter(|j| status_of(&j.key) == "done").count();
+    writeln!(
+        out,
+        "sweep {}: {} jobs, {} already done in {}",
+        manifest.name,
+        jobs.len(),
+        done,
+        args.db.display()
+    )?;
     if !manifest.description.is_empty() {
         writeln!(out, "{}", manifest.description)?;
     }
     writeln!(
         out,
-        "{:>4}  {:<12}  {:<6}  {:<8}  {:<10}  {:<10}  axes",
-        "#", "key", "algo", "env", "difficulty", "budget"
+        "{:>4}  {:<12}  {:<8}  {:<6}  {:<8}  {:<10}  {:<10}  axes",
+        "#", "key", "status", "algo", "env", "difficulty", "budget"
     )?;
     for (i, job) in jobs.iter().enumerate() {
         let c = &job.config;
-        let difficulty = match &c.env {
-            crate::env::EnvConfig::Auv(auv) => auv.difficulty.as_str(),
-            crate::env::EnvConfig::Pendulum(_) => "-",
+        let (env, difficulty) = match &c.env {
+            crate::env::EnvConfig::Auv(auv) => ("auv", auv.difficulty.as_str()),
+            crate::env::EnvConfig::Pendulum(_) => ("pendulum", "-"),
         };
         let budget = match (c.budget.episodes, c.budget.env_steps) {
             (Some(e), _) => format!("{e} ep"),
@@ -70,14 +95,12 @@ pub fn run(args: &PlanArgs) -> Result<()> {
         axes.extend(job.axes.iter().map(|(k, v)| format!("{k}={v}")));
         writeln!(
             out,
-            "{:>4}  {:<12}  {:<6}  {:<8}  {:<10}  {:<10}  {}",
+            "{:>4}  {:<12}  {:<8}  {:<6}  {:<8}  {:<10}  {:<10}  {}",
             i,
             &job.key[..12],
+            status_of(&job.key),
             c.algorithm.as_str(),
-            match c.env.kind() {
-                crate::env::EnvKind::Auv => "auv",
-                crate::env::EnvKind::Pendulum => "pendulum",
-            },
+            env,
             difficulty,
             budget,
             axes.join(" ")
