@@ -31,19 +31,23 @@ fn manifest(dir: &Path, steps: u64) -> PathBuf {
     path
 }
 
+/// `farm run MANIFEST --db DB --jobs N --quiet`, not yet started.
+fn run_command(manifest: &Path, db: &Path, jobs: &str) -> Command {
+    let mut command = farm();
+    command.args([
+        "run",
+        manifest.to_str().unwrap(),
+        "--db",
+        db.to_str().unwrap(),
+        "--jobs",
+        jobs,
+        "--quiet",
+    ]);
+    command
+}
+
 fn run(manifest: &Path, db: &Path, jobs: &str) -> Output {
-    farm()
-        .args([
-            "run",
-            manifest.to_str().unwrap(),
-            "--db",
-            db.to_str().unwrap(),
-            "--jobs",
-            jobs,
-            "--quiet",
-        ])
-        .output()
-        .unwrap()
+    run_command(manifest, db, jobs).output().unwrap()
 }
 
 /// Every job's episodes, keyed by job, and each job's (status, attempts).
@@ -111,16 +115,7 @@ fn kill_minus_nine_at_any_point_then_resume_loses_and_duplicates_nothing() {
 
     for (i, delay_ms) in [150u64, 600, 1100].into_iter().enumerate() {
         let db = dir.join(format!("killed-{i}.sqlite"));
-        let mut child = farm()
-            .args([
-                "run",
-                manifest.to_str().unwrap(),
-                "--db",
-                db.to_str().unwrap(),
-                "--jobs",
-                "2",
-                "--quiet",
-            ])
+        let mut child = run_command(&manifest, &db, "2")
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
@@ -158,16 +153,7 @@ fn two_concurrent_runs_on_one_store_run_every_job_exactly_once() {
     // Create the store first so the two runs do not race to create the schema.
     Store::open(&db).unwrap();
     let spawn = || {
-        farm()
-            .args([
-                "run",
-                manifest.to_str().unwrap(),
-                "--db",
-                db.to_str().unwrap(),
-                "--jobs",
-                "1",
-                "--quiet",
-            ])
+        run_command(&manifest, &db, "1")
             .stderr(Stdio::piped())
             .spawn()
             .unwrap()
@@ -382,16 +368,7 @@ fn ctrl_c_stops_at_an_episode_boundary_and_the_rerun_completes_the_sweep() {
     let expected = episodes_only(&contents(&manifest, &reference));
 
     let db = dir.join("interrupted.sqlite");
-    let child = farm()
-        .args([
-            "run",
-            manifest.to_str().unwrap(),
-            "--db",
-            db.to_str().unwrap(),
-            "--jobs",
-            "2",
-            "--quiet",
-        ])
+    let child = run_command(&manifest, &db, "2")
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();

@@ -116,7 +116,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
 /// response to run events.
 struct Reporter {
     bars: Option<(MultiProgress, ProgressBar)>,
-    running: BTreeMap<String, (String, Option<ProgressBar>, Vec<f64>)>,
+    running: BTreeMap<String, (String, Option<ProgressBar>, Vec<f64>, crate::algo::Budget)>,
     done: u64,
     total: u64,
 }
@@ -155,7 +155,7 @@ impl Reporter {
 
     fn report(&mut self, event: RunEvent) {
         match event {
-            RunEvent::JobStarted { key, label } => {
+            RunEvent::JobStarted { key, label, budget } => {
                 let bar = self.bars.as_ref().map(|(multi, _)| {
                     let bar = multi.add(ProgressBar::new_spinner());
                     bar.set_style(
@@ -165,18 +165,22 @@ impl Reporter {
                     bar.enable_steady_tick(Duration::from_millis(200));
                     bar
                 });
-                self.running.insert(key, (label, bar, Vec::new()));
+                self.running.insert(key, (label, bar, Vec::new(), budget));
             }
             RunEvent::JobProgress { key, episode } => {
-                if let Some((label, bar, returns)) = self.running.get_mut(&key) {
+                if let Some((label, bar, returns, budget)) = self.running.get_mut(&key) {
                     returns.push(episode.episode_return);
                     if let Some(bar) = bar {
                         let recent = &returns[returns.len().saturating_sub(20)..];
                         let mean = recent.iter().sum::<f64>() / recent.len() as f64;
+                        let of =
+                            |limit: Option<u64>| limit.map_or(String::new(), |l| format!("/{l}"));
                         bar.set_message(format!(
-                            "{label}: episode {}, {} env steps, recent return {mean:.1}",
+                            "{label}: episode {}{}, {}{} env steps, recent return {mean:.1}",
                             episode.index + 1,
-                            episode.env_steps
+                            of(budget.episodes),
+                            episode.env_steps,
+                            of(budget.env_steps)
                         ));
                     }
                 }
@@ -201,7 +205,7 @@ impl Reporter {
 
     fn close(&mut self, key: &str) -> String {
         match self.running.remove(key) {
-            Some((label, bar, _)) => {
+            Some((label, bar, _, _)) => {
                 if let (Some(bar), Some((multi, _))) = (bar, &self.bars) {
                     bar.finish_and_clear();
                     multi.remove(&bar);

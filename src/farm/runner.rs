@@ -65,6 +65,8 @@ pub enum RunEvent {
         key: String,
         /// A short description: algorithm, env, seed.
         label: String,
+        /// The job's budget.
+        budget: crate::algo::Budget,
     },
     /// A job's episode finished.
     JobProgress {
@@ -144,6 +146,7 @@ pub fn run(
                     report(RunEvent::JobStarted {
                         key: claim.key.clone(),
                         label: label(&claim),
+                        budget: claim.config.budget,
                     });
                     running.insert(claim.key.clone(), ());
                     let (sender, stop) = (sender.clone(), stop.clone());
