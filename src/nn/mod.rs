@@ -20,8 +20,8 @@ pub use adam::{Adam, clip_grad_norm, polyak};
 
 /// Whether this CPU has AVX2: hot element-wise loops (activations, the one-row forward,
 /// Adam) then run in a copy compiled for it, twice as wide as the crate's SSE2 baseline.
-/// AVX2 without FMA changes no result — every element sees the same IEEE operations in
-/// the same order — so runs stay bit-identical across x86 machines.
+/// AVX2 without FMA changes no result of ours — every element sees the same IEEE
+/// operations in the same order. (The gemm crate picks its own kernel by CPU.)
 #[inline]
 pub(crate) fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
