@@ -188,3 +188,35 @@ fn two_writers_on_one_file_never_claim_the_same_job() {
     assert_eq!(all.len(), 4);
     assert_eq!(unique.len(), 4, "a job was claimed twice: {claimed:?}");
 }
+
+#[test]
+fn re_registering_an_edited_manifest_keeps_results_and_follows_the_new_job_list() {
+    let (store, _) = fresh_store("edit");
+    let claim = store.claim("tiny", STALE, false).unwrap().unwrap();
+    store.record(&[(claim.key.clone(), episode(0))]).unwrap();
+    store
+        .finish(
+            &claim.key,
+            &Summary::of(&store.episodes(&claim.key).unwrap(), 200, 0, 1.0),
+        )
+        .unwrap();
+    // Seeds 0-1 only now: seed 0 is done, seed 1 pending, seeds 2-3 leave the sweep.
+    let edited = MANIFEST.replace(r#"{"range": [0, 4]}"#, r#"{"range": [0, 2]}"#);
+    let manifest = Manifest::parse(&edited).unwrap();
+    store
+        .register(&manifest, &edited, &manifest.expand().unwrap())
+        .unwrap();
+    assert_eq!(
+        store.counts("tiny").unwrap(),
+        JobCounts {
+            pending: 1,
+            done: 1,
+            ..Default::default()
+        }
+    );
+    assert_eq!(
+        store.episodes(&claim.key).unwrap().len(),
+        1,
+        "the done job's rows are kept"
+    );
+}

@@ -233,7 +233,8 @@ impl Store {
         }
     }
 
-    /// Records a sweep and its jobs (existing jobs — same key — are kept as they are).
+    /// Records a sweep and its jobs (existing jobs — same key — are kept as they are, with
+    /// their results; the sweep's job list becomes exactly `jobs`).
     pub fn register(
         &self,
         manifest: &Manifest,
@@ -254,6 +255,9 @@ impl Store {
             .bind(text_hash(text))
             .execute(&mut *tx)
             .await?;
+            // The sweep's job list is the manifest's current expansion; jobs it no longer
+            // names keep their rows but leave the sweep.
+            sqlx::query("DELETE FROM sweep_jobs WHERE sweep = ?").bind(&manifest.name).execute(&mut *tx).await?;
             for (position, job) in jobs.iter().enumerate() {
                 let config = serde_json::to_string(&job.config).expect("configs serialise");
                 let (env, difficulty) = match &job.config.env {
