@@ -4,8 +4,8 @@ use super::UsageError;
 use crate::config::{self, ConfigError};
 use crate::env::auv::world::Difficulty;
 use crate::env::auv::{AuvConfig, AuvEnv};
-use crate::env::pendulum::{Pendulum, PendulumConfig};
-use crate::env::{Env, EnvKind, Step, wrap_angle};
+use crate::env::pendulum::PendulumConfig;
+use crate::env::{Env, EnvConfig, EnvKind, Step, wrap_angle};
 use crate::plot::world::{Scene, render_svg};
 use crate::rng::{self, ChaCha8Rng, Purpose};
 use anyhow::{Context, Result, bail};
@@ -104,13 +104,7 @@ pub fn run(command: EnvCommand) -> Result<()> {
 }
 
 /// The config of the selected environment, resolved from defaults, file and flags.
-#[allow(clippy::large_enum_variant)] // one per command; boxing buys nothing
-enum ResolvedConfig {
-    Auv(AuvConfig),
-    Pendulum(PendulumConfig),
-}
-
-fn resolve(selection: &EnvSelection) -> Result<ResolvedConfig> {
+fn resolve(selection: &EnvSelection) -> Result<EnvConfig> {
     let overrides = match &selection.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -135,7 +129,7 @@ fn resolve(selection: &EnvSelection) -> Result<ResolvedConfig> {
                 config.difficulty = difficulty;
             }
             config.validate().context("invalid AUV config")?;
-            Ok(ResolvedConfig::Auv(config))
+            Ok(EnvConfig::Auv(config))
         }
         EnvKind::Pendulum => {
             if selection.difficulty.is_some() {
@@ -147,22 +141,15 @@ fn resolve(selection: &EnvSelection) -> Result<ResolvedConfig> {
                 None => PendulumConfig::default(),
             };
             config.validate().context("invalid Pendulum config")?;
-            Ok(ResolvedConfig::Pendulum(config))
+            Ok(EnvConfig::Pendulum(config))
         }
     }
-}
-
-fn build(config: ResolvedConfig, seed: u64) -> Result<Box<dyn Env>> {
-    Ok(match config {
-        ResolvedConfig::Auv(config) => Box::new(AuvEnv::new(config, seed)?),
-        ResolvedConfig::Pendulum(config) => Box::new(Pendulum::new(config)?),
-    })
 }
 
 fn info(selection: &EnvSelection) -> Result<()> {
     let config = resolve(selection)?;
     let (config_json, mut derived) = match &config {
-        ResolvedConfig::Auv(c) => {
+        EnvConfig::Auv(c) => {
             let mass = crate::env::auv::vehicle::Vehicle::new(c.vehicle.params());
             let m = mass.mass_matrix();
             let derived = json!({
@@ -175,9 +162,9 @@ fn info(selection: &EnvSelection) -> Result<()> {
             });
             (serde_json::to_value(c)?, derived)
         }
-        ResolvedConfig::Pendulum(c) => (serde_json::to_value(c)?, json!({})),
+        EnvConfig::Pendulum(c) => (serde_json::to_value(c)?, json!({})),
     };
-    let env = build(config, 0)?;
+    let env = config.build(0)?;
     let spec = env.spec();
     let observation: Vec<Value> = (0..spec.observation_dim())
         .map(|i| {
@@ -298,7 +285,7 @@ fn rollout(args: &RolloutArgs) -> Result<()> {
     if args.actions.is_none() && args.policy == Policy::TowardTarget && kind != EnvKind::Auv {
         bail!(UsageError("--policy toward-target needs --env auv".into()));
     }
-    let mut env = build(resolve(&args.selection)?, args.seed)?;
+    let mut env = resolve(&args.selection)?.build(args.seed)?;
     let mut source = match &args.actions {
         Some(name) if name == "-" => ActionSource::Lines {
             reader: Box::new(BufReader::new(std::io::stdin())),
@@ -411,7 +398,7 @@ fn write_step(
 }
 
 fn render(args: &RenderArgs) -> Result<()> {
-    let ResolvedConfig::Auv(config) = resolve(&args.selection)? else {
+    let EnvConfig::Auv(config) = resolve(&args.selection)? else {
         bail!(UsageError(
             "render draws the AUV site: use --env auv".into()
         ));

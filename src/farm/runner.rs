@@ -14,7 +14,7 @@
 use super::store::{Claim, Store, StoreError, Summary};
 use crate::algo::{self, EpisodeRecord, TrainEvent};
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
-use std::collections::BTreeMap;
+use std::collections::BTreeSet;
 use std::ops::ControlFlow;
 use std::panic::AssertUnwindSafe;
 use std::sync::Arc;
@@ -128,7 +128,7 @@ pub fn run(
         .expect("a thread pool can be built");
     let (sender, receiver): (Sender<WorkerEvent>, Receiver<WorkerEvent>) =
         crossbeam_channel::unbounded();
-    let mut running: BTreeMap<String, ()> = BTreeMap::new();
+    let mut running: BTreeSet<String> = BTreeSet::new();
     let mut stats = RunStats::default();
     let mut batch: Vec<(String, TrainEvent)> = Vec::with_capacity(options.batch_size);
     let mut last_flush = Instant::now();
@@ -148,7 +148,7 @@ pub fn run(
                         label: label(&claim),
                         budget: claim.config.budget,
                     });
-                    running.insert(claim.key.clone(), ());
+                    running.insert(claim.key.clone());
                     let (sender, stop) = (sender.clone(), stop.clone());
                     pool.spawn(move || run_job(claim, sender, stop));
                 }
@@ -211,7 +211,7 @@ pub fn run(
             last_flush = Instant::now();
         }
         if last_heartbeat.elapsed() >= options.heartbeat_every {
-            let keys: Vec<String> = running.keys().cloned().collect();
+            let keys: Vec<String> = running.iter().cloned().collect();
             timed(&mut stats.store_seconds, || store.heartbeat(&keys))?;
             last_heartbeat = Instant::now();
         }
