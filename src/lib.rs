@@ -23,4 +23,5 @@ pub mod env;
 pub mod farm;
 pub mod nn;
 pub mod plot;
+pub mod report;
 pub mod rng;

@@ -24,6 +24,8 @@ pub enum Purpose {
     Minibatch = 5,
     /// Evaluation episodes.
     Evaluation = 6,
+    /// Start poses and targets of the final policy's recorded trajectories.
+    Trajectory = 7,
 }
 
 /// The stream for `purpose` under `seed`.

@@ -17,6 +17,7 @@ pub mod eval;
 pub mod policy;
 pub mod ppo;
 pub mod sac;
+pub mod trajectory;
 
 pub use policy::Policy;
 
@@ -288,6 +289,8 @@ pub enum TrainEvent {
     BanditPull(BanditPullRecord),
     /// A policy update finished.
     Update(UpdateRecord),
+    /// After training: the final policy's path on one evaluation layout (AUV only).
+    Trajectory(trajectory::TrajectoryRecord),
 }
 
 /// Why a run could not go on.
@@ -328,13 +331,21 @@ pub struct TrainOutcome {
 /// Receives a run's events; `ControlFlow::Break` stops the run at the next episode end.
 pub type EventSink<'a> = dyn FnMut(TrainEvent) -> ControlFlow<()> + 'a;
 
-/// Trains `config` to its budget, reporting to `sink`.
+/// Trains `config` to its budget, reporting to `sink`; a run that was not stopped then
+/// reports its final policy's [`trajectory`]s.
 pub fn train(config: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, TrainError> {
     config.validate()?;
     let _flush = crate::nn::FlushSubnormals::new();
-    match config.algorithm {
+    let outcome = match config.algorithm {
         Algorithm::Ppo => ppo::train(config, sink),
         Algorithm::Appo => appo::train(config, sink),
         Algorithm::Sac => sac::train(config, sink),
+    }?;
+    if !outcome.stopped {
+        for path in trajectory::record(config, &outcome.policy)? {
+            // The run is over: a sink asking to stop now has nothing left to stop.
+            let _ = sink(TrainEvent::Trajectory(path));
+        }
     }
+    Ok(outcome)
 }

@@ -6,6 +6,7 @@
 
 mod env_cmd;
 pub mod plan_cmd;
+pub mod plot_cmd;
 pub mod report_cmd;
 pub mod run_cmd;
 pub mod train_cmd;
@@ -35,8 +36,10 @@ enum Command {
     /// Per sweep: jobs by status, env steps, throughput, failures with their reasons.
     Status(report_cmd::StatusArgs),
     /// One row per group of jobs: seeds done, last-100 mean ± std across seeds, variance,
-    /// success rate, env steps, wall time.
+    /// success rate, env steps, wall time; `--stats` adds bootstrap intervals, `--html` a page.
     Report(report_cmd::ReportArgs),
+    /// Draw the paper's Fig. 3-5 and the bandit's choices from the store (SVG and PNG).
+    Plot(plot_cmd::PlotArgs),
 }
 
 /// Input the user has to fix (exit code 2), as opposed to a failure while working.
@@ -54,6 +57,7 @@ pub fn main() -> ExitCode {
         Command::Run(args) => run_cmd::run(&args),
         Command::Status(args) => report_cmd::status(&args),
         Command::Report(args) => report_cmd::report(&args),
+        Command::Plot(args) => plot_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,10 +2,12 @@
 
 use super::UsageError;
 use crate::farm::store::{JobRow, Store};
-use anyhow::{Result, bail};
+use crate::plot::{self, FigureOptions};
+use crate::report::stats::{Bootstrap, Interval};
+use crate::report::{self, Statistics, html};
+use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use serde_json::{Value, json};
-use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -42,9 +44,54 @@ pub struct ReportArgs {
     /// the variant and every grid axis except `seed`.
     #[arg(long, value_delimiter = ',')]
     group_by: Option<Vec<String>>,
+    /// Add per-group mean, median and interquartile mean of the final scores with
+    /// stratified bootstrap intervals, and the probability of improvement between groups.
+    #[arg(long)]
+    stats: bool,
+    #[command(flatten)]
+    bootstrap: BootstrapArgs,
+    /// Also write one self-contained HTML page (manifest, tables, statistics, figures).
+    #[arg(long, value_name = "PATH")]
+    html: Option<PathBuf>,
+    /// Reward-curve smoothing window of the HTML page's figures (episodes).
+    #[arg(long, default_value_t = 20)]
+    smoothing: usize,
 }
 
-fn open_existing(db: &Path) -> Result<Store> {
+/// How confidence intervals are bootstrapped.
+#[derive(Debug, Clone, Args)]
+pub struct BootstrapArgs {
+    /// Bootstrap resamples for every confidence interval.
+    #[arg(long, default_value_t = 2000)]
+    resamples: usize,
+    /// Confidence level of the intervals.
+    #[arg(long, default_value_t = 0.95)]
+    confidence: f64,
+    /// Seed of the bootstrap resampling (same seed, same intervals).
+    #[arg(long, default_value_t = 0)]
+    bootstrap_seed: u64,
+}
+
+impl BootstrapArgs {
+    pub fn bootstrap(&self) -> Result<Bootstrap> {
+        if self.resamples == 0 {
+            bail!(UsageError("--resamples must be at least 1".into()));
+        }
+        if !(self.confidence > 0.0 && self.confidence < 1.0) {
+            bail!(UsageError(format!(
+                "--confidence must be between 0 and 1 (exclusive), got {}",
+                self.confidence
+            )));
+        }
+        Ok(Bootstrap {
+            resamples: self.resamples,
+            confidence: self.confidence,
+            seed: self.bootstrap_seed,
+        })
+    }
+}
+
+pub(crate) fn open_existing(db: &Path) -> Result<Store> {
     if !db.exists() {
         bail!(UsageError(format!(
             "no store at {}: run `farm run MANIFEST --db {}` first",
@@ -120,19 +167,6 @@ pub fn status(args: &StatusArgs) -> Result<()> {
     Ok(())
 }
 
-/// The value of grouping dimension `name` for `job`.
-fn dimension(job: &JobRow, name: &str) -> Value {
-    match name {
-        "variant" => json!(job.variant.as_deref().unwrap_or("-")),
-        "algorithm" => json!(job.algorithm),
-        "env" => json!(job.env),
-        "difficulty" => json!(job.difficulty),
-        "arms" => json!(job.arms),
-        "seed" => json!(job.seed),
-        axis => job.axes.get(axis).cloned().unwrap_or(Value::Null),
-    }
-}
-
 fn mean_std(values: &[f64]) -> (f64, f64) {
     let n = values.len() as f64;
     if values.is_empty() {
@@ -147,136 +181,277 @@ fn mean_std(values: &[f64]) -> (f64, f64) {
     (mean, std)
 }
 
-pub fn report(args: &ReportArgs) -> Result<()> {
-    let store = open_existing(&args.db)?;
-    let sweeps = match &args.sweep {
-        Some(name) => {
-            let all = store.sweeps()?;
-            if !all.contains(name) {
-                bail!(UsageError(format!(
-                    "no sweep `{name}` in {}; it has: {}",
-                    args.db.display(),
-                    all.join(", ")
-                )));
-            }
-            vec![name.clone()]
-        }
-        None => store.sweeps()?,
-    };
-    let mut rows: Vec<Value> = Vec::new();
-    for sweep in sweeps {
-        let jobs = store.jobs(&sweep)?;
-        let dims: Vec<String> = match &args.group_by {
-            Some(dims) => dims.clone(),
-            None => {
-                let mut dims = vec!["variant".to_string(), "algorithm".to_string()];
-                let mut axes: Vec<String> = jobs
-                    .iter()
-                    .flat_map(|j| j.axes.keys().cloned())
-                    .filter(|k| k != "seed")
-                    .collect();
-                axes.sort();
-                axes.dedup();
-                dims.extend(axes);
-                dims
-            }
-        };
-        let mut groups: BTreeMap<String, (Vec<Value>, Vec<&JobRow>)> = BTreeMap::new();
-        for job in &jobs {
-            let values: Vec<Value> = dims.iter().map(|d| dimension(job, d)).collect();
-            let key = serde_json::to_string(&values).expect("serialises");
-            groups
-                .entry(key)
-                .or_insert_with(|| (values, Vec::new()))
-                .1
-                .push(job);
-        }
-        // Keep the manifest's order of first appearance.
-        let mut ordered: Vec<&(Vec<Value>, Vec<&JobRow>)> = groups.values().collect();
-        ordered.sort_by_key(|(_, members)| jobs.iter().position(|j| j.key == members[0].key));
-        for (values, members) in ordered {
-            let done: Vec<_> = members.iter().filter_map(|j| j.summary.as_ref()).collect();
+/// The sweeps a command is about: the one asked for, or every sweep in the store.
+pub(crate) fn chosen_sweeps(
+    store: &Store,
+    db: &Path,
+    sweep: &Option<String>,
+) -> Result<Vec<String>> {
+    let all = store.sweeps()?;
+    match sweep {
+        Some(name) if !all.contains(name) => bail!(UsageError(format!(
+            "no sweep `{name}` in {}; it has: {}",
+            db.display(),
+            all.join(", ")
+        ))),
+        Some(name) => Ok(vec![name.clone()]),
+        None => Ok(all),
+    }
+}
+
+/// The grouping asked for, or the default one for `jobs`.
+pub(crate) fn dimensions(jobs: &[JobRow], group_by: &Option<Vec<String>>) -> Vec<String> {
+    group_by
+        .clone()
+        .unwrap_or_else(|| report::default_dimensions(jobs))
+}
+
+/// One row per group of `jobs`: the table behind the paper's Fig. 5.
+pub(crate) fn table_rows(sweep: &str, jobs: &[JobRow], dims: &[String]) -> Vec<Value> {
+    report::group(jobs, dims)
+        .iter()
+        .map(|g| {
+            let done: Vec<_> = g.jobs.iter().filter_map(|j| j.summary.as_ref()).collect();
             let (mean, std) = mean_std(&done.iter().map(|s| s.last100_mean).collect::<Vec<_>>());
             let (var, _) = mean_std(&done.iter().map(|s| s.last100_var).collect::<Vec<_>>());
             let (success, _) = mean_std(&done.iter().map(|s| s.success_rate).collect::<Vec<_>>());
             let mut row = serde_json::Map::new();
             row.insert("sweep".into(), json!(sweep));
-            for (d, v) in dims.iter().zip(values) {
+            for (d, v) in dims.iter().zip(&g.values) {
                 row.insert(d.clone(), v.clone());
             }
             row.insert("seeds_done".into(), json!(done.len()));
-            row.insert("jobs".into(), json!(members.len()));
+            row.insert("jobs".into(), json!(g.jobs.len()));
             row.insert("last100_mean".into(), json!(mean));
             row.insert("last100_mean_std".into(), json!(std));
             row.insert("last100_var".into(), json!(var));
             row.insert("success_rate".into(), json!(success));
             row.insert(
                 "env_steps".into(),
-                json!(members.iter().map(|j| j.env_steps).sum::<i64>()),
+                json!(g.jobs.iter().map(|j| j.env_steps).sum::<i64>()),
             );
             row.insert(
                 "wall_seconds".into(),
                 json!(done.iter().map(|s| s.wall_seconds).sum::<f64>()),
             );
-            rows.push(Value::Object(row));
+            Value::Object(row)
+        })
+        .collect()
+}
+
+/// The statistics of one sweep as rows: one per group, then one per ordered pair.
+pub(crate) fn statistics_rows(sweep: &str, statistics: &Statistics) -> (Vec<Value>, Vec<Value>) {
+    let interval = |row: &mut serde_json::Map<String, Value>, name: &str, i: &Interval| {
+        row.insert(name.into(), json!(i.estimate));
+        row.insert(format!("{name}_low"), json!(i.low));
+        row.insert(format!("{name}_high"), json!(i.high));
+    };
+    let groups = statistics
+        .groups
+        .iter()
+        .map(|g| {
+            let mut row = serde_json::Map::new();
+            row.insert("sweep".into(), json!(sweep));
+            row.insert("group".into(), json!(g.label));
+            row.insert("tasks".into(), json!(g.tasks));
+            row.insert("runs".into(), json!(g.runs));
+            interval(&mut row, "mean", &g.mean);
+            interval(&mut row, "median", &g.median);
+            interval(&mut row, "iqm", &g.iqm);
+            Value::Object(row)
+        })
+        .collect();
+    let pairs = statistics
+        .improvements
+        .iter()
+        .map(|p| {
+            let mut row = serde_json::Map::new();
+            row.insert("sweep".into(), json!(sweep));
+            row.insert("x".into(), json!(p.x));
+            row.insert("y".into(), json!(p.y));
+            row.insert("tasks".into(), json!(p.tasks));
+            interval(&mut row, "p_x_greater_y", &p.probability);
+            Value::Object(row)
+        })
+        .collect();
+    (groups, pairs)
+}
+
+pub fn report(args: &ReportArgs) -> Result<()> {
+    let store = open_existing(&args.db)?;
+    let bootstrap = args.bootstrap.bootstrap()?;
+    let mut rows: Vec<Value> = Vec::new();
+    let mut group_stats: Vec<Value> = Vec::new();
+    let mut pair_stats: Vec<Value> = Vec::new();
+    let mut sections = Vec::new();
+    for sweep in chosen_sweeps(&store, &args.db, &args.sweep)? {
+        let jobs = store.jobs(&sweep)?;
+        let dims = dimensions(&jobs, &args.group_by);
+        let sweep_rows = table_rows(&sweep, &jobs, &dims);
+        let statistics = if args.stats || args.html.is_some() {
+            report::statistics(&jobs, &dims, &bootstrap)
+        } else {
+            Statistics::default()
+        };
+        if args.stats {
+            let (groups, pairs) = statistics_rows(&sweep, &statistics);
+            group_stats.extend(groups);
+            pair_stats.extend(pairs);
         }
+        if args.html.is_some() {
+            let options = FigureOptions {
+                group_by: dims.clone(),
+                smoothing: args.smoothing,
+                bootstrap,
+            };
+            let (figures, skipped) = plot::sweep_figures(&store, &sweep, &jobs, &options)?;
+            sections.push(html::Section {
+                manifest: store.manifest(&sweep)?.unwrap_or_default(),
+                table_columns: table_columns(&sweep_rows, &args.group_by),
+                table: sweep_rows.clone(),
+                statistics,
+                figures,
+                skipped,
+                sweep,
+            });
+        }
+        rows.extend(sweep_rows);
     }
     let mut out = std::io::stdout().lock();
     match args.format {
+        Format::Json if args.stats => writeln!(
+            out,
+            "{}",
+            serde_json::to_string_pretty(&json!({
+                "groups": rows,
+                "statistics": group_stats,
+                "improvements": pair_stats,
+            }))?
+        )?,
         Format::Json => writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?,
         Format::Csv | Format::Md => {
-            const STATS: [&str; 8] = [
-                "seeds_done",
-                "jobs",
-                "last100_mean",
-                "last100_mean_std",
-                "last100_var",
-                "success_rate",
-                "env_steps",
-                "wall_seconds",
-            ];
-            // sweep, then the grouping dimensions in the order asked, then the statistics.
-            let mut columns: Vec<String> = vec!["sweep".into()];
-            for row in &rows {
-                for key in row.as_object().expect("rows are objects").keys() {
-                    if key != "sweep" && !STATS.contains(&key.as_str()) && !columns.contains(key) {
-                        columns.push(key.clone());
-                    }
+            let markdown = args.format == Format::Md;
+            write_table(
+                &mut out,
+                &rows,
+                &table_columns(&rows, &args.group_by),
+                markdown,
+            )?;
+            if args.stats {
+                if markdown {
+                    writeln!(
+                        out,
+                        "\nFinal score (last-100 mean) per group, {:.0} % stratified bootstrap intervals ({} resamples):\n",
+                        100.0 * bootstrap.confidence,
+                        bootstrap.resamples
+                    )?;
+                } else {
+                    writeln!(out)?;
                 }
-            }
-            if let Some(dims) = &args.group_by {
-                columns[1..]
-                    .sort_by_key(|c| dims.iter().position(|d| d == c).unwrap_or(usize::MAX));
-            }
-            columns.extend(STATS.iter().map(|s| s.to_string()));
-            let cell = |v: &Value| match v {
-                Value::String(s) => s.clone(),
-                Value::Number(n) if n.is_f64() => format!("{:.2}", n.as_f64().unwrap()),
-                Value::Null => "-".into(),
-                other => other.to_string(),
-            };
-            if args.format == Format::Csv {
-                writeln!(out, "{}", columns.join(","))?;
-                for row in &rows {
-                    let cells: Vec<String> = columns
-                        .iter()
-                        .map(|c| row[c].to_string().trim_matches('"').to_string())
-                        .collect();
-                    writeln!(out, "{}", cells.join(","))?;
-                }
-            } else {
-                writeln!(out, "| {} |", columns.join(" | "))?;
-                writeln!(
-                    out,
-                    "|{}|",
-                    columns.iter().map(|_| "---").collect::<Vec<_>>().join("|")
+                write_table(
+                    &mut out,
+                    &group_stats,
+                    &interval_columns(
+                        &["sweep", "group", "tasks", "runs"],
+                        &["mean", "median", "iqm"],
+                    ),
+                    markdown,
                 )?;
-                for row in &rows {
-                    let cells: Vec<String> = columns.iter().map(|c| cell(&row[c])).collect();
-                    writeln!(out, "| {} |", cells.join(" | "))?;
+                if markdown {
+                    writeln!(
+                        out,
+                        "\nProbability of improvement P(X > Y), averaged over shared tasks:\n"
+                    )?;
+                } else {
+                    writeln!(out)?;
                 }
+                write_table(
+                    &mut out,
+                    &pair_stats,
+                    &interval_columns(&["sweep", "x", "y", "tasks"], &["p_x_greater_y"]),
+                    markdown,
+                )?;
             }
         }
+    }
+    if let Some(path) = &args.html {
+        html::write(path, &sections)
+            .with_context(|| format!("failed to write the report {}", path.display()))?;
+        writeln!(out, "wrote {}", path.display())?;
+    }
+    Ok(())
+}
+
+const TABLE_STATS: [&str; 8] = [
+    "seeds_done",
+    "jobs",
+    "last100_mean",
+    "last100_mean_std",
+    "last100_var",
+    "success_rate",
+    "env_steps",
+    "wall_seconds",
+];
+
+/// sweep, then the grouping dimensions in the order asked, then the statistics.
+pub(crate) fn table_columns(rows: &[Value], group_by: &Option<Vec<String>>) -> Vec<String> {
+    let mut columns: Vec<String> = vec!["sweep".into()];
+    for row in rows {
+        for key in row.as_object().expect("rows are objects").keys() {
+            if key != "sweep" && !TABLE_STATS.contains(&key.as_str()) && !columns.contains(key) {
+                columns.push(key.clone());
+            }
+        }
+    }
+    if let Some(dims) = group_by {
+        columns[1..].sort_by_key(|c| dims.iter().position(|d| d == c).unwrap_or(usize::MAX));
+    }
+    columns.extend(TABLE_STATS.iter().map(|s| s.to_string()));
+    columns
+}
+
+/// `leading` columns, then each interval statistic with its low and high end.
+fn interval_columns(leading: &[&str], intervals: &[&str]) -> Vec<String> {
+    let mut columns: Vec<String> = leading.iter().map(|c| c.to_string()).collect();
+    for name in intervals {
+        columns.extend([
+            name.to_string(),
+            format!("{name}_low"),
+            format!("{name}_high"),
+        ]);
+    }
+    columns
+}
+
+fn write_table(
+    out: &mut impl Write,
+    rows: &[Value],
+    columns: &[String],
+    markdown: bool,
+) -> std::io::Result<()> {
+    if columns.is_empty() {
+        return Ok(());
+    }
+    if !markdown {
+        writeln!(out, "{}", columns.join(","))?;
+        for row in rows {
+            let cells: Vec<String> = columns
+                .iter()
+                .map(|c| row[c].to_string().trim_matches('"').to_string())
+                .collect();
+            writeln!(out, "{}", cells.join(","))?;
+        }
+        return Ok(());
+    }
+    writeln!(out, "| {} |", columns.join(" | "))?;
+    writeln!(
+        out,
+        "|{}|",
+        columns.iter().map(|_| "---").collect::<Vec<_>>().join("|")
+    )?;
+    for row in rows {
+        let cells: Vec<String> = columns.iter().map(|c| report::cell_text(&row[c])).collect();
+        writeln!(out, "| {} |", cells.join(" | "))?;
     }
     Ok(())
 }

@@ -14,7 +14,8 @@
 //!   than the stale limit, or its owner was a process on this host that no longer exists.
 
 use super::manifest::{Job, Manifest};
-use crate::algo::{EpisodeRecord, RunConfig, TrainEvent};
+use crate::algo::trajectory::TrajectoryRecord;
+use crate::algo::{BanditPullRecord, EpisodeRecord, RunConfig, TrainEvent};
 use crate::env::{EnvConfig, Outcome};
 use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
@@ -515,16 +516,93 @@ impl Store {
                     env_steps: r.get::<i64, _>(1) as u64,
                     episode_return: r.get(2),
                     length: r.get::<i64, _>(3) as u32,
-                    outcome: serde_json::from_value(serde_json::Value::String(outcome.clone()))
-                        .map_err(|_| StoreError::Other {
-                            path: self.path.clone(),
-                            message: format!("unknown outcome {outcome:?}"),
-                        })?,
+                    outcome: self.parse_outcome(outcome)?,
                     reward_terms: [r.get(5), r.get(6), r.get(7)],
                     targets_reached: r.get::<i64, _>(8) as u32,
                 })
             })
             .collect()
+    }
+
+    /// The stored bandit pulls of a job, in update order.
+    pub fn bandit_pulls(&self, key: &str) -> Result<Vec<BanditPullRecord>, StoreError> {
+        let rows = self
+            .runtime
+            .block_on(
+                sqlx::query(
+                    "SELECT update_index, arm, clip, reward, arm_values, arm_counts
+                     FROM bandit_pulls WHERE job = ? ORDER BY update_index",
+                )
+                .bind(key)
+                .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.sql(e))?;
+        rows.iter()
+            .map(|r| {
+                Ok(BanditPullRecord {
+                    update: r.get::<i64, _>(0) as u64,
+                    arm: r.get::<i64, _>(1) as usize,
+                    clip: r.get(2),
+                    reward: r.get(3),
+                    values: self.parse_json(&r.get::<String, _>(4), "arm_values")?,
+                    counts: self.parse_json(&r.get::<String, _>(5), "arm_counts")?,
+                })
+            })
+            .collect()
+    }
+
+    /// The stored trajectories of a job, by layout.
+    pub fn trajectories(&self, key: &str) -> Result<Vec<TrajectoryRecord>, StoreError> {
+        let rows = self
+            .runtime
+            .block_on(
+                sqlx::query(
+                    "SELECT layout, outcome, episode_return, targets_reached, site, path
+                     FROM trajectories WHERE job = ? ORDER BY layout",
+                )
+                .bind(key)
+                .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.sql(e))?;
+        rows.iter()
+            .map(|r| {
+                Ok(TrajectoryRecord {
+                    layout: r.get::<i64, _>(0) as u32,
+                    outcome: self.parse_outcome(r.get(1))?,
+                    episode_return: r.get(2),
+                    targets_reached: r.get::<i64, _>(3) as u32,
+                    site: self.parse_json(&r.get::<String, _>(4), "site")?,
+                    path: self.parse_json(&r.get::<String, _>(5), "path")?,
+                })
+            })
+            .collect()
+    }
+
+    /// The manifest text a sweep was registered with.
+    pub fn manifest(&self, sweep: &str) -> Result<Option<String>, StoreError> {
+        self.runtime
+            .block_on(
+                sqlx::query("SELECT manifest FROM sweeps WHERE name = ?")
+                    .bind(sweep)
+                    .fetch_optional(&self.pool),
+            )
+            .map(|row| row.map(|r| r.get(0)))
+            .map_err(|e| self.sql(e))
+    }
+
+    fn parse_outcome(&self, outcome: String) -> Result<Outcome, StoreError> {
+        self.parse_json(&serde_json::Value::String(outcome).to_string(), "outcome")
+    }
+
+    fn parse_json<T: serde::de::DeserializeOwned>(
+        &self,
+        text: &str,
+        column: &str,
+    ) -> Result<T, StoreError> {
+        serde_json::from_str(text).map_err(|e| StoreError::Other {
+            path: self.path.clone(),
+            message: format!("corrupt {column} {text:.40?}: {e}"),
+        })
     }
 
     /// Rewrites a running job's owner and heartbeat, to stage a dead or silent owner in
@@ -675,6 +753,7 @@ async fn discard_partial(tx: &mut Transaction<'_, Sqlite>, key: &str) -> Result<
         "DELETE FROM evaluations WHERE job = ?",
         "DELETE FROM bandit_pulls WHERE job = ?",
         "DELETE FROM summaries WHERE job = ?",
+        "DELETE FROM trajectories WHERE job = ?",
     ] {
         sqlx::query(statement).bind(key).execute(&mut **tx).await?;
     }
@@ -732,6 +811,21 @@ async fn insert_event(
             .bind(p.reward)
             .bind(serde_json::to_string(&p.values).expect("serialises"))
             .bind(serde_json::to_string(&p.counts).expect("serialises"))
+            .execute(&mut **tx)
+            .await?;
+        }
+        TrainEvent::Trajectory(t) => {
+            sqlx::query(
+                "INSERT INTO trajectories (job, layout, outcome, episode_return, targets_reached, site, path)
+                 VALUES (?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(key)
+            .bind(t.layout as i64)
+            .bind(t.outcome.as_str())
+            .bind(t.episode_return)
+            .bind(t.targets_reached as i64)
+            .bind(serde_json::to_string(&t.site).expect("serialises"))
+            .bind(serde_json::to_string(&t.path).expect("serialises"))
             .execute(&mut **tx)
             .await?;
         }

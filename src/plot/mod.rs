@@ -1,3 +1,183 @@
-//! Pictures, rendered to strings (SVG); writing them to disk is the caller's job.
+//! Pictures, rendered to strings (SVG) and rasterised to PNG; writing them to disk is the
+//! caller's job.
+//!
+//! Every chart is SVG written by [`svg`]; [`png`] rasterises that same SVG with a bundled
+//! font, so the two files of a figure always agree.
 
+pub mod bandit;
+pub mod bars;
+pub mod curves;
+pub mod png;
+pub mod svg;
+pub mod trajectories;
 pub mod world;
+
+use crate::farm::store::{JobRow, Store, StoreError};
+use crate::report::{Group, group, stats::Bootstrap};
+
+/// One finished figure.
+#[derive(Debug, Clone)]
+pub struct Figure {
+    /// File stem, e.g. `fig3_reward_curves`.
+    pub name: &'static str,
+    /// Its title.
+    pub title: String,
+    /// The SVG document.
+    pub svg: String,
+}
+
+/// How a sweep's figures are drawn.
+#[derive(Debug, Clone)]
+pub struct FigureOptions {
+    /// Grouping dimensions: one line, bar or panel per group.
+    pub group_by: Vec<String>,
+    /// Reward-curve smoothing window (episodes).
+    pub smoothing: usize,
+    /// Bootstrap of the curve bands and error bars.
+    pub bootstrap: Bootstrap,
+}
+
+/// Every figure the finished jobs of `sweep` support, in the paper's order (Fig. 3, 4, 5)
+/// and then the bandit's. A figure without data (no APPO job, no trajectories) is left
+/// out; the second value says which and why.
+pub fn sweep_figures(
+    store: &Store,
+    sweep: &str,
+    jobs: &[JobRow],
+    options: &FigureOptions,
+) -> Result<(Vec<Figure>, Vec<String>), StoreError> {
+    let done: Vec<JobRow> = jobs
+        .iter()
+        .filter(|j| j.status == "done")
+        .cloned()
+        .collect();
+    let groups = group(&done, &options.group_by);
+    let mut figures = Vec::new();
+    let mut skipped = Vec::new();
+    if groups.is_empty() {
+        skipped.push(format!("{sweep}: no finished jobs yet, so no figures"));
+        return Ok((figures, skipped));
+    }
+
+    let curves = groups
+        .iter()
+        .map(|g| {
+            Ok(curves::CurveGroup {
+                label: g.label.clone(),
+                runs: g
+                    .jobs
+                    .iter()
+                    .map(|j| {
+                        let episodes = store.episodes(&j.key)?;
+                        Ok(episodes.iter().map(|e| e.episode_return).collect())
+                    })
+                    .collect::<Result<_, StoreError>>()?,
+            })
+        })
+        .collect::<Result<Vec<_>, StoreError>>()?;
+    let curve_options = curves::CurveOptions {
+        smoothing: options.smoothing,
+        bootstrap: options.bootstrap,
+        ..curves::CurveOptions::default()
+    };
+    let title = format!("Reward curves — {sweep}");
+    figures.push(Figure {
+        name: "fig3_reward_curves",
+        svg: curves::render(&title, &curves, &curve_options),
+        title,
+    });
+
+    let mut panels = Vec::new();
+    for g in &groups {
+        if let Some(panel) = first_trajectory(store, g)? {
+            panels.push(panel);
+        }
+    }
+    if panels.is_empty() {
+        skipped.push(format!(
+            "{sweep}: fig4_trajectories needs AUV jobs finished by this farm version (none store trajectories)"
+        ));
+    } else {
+        let title = format!("Trajectories of the final policies — {sweep}");
+        figures.push(Figure {
+            name: "fig4_trajectories",
+            svg: trajectories::render(&title, &panels),
+            title,
+        });
+    }
+
+    let bars: Vec<bars::BarGroup> = groups
+        .iter()
+        .map(|g| {
+            let summaries: Vec<_> = g.jobs.iter().filter_map(|j| j.summary.as_ref()).collect();
+            bars::BarGroup {
+                label: g.label.clone(),
+                means: summaries.iter().map(|s| s.last100_mean).collect(),
+                variances: summaries.iter().map(|s| s.last100_var).collect(),
+            }
+        })
+        .collect();
+    let title = format!("Mean and variance of the last-100-episode return — {sweep}");
+    figures.push(Figure {
+        name: "fig5_mean_variance",
+        svg: bars::render(&title, &bars, &options.bootstrap),
+        title,
+    });
+
+    let mut runs = Vec::new();
+    for g in &groups {
+        for job in &g.jobs {
+            let pulls = store.bandit_pulls(&job.key)?;
+            let Some(last) = pulls.last() else { continue };
+            // Each pull names its arm's clip bound; the bandit tries every arm first, so
+            // the pulls spell out the whole arm set (an arm never pulled stays NaN).
+            let mut clips = vec![f64::NAN; last.values.len()];
+            for p in &pulls {
+                clips[p.arm] = p.clip;
+            }
+            runs.push(bandit::BanditRun {
+                group: g.label.clone(),
+                seed: job.seed,
+                pulled: pulls.iter().map(|p| p.clip).collect(),
+                clips,
+                final_values: last.values.clone(),
+            });
+        }
+    }
+    if runs.is_empty() {
+        skipped.push(format!(
+            "{sweep}: the bandit figures need finished APPO jobs"
+        ));
+    } else {
+        let title = format!("Clip bound chosen by the bandit at each update — {sweep}");
+        figures.push(Figure {
+            name: "bandit_pulls",
+            svg: bandit::render_pulls(&title, &runs),
+            title,
+        });
+        let title = format!("Final value estimate of each arm — {sweep}");
+        figures.push(Figure {
+            name: "bandit_values",
+            svg: bandit::render_values(&title, &runs),
+            title,
+        });
+    }
+    Ok((figures, skipped))
+}
+
+/// Layout 0 of the group's first run that recorded trajectories.
+fn first_trajectory(
+    store: &Store,
+    group: &Group<'_>,
+) -> Result<Option<trajectories::TrajectoryPanel>, StoreError> {
+    for job in &group.jobs {
+        if let Some(trajectory) = store.trajectories(&job.key)?.into_iter().next() {
+            return Ok(Some(trajectories::TrajectoryPanel {
+                group: group.label.clone(),
+                seed: job.seed,
+                trajectory,
+            }));
+        }
+    }
+    Ok(None)
+}

@@ -4,6 +4,7 @@
 //! The SVG is written by hand (it is a few dozen elements) so that it needs no fonts or
 //! libraries to produce, and opens in any browser.
 
+use super::svg::escape;
 use crate::env::Env;
 use crate::env::auv::AuvEnv;
 use crate::env::auv::world::Obstacle;
@@ -64,21 +65,40 @@ const MARGIN: f64 = 40.0;
 const HEADER: f64 = 36.0;
 const LEGEND: f64 = 64.0;
 
+/// The pixel size of `scene`'s picture.
+pub fn scene_size(scene: &Scene) -> (f64, f64) {
+    let [w, h] = scene.size;
+    (
+        2.0 * MARGIN + w * SCALE,
+        HEADER + 2.0 * MARGIN + h * SCALE + LEGEND,
+    )
+}
+
 /// Renders `scene` as a standalone SVG document.
 pub fn render_svg(scene: &Scene) -> String {
+    let (width, height) = scene_size(scene);
+    format!(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="{height:.0}" viewBox="0 0 {width:.0} {height:.0}" font-family="{}, sans-serif">
+{}</svg>
+"#,
+        super::svg::FONT_FAMILY,
+        scene_elements(scene)
+    )
+}
+
+/// The elements of `scene`'s picture, from (0, 0) to [`scene_size`], for a document of
+/// its own or a panel of a larger one.
+pub fn scene_elements(scene: &Scene) -> String {
     let [w, h] = scene.size;
-    let width = 2.0 * MARGIN + w * SCALE;
-    let height = HEADER + 2.0 * MARGIN + h * SCALE + LEGEND;
+    let (width, height) = scene_size(scene);
     let px = |x: f64| MARGIN + x * SCALE;
     let py = |y: f64| HEADER + MARGIN + (h - y) * SCALE;
     let mut svg = String::new();
     let out = &mut svg;
-    // Writing to a String cannot fail.
     let _ = writeln!(
         out,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="{height:.0}" viewBox="0 0 {width:.0} {height:.0}" font-family="DejaVu Sans, Helvetica, Arial, sans-serif">"#
+        r#"<rect width="{width:.0}" height="{height:.0}" fill="white"/>"#
     );
-    let _ = writeln!(out, r#"<rect width="100%" height="100%" fill="white"/>"#);
     let _ = writeln!(
         out,
         r##"<text x="{MARGIN}" y="24" font-size="16" fill="#1d3557">{}</text>"##,
@@ -132,41 +152,43 @@ pub fn render_svg(scene: &Scene) -> String {
 
     // Sonar fan under everything else, clipped to the site like the sound it stands for.
     let [vx, vy, psi] = scene.pose;
-    let _ = writeln!(
-        out,
-        r#"<clipPath id="site"><rect x="{}" y="{}" width="{}" height="{}"/></clipPath>"#,
-        px(0.0),
-        py(h),
-        w * SCALE,
-        h * SCALE
-    );
-    let _ = writeln!(
-        out,
-        r##"<circle cx="{:.1}" cy="{:.1}" r="{:.1}" fill="#457b9d" fill-opacity="0.06" stroke="#457b9d" stroke-dasharray="2 4" clip-path="url(#site)"/>"##,
-        px(vx),
-        py(vy),
-        scene.detection_range * SCALE
-    );
-    for &(angle, reading) in &scene.beams {
-        let a = psi + angle;
-        let (ex, ey) = (vx + reading * a.cos(), vy + reading * a.sin());
-        let hit = reading < scene.detection_range - 1e-9;
-        let colour = if hit { "#e76f51" } else { "#8ecae6" };
+    if !scene.beams.is_empty() {
         let _ = writeln!(
             out,
-            r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{colour}" stroke-width="1"/>"#,
+            r#"<clipPath id="site"><rect x="{}" y="{}" width="{}" height="{}"/></clipPath>"#,
+            px(0.0),
+            py(h),
+            w * SCALE,
+            h * SCALE
+        );
+        let _ = writeln!(
+            out,
+            r##"<circle cx="{:.1}" cy="{:.1}" r="{:.1}" fill="#457b9d" fill-opacity="0.06" stroke="#457b9d" stroke-dasharray="2 4" clip-path="url(#site)"/>"##,
             px(vx),
             py(vy),
-            px(ex),
-            py(ey)
+            scene.detection_range * SCALE
         );
-        if hit {
+        for &(angle, reading) in &scene.beams {
+            let a = psi + angle;
+            let (ex, ey) = (vx + reading * a.cos(), vy + reading * a.sin());
+            let hit = reading < scene.detection_range - 1e-9;
+            let colour = if hit { "#e76f51" } else { "#8ecae6" };
             let _ = writeln!(
                 out,
-                r#"<circle cx="{:.1}" cy="{:.1}" r="2" fill="{colour}"/>"#,
+                r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{colour}" stroke-width="1"/>"#,
+                px(vx),
+                py(vy),
                 px(ex),
                 py(ey)
             );
+            if hit {
+                let _ = writeln!(
+                    out,
+                    r#"<circle cx="{:.1}" cy="{:.1}" r="2" fill="{colour}"/>"#,
+                    px(ex),
+                    py(ey)
+                );
+            }
         }
     }
 
@@ -250,7 +272,10 @@ pub fn render_svg(scene: &Scene) -> String {
         ),
         ("#f4a261", "path".into()),
     ];
-    for (i, (colour, label)) in items.iter().enumerate() {
+    let items = items
+        .iter()
+        .filter(|(colour, _)| *colour != "#e76f51" || !scene.beams.is_empty());
+    for (i, (colour, label)) in items.enumerate() {
         let (lx, row) = (MARGIN + (i % 3) as f64 * 270.0, ly + (i / 3) as f64 * 22.0);
         let _ = writeln!(
             out,
@@ -264,12 +289,5 @@ pub fn render_svg(scene: &Scene) -> String {
             escape(label)
         );
     }
-    svg.push_str("</svg>\n");
     svg
-}
-
-fn escape(text: &str) -> String {
-    text.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
 }

@@ -1,0 +1,64 @@
+//! `farm plot`: the paper's figures (and the bandit's) from a store, as SVG and PNG.
+
+use super::report_cmd::{BootstrapArgs, chosen_sweeps, dimensions, open_existing};
+use crate::plot::{self, FigureOptions};
+use anyhow::{Context, Result};
+use clap::Args;
+use std::io::Write;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// The SQLite store.
+    #[arg(long, default_value = "results/farm.sqlite")]
+    db: PathBuf,
+    /// The sweep (default: every sweep in the store).
+    #[arg(long)]
+    sweep: Option<String>,
+    /// Directory for the figures; each sweep gets a subdirectory.
+    #[arg(long, default_value = "results/figures")]
+    out: PathBuf,
+    /// One line, bar or panel per group of these dimensions, comma-separated (as for
+    /// `farm report`). Default: the variant and every grid axis except `seed`.
+    #[arg(long, value_delimiter = ',')]
+    group_by: Option<Vec<String>>,
+    /// Reward curves: trailing moving-average window in episodes (1 for none).
+    #[arg(long, default_value_t = 20)]
+    smoothing: usize,
+    #[command(flatten)]
+    bootstrap: BootstrapArgs,
+}
+
+pub fn run(args: &PlotArgs) -> Result<()> {
+    let store = open_existing(&args.db)?;
+    let bootstrap = args.bootstrap.bootstrap()?;
+    let mut out = std::io::stdout().lock();
+    for sweep in chosen_sweeps(&store, &args.db, &args.sweep)? {
+        let jobs = store.jobs(&sweep)?;
+        let options = FigureOptions {
+            group_by: dimensions(&jobs, &args.group_by),
+            smoothing: args.smoothing.max(1),
+            bootstrap,
+        };
+        let (figures, skipped) = plot::sweep_figures(&store, &sweep, &jobs, &options)?;
+        let dir = args.out.join(&sweep);
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("failed to create {}", dir.display()))?;
+        for figure in &figures {
+            let svg_path = dir.join(format!("{}.svg", figure.name));
+            std::fs::write(&svg_path, &figure.svg)
+                .with_context(|| format!("failed to write {}", svg_path.display()))?;
+            let png = plot::png::render(&figure.svg)
+                .map_err(anyhow::Error::msg)
+                .with_context(|| format!("failed to render {} as PNG", figure.name))?;
+            let png_path = svg_path.with_extension("png");
+            std::fs::write(&png_path, png)
+                .with_context(|| format!("failed to write {}", png_path.display()))?;
+            writeln!(out, "wrote {} and .png", svg_path.display())?;
+        }
+        for note in skipped {
+            writeln!(out, "skipped {note}")?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,210 @@
+//! Beyond the paper: what APPO's bandit did. A heat-strip per run of the clip bound it
+//! pulled at each update, and each arm's final value estimate per group.
+
+use super::svg::{Axes, Canvas, colour, escape, legend, legend_rows};
+
+/// One APPO run's bandit history.
+#[derive(Debug, Clone)]
+pub struct BanditRun {
+    /// The run's group (legend name).
+    pub group: String,
+    /// Its seed.
+    pub seed: i64,
+    /// The clip bound ε pulled at each update, in update order.
+    pub pulled: Vec<f64>,
+    /// The arm set's clip bounds, in arm order.
+    pub clips: Vec<f64>,
+    /// Each arm's value estimate after the last pull (`None`: never tried).
+    pub final_values: Vec<Option<f64>>,
+}
+
+/// Viridis, sampled: dark for small clip bounds, yellow for large ones.
+const VIRIDIS: [(f64, f64, f64); 6] = [
+    (68.0, 1.0, 84.0),
+    (65.0, 68.0, 135.0),
+    (42.0, 120.0, 142.0),
+    (34.0, 168.0, 132.0),
+    (122.0, 209.0, 81.0),
+    (253.0, 231.0, 37.0),
+];
+
+fn viridis(t: f64) -> String {
+    let t = t.clamp(0.0, 1.0) * (VIRIDIS.len() - 1) as f64;
+    let i = (t.floor() as usize).min(VIRIDIS.len() - 2);
+    let f = t - i as f64;
+    let (a, b) = (VIRIDIS[i], VIRIDIS[i + 1]);
+    let mix = |x: f64, y: f64| (x + (y - x) * f).round() as u8;
+    format!(
+        "#{:02x}{:02x}{:02x}",
+        mix(a.0, b.0),
+        mix(a.1, b.1),
+        mix(a.2, b.2)
+    )
+}
+
+/// Every clip bound that occurs in `runs`, ascending.
+fn clip_levels(runs: &[BanditRun]) -> Vec<f64> {
+    let mut levels: Vec<f64> = runs
+        .iter()
+        .flat_map(|r| r.clips.iter().copied())
+        .filter(|c| c.is_finite())
+        .collect();
+    levels.sort_by(f64::total_cmp);
+    levels.dedup();
+    levels
+}
+
+/// The heat-strip figure: one row per run, one column per update, coloured by ε.
+pub fn render_pulls(title: &str, runs: &[BanditRun]) -> String {
+    let levels = clip_levels(runs);
+    let level_colour = |clip: f64| {
+        let rank = levels.iter().position(|&l| l == clip).unwrap_or(0);
+        viridis(rank as f64 / (levels.len().max(2) - 1) as f64)
+    };
+    let (left, width, row) = (230.0, 1000.0, 18.0);
+    let updates = runs
+        .iter()
+        .map(|r| r.pulled.len())
+        .max()
+        .unwrap_or(0)
+        .max(1);
+    let colours: Vec<String> = levels.iter().map(|&l| level_colour(l)).collect();
+    let items: Vec<(&str, String)> = levels
+        .iter()
+        .zip(&colours)
+        .map(|(l, c)| (c.as_str(), format!("ε = {l}")))
+        .collect();
+    let legend_height = 20.0 * legend_rows(width - 40.0, &items) as f64;
+    let strip_height = row * runs.len() as f64;
+    let height = 50.0 + strip_height + 50.0 + legend_height + 10.0;
+    let mut canvas = Canvas::new(left + width - 40.0 + 30.0, height);
+    canvas.text(left, 30.0, 17.0, "start", "#111", title);
+    let plot_width = width - 40.0;
+    let cell = plot_width / updates as f64;
+    for (r, run) in runs.iter().enumerate() {
+        let y = 50.0 + r as f64 * row;
+        canvas.text(
+            left - 8.0,
+            y + row * 0.7,
+            11.0,
+            "end",
+            "#222",
+            &format!("{} · seed {}", run.group, run.seed),
+        );
+        // Runs of equal pulls become one rectangle: a run of 1000 updates stays small.
+        let mut start = 0;
+        while start < run.pulled.len() {
+            let clip = run.pulled[start];
+            let mut end = start + 1;
+            while end < run.pulled.len() && run.pulled[end] == clip {
+                end += 1;
+            }
+            canvas.raw(&format!(
+                "<rect x=\"{:.2}\" y=\"{y:.1}\" width=\"{:.2}\" height=\"{:.1}\" fill=\"{}\"><title>updates {}–{}: ε = {}</title></rect>\n",
+                left + start as f64 * cell,
+                (end - start) as f64 * cell,
+                row - 2.0,
+                level_colour(clip),
+                start,
+                end - 1,
+                escape(&clip.to_string())
+            ));
+            start = end;
+        }
+    }
+    let axes = Axes::new(
+        (left, 50.0, plot_width, strip_height.max(row)),
+        (0.0, updates as f64),
+        (0.0, 1.0),
+    );
+    let bottom = 50.0 + strip_height;
+    for &v in &super::svg::nice_ticks(0.0, updates as f64, 8) {
+        if v > updates as f64 {
+            continue;
+        }
+        let x = axes.x.at(v);
+        canvas.line((x, bottom), (x, bottom + 4.0), "#444", 1.0);
+        canvas.text(x, bottom + 16.0, 11.0, "middle", "#444", &format!("{v:.0}"));
+    }
+    canvas.text(
+        left + plot_width / 2.0,
+        bottom + 34.0,
+        13.0,
+        "middle",
+        "#222",
+        "PPO update (clip bound pulled by the bandit)",
+    );
+    legend(&mut canvas, left, bottom + 46.0, plot_width, &items);
+    canvas.finish()
+}
+
+/// Each group's final arm values (mean over its runs) against the arm's clip bound.
+pub fn render_values(title: &str, runs: &[BanditRun]) -> String {
+    let mut groups: Vec<(&str, Vec<&BanditRun>)> = Vec::new();
+    for run in runs {
+        match groups.iter_mut().find(|(g, _)| *g == run.group) {
+            Some((_, members)) => members.push(run),
+            None => groups.push((&run.group, vec![run])),
+        }
+    }
+    let lines: Vec<Vec<(f64, f64)>> = groups
+        .iter()
+        .map(|(_, members)| {
+            let clips = &members[0].clips;
+            clips
+                .iter()
+                .enumerate()
+                .filter(|(_, clip)| clip.is_finite())
+                .filter_map(|(arm, &clip)| {
+                    let values: Vec<f64> = members
+                        .iter()
+                        .filter(|m| m.clips == *clips)
+                        .filter_map(|m| m.final_values.get(arm).copied().flatten())
+                        .collect();
+                    (!values.is_empty())
+                        .then(|| (clip, values.iter().sum::<f64>() / values.len() as f64))
+                })
+                .collect()
+        })
+        .collect();
+    let (width, plot_height) = (900.0, 380.0);
+    let items: Vec<(&str, String)> = groups
+        .iter()
+        .enumerate()
+        .map(|(i, (g, m))| (colour(i), format!("{g} ({} seeds)", m.len())))
+        .collect();
+    let legend_height = 20.0 * legend_rows(width - 120.0, &items) as f64;
+    let mut canvas = Canvas::new(width, 50.0 + plot_height + 60.0 + legend_height + 10.0);
+    canvas.text(80.0, 30.0, 17.0, "start", "#111", title);
+    let points = lines.iter().flatten();
+    let (x_hi, y_lo, y_hi) = points.fold(
+        (0.0f64, f64::INFINITY, f64::NEG_INFINITY),
+        |(x, lo, hi), p| (x.max(p.0), lo.min(p.1), hi.max(p.1)),
+    );
+    let axes = Axes::new(
+        (80.0, 50.0, width - 120.0, plot_height),
+        (0.0, x_hi),
+        (y_lo, y_hi),
+    );
+    axes.draw(
+        &mut canvas,
+        "clip bound ε of the arm",
+        "final value estimate (mean over seeds)",
+        true,
+    );
+    for (i, line) in lines.iter().enumerate() {
+        let pixels: Vec<(f64, f64)> = line.iter().map(|p| axes.at(p.0, p.1)).collect();
+        canvas.polyline(&pixels, colour(i), 2.0);
+        for &p in &pixels {
+            canvas.circle(p, 4.0, colour(i));
+        }
+    }
+    legend(
+        &mut canvas,
+        80.0,
+        50.0 + plot_height + 56.0,
+        width - 120.0,
+        &items,
+    );
+    canvas.finish()
+}

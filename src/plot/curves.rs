@@ -1,0 +1,153 @@
+//! Fig. 3: episode return against training episode, one line per group: the mean over
+//! seeds with a shaded percentile-bootstrap interval.
+
+use super::svg::{Axes, Canvas, colour, legend, legend_rows};
+use crate::report::stats::{self, Bootstrap};
+use crate::rng::ChaCha8Rng;
+use rand::SeedableRng;
+
+/// The training curves of one group: each run's episode returns in episode order.
+#[derive(Debug, Clone)]
+pub struct CurveGroup {
+    /// Legend name.
+    pub label: String,
+    /// One return series per seed.
+    pub runs: Vec<Vec<f64>>,
+}
+
+/// How the curves are drawn.
+#[derive(Debug, Clone, Copy)]
+pub struct CurveOptions {
+    /// Trailing moving-average window over episodes (1: none), applied per run.
+    pub smoothing: usize,
+    /// The band's bootstrap (across seeds at each episode).
+    pub bootstrap: Bootstrap,
+    /// Episodes drawn at most per line; longer curves are sampled evenly.
+    pub max_points: usize,
+}
+
+impl Default for CurveOptions {
+    fn default() -> Self {
+        CurveOptions {
+            smoothing: 20,
+            bootstrap: Bootstrap {
+                resamples: 1000,
+                ..Bootstrap::default()
+            },
+            max_points: 400,
+        }
+    }
+}
+
+/// Trailing moving average of `values` over `window` (fewer at the start).
+pub fn smooth(values: &[f64], window: usize) -> Vec<f64> {
+    let window = window.max(1);
+    let mut sum = 0.0;
+    values
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            sum += v;
+            if i >= window {
+                sum -= values[i - window];
+            }
+            sum / (i + 1).min(window) as f64
+        })
+        .collect()
+}
+
+/// One drawn line: (episode, mean, low, high) at each sampled episode.
+type Band = Vec<(f64, f64, f64, f64)>;
+
+/// The mean and band of `group` over the episodes every one of its runs reached.
+fn band(group: &CurveGroup, options: &CurveOptions, seed: u64) -> Band {
+    let smoothed: Vec<Vec<f64>> = group
+        .runs
+        .iter()
+        .map(|r| smooth(r, options.smoothing))
+        .collect();
+    let length = smoothed.iter().map(Vec::len).min().unwrap_or(0);
+    if length == 0 {
+        return Vec::new();
+    }
+    let points = length.min(options.max_points.max(2));
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut at_episode = Vec::with_capacity(smoothed.len());
+    (0..points)
+        .map(|k| {
+            let episode = if points == 1 {
+                0
+            } else {
+                (k * (length - 1) + (points - 1) / 2) / (points - 1)
+            };
+            at_episode.clear();
+            at_episode.extend(smoothed.iter().map(|r| r[episode]));
+            let interval = stats::mean_interval(&at_episode, &options.bootstrap, &mut rng);
+            (
+                (episode + 1) as f64,
+                interval.estimate,
+                interval.low,
+                interval.high,
+            )
+        })
+        .collect()
+}
+
+/// The figure as SVG.
+pub fn render(title: &str, groups: &[CurveGroup], options: &CurveOptions) -> String {
+    let bands: Vec<Band> = groups
+        .iter()
+        .enumerate()
+        .map(|(i, g)| band(g, options, options.bootstrap.seed.wrapping_add(i as u64)))
+        .collect();
+    let (width, plot_height) = (900.0, 440.0);
+    let items: Vec<(&str, String)> = groups
+        .iter()
+        .enumerate()
+        .map(|(i, g)| (colour(i), format!("{} ({} seeds)", g.label, g.runs.len())))
+        .collect();
+    let legend_height = 20.0 * legend_rows(width - 120.0, &items) as f64;
+    let height = 50.0 + plot_height + 60.0 + legend_height + 10.0;
+    let mut canvas = Canvas::new(width, height);
+    canvas.text(80.0, 30.0, 17.0, "start", "#111", title);
+
+    let points = bands.iter().flatten();
+    let x_max = points.clone().map(|p| p.0).fold(1.0, f64::max);
+    let (y_lo, y_hi) = points.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+        (lo.min(p.2), hi.max(p.3))
+    });
+    let axes = Axes::new(
+        (80.0, 50.0, width - 120.0, plot_height),
+        (0.0, x_max),
+        (y_lo, y_hi),
+    );
+    let smoothing = if options.smoothing > 1 {
+        format!(", moving average over {} episodes", options.smoothing)
+    } else {
+        String::new()
+    };
+    axes.draw(
+        &mut canvas,
+        "training episode",
+        &format!("episode return (mean over seeds, 95 % CI{smoothing})"),
+        true,
+    );
+    for (i, band) in bands.iter().enumerate() {
+        if band.is_empty() {
+            continue;
+        }
+        let mut outline: Vec<(f64, f64)> = band.iter().map(|p| axes.at(p.0, p.3)).collect();
+        outline.extend(band.iter().rev().map(|p| axes.at(p.0, p.2)));
+        canvas.polygon(&outline, colour(i), 0.18);
+        let line: Vec<(f64, f64)> = band.iter().map(|p| axes.at(p.0, p.1)).collect();
+        canvas.polyline(&line, colour(i), 2.0);
+    }
+    legend(
+        &mut canvas,
+        80.0,
+        50.0 + plot_height + 56.0,
+        width - 120.0,
+        &items,
+    );
+    canvas.finish()
+}

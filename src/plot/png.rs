@@ -1,0 +1,49 @@
+//! SVG to PNG with resvg, using a bundled copy of DejaVu Sans so that text renders the
+//! same on every machine, including one with no fonts installed.
+
+use resvg::{tiny_skia, usvg};
+use std::sync::{Arc, OnceLock};
+
+/// DejaVu Sans Book (Bitstream Vera licence, see `fonts/DejaVuSans-LICENSE.txt`).
+static DEJAVU_SANS: &[u8] = include_bytes!("fonts/DejaVuSans.ttf");
+
+/// PNG pixels per SVG pixel: figures are drawn at 2× for print and high-DPI screens.
+pub const PNG_SCALE: f32 = 2.0;
+
+fn fonts() -> Arc<usvg::fontdb::Database> {
+    static FONTS: OnceLock<Arc<usvg::fontdb::Database>> = OnceLock::new();
+    FONTS
+        .get_or_init(|| {
+            let mut db = usvg::fontdb::Database::new();
+            db.load_font_data(DEJAVU_SANS.to_vec());
+            // Whatever family a figure names, the bundled font is what there is.
+            db.set_sans_serif_family(super::svg::FONT_FAMILY);
+            Arc::new(db)
+        })
+        .clone()
+}
+
+/// Rasterises `svg` at [`PNG_SCALE`]; an error names what resvg rejected.
+pub fn render(svg: &str) -> Result<Vec<u8>, String> {
+    let options = usvg::Options {
+        font_family: super::svg::FONT_FAMILY.into(),
+        fontdb: fonts(),
+        ..usvg::Options::default()
+    };
+    let tree = usvg::Tree::from_str(svg, &options).map_err(|e| format!("invalid SVG: {e}"))?;
+    let size = tree
+        .size()
+        .to_int_size()
+        .scale_by(PNG_SCALE)
+        .ok_or("empty SVG")?;
+    let mut pixmap =
+        tiny_skia::Pixmap::new(size.width(), size.height()).ok_or("SVG too large to render")?;
+    resvg::render(
+        &tree,
+        tiny_skia::Transform::from_scale(PNG_SCALE, PNG_SCALE),
+        &mut pixmap.as_mut(),
+    );
+    pixmap
+        .encode_png()
+        .map_err(|e| format!("PNG encoding failed: {e}"))
+}

@@ -1,0 +1,239 @@
+//! What a sweep's results say: jobs grouped for comparison, statistics across seeds, and
+//! the self-contained HTML report.
+//!
+//! Everything here reads the store and never writes it.
+
+pub mod html;
+pub mod stats;
+
+use crate::farm::store::JobRow;
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+
+/// Jobs that differ only in their seed (and whatever else is not grouped on).
+#[derive(Debug, Clone)]
+pub struct Group<'a> {
+    /// The value of each grouping dimension.
+    pub values: Vec<Value>,
+    /// A short name for legends: the values that vary between the groups.
+    pub label: String,
+    /// Members in manifest order.
+    pub jobs: Vec<&'a JobRow>,
+}
+
+/// The value of grouping dimension `name` for `job`: a store column (`variant`,
+/// `algorithm`, `env`, `difficulty`, `arms`, `seed`) or a grid axis path.
+pub fn dimension(job: &JobRow, name: &str) -> Value {
+    match name {
+        "variant" => json!(job.variant.as_deref().unwrap_or("-")),
+        "algorithm" => json!(job.algorithm),
+        "env" => json!(job.env),
+        "difficulty" => json!(job.difficulty),
+        "arms" => json!(job.arms),
+        "seed" => json!(job.seed),
+        axis => job.axes.get(axis).cloned().unwrap_or(Value::Null),
+    }
+}
+
+/// The default grouping: the variant, the algorithm and every grid axis except `seed`.
+pub fn default_dimensions(jobs: &[JobRow]) -> Vec<String> {
+    let mut dims = vec!["variant".to_string(), "algorithm".to_string()];
+    let mut axes: Vec<String> = jobs
+        .iter()
+        .flat_map(|j| j.axes.keys().cloned())
+        .filter(|k| k != "seed")
+        .collect();
+    axes.sort();
+    axes.dedup();
+    dims.extend(axes);
+    dims
+}
+
+/// `jobs` grouped by `dims`, groups in the manifest order of their first job.
+pub fn group<'a>(jobs: &'a [JobRow], dims: &[String]) -> Vec<Group<'a>> {
+    let mut groups: BTreeMap<String, Group<'a>> = BTreeMap::new();
+    for job in jobs {
+        let values: Vec<Value> = dims.iter().map(|d| dimension(job, d)).collect();
+        let key = serde_json::to_string(&values).expect("serialises");
+        groups
+            .entry(key)
+            .or_insert_with(|| Group {
+                values,
+                label: String::new(),
+                jobs: Vec::new(),
+            })
+            .jobs
+            .push(job);
+    }
+    let mut ordered: Vec<Group<'a>> = groups.into_values().collect();
+    ordered.sort_by_key(|g| jobs.iter().position(|j| j.key == g.jobs[0].key));
+    // Label each group by the dimensions that tell the groups apart, skipping any that
+    // splits them no further (a variant named after its algorithm): the variant name
+    // comes last, so the grid's own words win.
+    let mut candidates: Vec<usize> = (0..dims.len()).filter(|&d| dims[d] != "variant").collect();
+    candidates.extend((0..dims.len()).filter(|&d| dims[d] == "variant"));
+    let mut varying: Vec<usize> = Vec::new();
+    let distinct = |chosen: &[usize]| {
+        let mut labels: Vec<Vec<&Value>> = ordered
+            .iter()
+            .map(|g| chosen.iter().map(|&d| &g.values[d]).collect())
+            .collect();
+        labels.sort_by_key(|l| serde_json::to_string(l).expect("serialises"));
+        labels.dedup();
+        labels.len()
+    };
+    for d in candidates {
+        let mut with = varying.clone();
+        with.push(d);
+        if distinct(&with) > distinct(&varying) {
+            varying = with;
+        }
+    }
+    varying.sort_unstable();
+    for g in &mut ordered {
+        let parts: Vec<String> = varying.iter().map(|&d| value_text(&g.values[d])).collect();
+        g.label = if parts.is_empty() {
+            "all jobs".into()
+        } else {
+            parts.join(" · ")
+        };
+    }
+    ordered
+}
+
+/// A dimension value as a person reads it: strings bare, `null` as `-`.
+pub fn value_text(value: &Value) -> String {
+    match value {
+        Value::String(s) => s.clone(),
+        Value::Null => "-".into(),
+        other => other.to_string(),
+    }
+}
+
+/// A table cell as a person reads it: numbers to two decimals, `null` as `-`.
+pub fn cell_text(value: &Value) -> String {
+    match value {
+        Value::Number(n) if n.is_f64() => format!("{:.2}", n.as_f64().unwrap_or(f64::NAN)),
+        other => value_text(other),
+    }
+}
+
+/// The statistics of one group's final scores (last-100-episode mean return per job).
+#[derive(Debug, Clone)]
+pub struct GroupStatistics {
+    /// The group's legend name.
+    pub label: String,
+    /// Its grouping values.
+    pub values: Vec<Value>,
+    /// Tasks (settings of the ungrouped axes) with at least one finished run.
+    pub tasks: usize,
+    /// Finished runs over all tasks.
+    pub runs: usize,
+    /// Mean with its interval.
+    pub mean: stats::Interval,
+    /// Median with its interval.
+    pub median: stats::Interval,
+    /// Interquartile mean with its interval.
+    pub iqm: stats::Interval,
+}
+
+/// P(X > Y) for one ordered pair of groups, over the tasks both ran.
+#[derive(Debug, Clone)]
+pub struct Improvement {
+    /// Label of X.
+    pub x: String,
+    /// Label of Y.
+    pub y: String,
+    /// Tasks compared.
+    pub tasks: usize,
+    /// The probability with its interval.
+    pub probability: stats::Interval,
+}
+
+/// Per-group statistics and pairwise probabilities of improvement.
+#[derive(Debug, Clone, Default)]
+pub struct Statistics {
+    /// The dimensions that make a task within a group (empty: one task).
+    pub task_dimensions: Vec<String>,
+    /// One entry per group with finished runs.
+    pub groups: Vec<GroupStatistics>,
+    /// Every ordered pair of groups that share a task.
+    pub improvements: Vec<Improvement>,
+}
+
+/// A group's scores by task: (task key, one score per finished run), in manifest order.
+type TaskScores = Vec<(String, Vec<f64>)>;
+
+/// Statistics of the finished jobs' last-100 means, grouped by `dims`. Every other
+/// non-seed dimension (variant, algorithm, grid axes) is a task: runs are resampled
+/// within their task.
+pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap) -> Statistics {
+    let task_dimensions: Vec<String> = default_dimensions(jobs)
+        .into_iter()
+        .filter(|d| !dims.contains(d))
+        .collect();
+    // Per group: task key -> scores, tasks in manifest order.
+    let scored: Vec<(Group<'_>, TaskScores)> = group(jobs, dims)
+        .into_iter()
+        .map(|g| {
+            let mut tasks: Vec<(String, Vec<f64>)> = Vec::new();
+            for job in &g.jobs {
+                let Some(summary) = &job.summary else {
+                    continue;
+                };
+                let task: Vec<Value> = task_dimensions.iter().map(|d| dimension(job, d)).collect();
+                let task = serde_json::to_string(&task).expect("serialises");
+                match tasks.iter_mut().find(|(t, _)| *t == task) {
+                    Some((_, scores)) => scores.push(summary.last100_mean),
+                    None => tasks.push((task, vec![summary.last100_mean])),
+                }
+            }
+            (g, tasks)
+        })
+        .filter(|(_, tasks)| !tasks.is_empty())
+        .collect();
+    let groups = scored
+        .iter()
+        .map(|(g, tasks)| {
+            let scores: Vec<Vec<f64>> = tasks.iter().map(|(_, s)| s.clone()).collect();
+            GroupStatistics {
+                label: g.label.clone(),
+                values: g.values.clone(),
+                tasks: scores.len(),
+                runs: scores.iter().map(Vec::len).sum(),
+                mean: stats::aggregate_interval(&scores, stats::mean, bootstrap),
+                median: stats::aggregate_interval(&scores, stats::median, bootstrap),
+                iqm: stats::aggregate_interval(&scores, stats::iqm, bootstrap),
+            }
+        })
+        .collect();
+    let mut improvements = Vec::new();
+    for (gx, x_tasks) in &scored {
+        for (gy, y_tasks) in &scored {
+            if std::ptr::eq(gx, gy) {
+                continue;
+            }
+            let (x, y): (Vec<Vec<f64>>, Vec<Vec<f64>>) = x_tasks
+                .iter()
+                .filter_map(|(task, xs)| {
+                    let (_, ys) = y_tasks.iter().find(|(t, _)| t == task)?;
+                    Some((xs.clone(), ys.clone()))
+                })
+                .unzip();
+            if x.is_empty() {
+                continue;
+            }
+            improvements.push(Improvement {
+                x: gx.label.clone(),
+                y: gy.label.clone(),
+                tasks: x.len(),
+                probability: stats::probability_of_improvement_interval(&x, &y, bootstrap),
+            });
+        }
+    }
+    Statistics {
+        task_dimensions,
+        groups,
+        improvements,
+    }
+}

@@ -1,0 +1,96 @@
+//! The estimators of `farm report --stats` against values worked out by hand (or by
+//! exhaustive enumeration, written out below) for small fixed inputs.
+
+use farm::report::stats::{
+    Bootstrap, aggregate_interval, iqm, mean, median, probability_of_improvement,
+    probability_of_improvement_interval, quantile,
+};
+
+fn bootstrap(resamples: usize) -> Bootstrap {
+    Bootstrap {
+        resamples,
+        confidence: 0.95,
+        seed: 7,
+    }
+}
+
+#[test]
+fn point_estimates_match_hand_computed_values() {
+    // IQM cuts floor(n/4) from each end, as scipy.stats.trim_mean(x, 0.25):
+    // n = 8 cuts 2: mean(3, 4, 5, 6) = 4.5.
+    assert_eq!(iqm(&[8.0, 1.0, 7.0, 2.0, 6.0, 3.0, 5.0, 4.0]), 4.5);
+    // n = 5 cuts 1: sorted 1, 2, 3, 10, 100 -> mean(2, 3, 10) = 5.
+    assert_eq!(iqm(&[10.0, 1.0, 3.0, 2.0, 100.0]), 5.0);
+    // n = 3 cuts nothing: the IQM is the mean.
+    assert_eq!(iqm(&[1.0, 2.0, 6.0]), 3.0);
+    assert_eq!(median(&[3.0, 1.0, 10.0, 2.0]), 2.5);
+    assert_eq!(median(&[3.0, 1.0, 10.0]), 3.0);
+    assert_eq!(mean(&[1.0, 2.0, 6.0]), 3.0);
+    // NumPy's default percentile interpolates linearly: np.percentile([1,2,3,4], 25) = 1.75.
+    assert_eq!(quantile(&[1.0, 2.0, 3.0, 4.0], 0.25), 1.75);
+    assert_eq!(quantile(&[1.0, 2.0, 3.0, 4.0], 0.5), 2.5);
+}
+
+#[test]
+fn probability_of_improvement_matches_hand_computed_values() {
+    // X = 1, 3, 5 against Y = 2, 3, 4: the 9 pairs score 0 0 0 | 1 ½ 0 | 1 1 1 = 4.5 / 9.
+    let x = vec![vec![1.0, 3.0, 5.0]];
+    let y = vec![vec![2.0, 3.0, 4.0]];
+    assert_eq!(probability_of_improvement(&x, &y), 0.5);
+    // Two tasks averaged: task 1 X always wins (1), task 2 X always loses (0) -> 0.5.
+    let x = vec![vec![3.0, 4.0], vec![0.0]];
+    let y = vec![vec![1.0, 2.0], vec![1.0]];
+    assert_eq!(probability_of_improvement(&x, &y), 0.5);
+    // X = 2, 4 against Y = 1, 3: pairs 1 0 1 1 -> 0.75; and P(Y > X) = 0.25.
+    let x = vec![vec![2.0, 4.0]];
+    let y = vec![vec![1.0, 3.0]];
+    assert_eq!(probability_of_improvement(&x, &y), 0.75);
+    assert_eq!(probability_of_improvement(&y, &x), 0.25);
+}
+
+#[test]
+fn percentile_bootstrap_of_the_mean_matches_the_exact_bootstrap_distribution() {
+    // Runs 0, 1, 2, 3: the exact bootstrap distribution of the mean is that of the sum of
+    // four draws from {0..3} over 4^4 = 256 equally likely resamples. Enumerated, its CDF
+    // is 0.0195 at mean 0.25 and 0.0586 at 0.5, so the 2.5 % quantile is 0.5; it is
+    // 0.9414 at 2.25 and 0.9805 at 2.5, so the 97.5 % quantile is 2.5. With 20 000
+    // resamples the empirical fractions sit more than five standard errors inside those
+    // blocks, so the interval is exactly [0.5, 2.5].
+    let interval = aggregate_interval(&[vec![0.0, 1.0, 2.0, 3.0]], mean, &bootstrap(20_000));
+    assert_eq!(interval.estimate, 1.5);
+    assert_eq!((interval.low, interval.high), (0.5, 2.5));
+}
+
+#[test]
+fn stratified_bootstrap_resamples_within_each_task() {
+    // Task A is 5, 5, 5 and task B 0, 1, 2, 3. Resampled within tasks, A always
+    // contributes 15, so the pooled mean is (15 + sum of B's resample) / 7 and its interval
+    // is (15 + 4·[0.5, 2.5]) / 7 = [17/7, 25/7] by the enumeration above. Resampling the
+    // seven values together would let A's fives crowd out B's and give another interval.
+    let scores = vec![vec![5.0, 5.0, 5.0], vec![0.0, 1.0, 2.0, 3.0]];
+    let interval = aggregate_interval(&scores, mean, &bootstrap(20_000));
+    assert!((interval.estimate - 21.0 / 7.0).abs() < 1e-12);
+    assert!((interval.low - 17.0 / 7.0).abs() < 1e-12, "{interval:?}");
+    assert!((interval.high - 25.0 / 7.0).abs() < 1e-12, "{interval:?}");
+}
+
+#[test]
+fn intervals_are_reproducible_by_seed_and_degenerate_when_the_data_is() {
+    let scores = vec![vec![1.0, 4.0, 2.0, 8.0, 5.0, 7.0]];
+    let a = aggregate_interval(&scores, iqm, &bootstrap(500));
+    let b = aggregate_interval(&scores, iqm, &bootstrap(500));
+    assert_eq!(a, b);
+    let other_seed = Bootstrap {
+        seed: 8,
+        ..bootstrap(500)
+    };
+    assert_ne!(a, aggregate_interval(&scores, iqm, &other_seed));
+    assert!(a.low <= a.estimate && a.estimate <= a.high, "{a:?}");
+    // Every X beats every Y: each resample says 1, so the interval is [1, 1].
+    let p =
+        probability_of_improvement_interval(&[vec![3.0, 4.0]], &[vec![1.0, 2.0]], &bootstrap(200));
+    assert_eq!((p.estimate, p.low, p.high), (1.0, 1.0, 1.0));
+    // One value: nothing to resample.
+    let single = aggregate_interval(&[vec![2.5]], median, &bootstrap(100));
+    assert_eq!((single.estimate, single.low, single.high), (2.5, 2.5, 2.5));
+}
