@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The test command of README.md: every test, including those that need outside programs,
+# which this script installs when they are absent (Debian packages, so root and apt):
+#   * Chromium, for the HTML report's headless-browser check.
+# Tests that need them are #[ignore]d in a plain `cargo test` and run here with
+# --include-ignored, so a missing program fails loudly instead of skipping quietly.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+need_packages=()
+command -v chromium >/dev/null || need_packages+=(chromium)
+if ((${#need_packages[@]})); then
+    if [[ $(id -u) -ne 0 ]]; then
+        echo "scripts/test.sh: install ${need_packages[*]} (Debian packages) or run as root" >&2
+        exit 1
+    fi
+    echo "scripts/test.sh: installing ${need_packages[*]}" >&2
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need_packages[@]}" >/dev/null
+fi
+export FARM_CHROMIUM="${FARM_CHROMIUM:-$(command -v chromium)}"
+
+cargo test --release -- --include-ignored

@@ -1,0 +1,328 @@
+//! `farm plot` and `farm report --stats/--html` on a fixture store made by real tiny runs
+//! (APPO and PPO on the easy and hard AUV site, three seeds each).
+
+use resvg::{tiny_skia, usvg};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+fn farm(args: &[&str]) -> String {
+    let output = Command::new(env!("CARGO_BIN_EXE_farm"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "farm {args:?} failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    String::from_utf8(output.stdout).unwrap()
+}
+
+const GROUPS: [&str; 4] = ["appo · easy", "appo · hard", "ppo · easy", "ppo · hard"];
+
+/// The fixture store, built once per test binary by `farm run`.
+fn fixture() -> &'static Path {
+    static STORE: OnceLock<PathBuf> = OnceLock::new();
+    STORE.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("farm-figures-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let manifest = dir.join("fixture.json");
+        std::fs::write(
+            &manifest,
+            r#"{"name": "fixture", "description": "tiny AUV sweep for the figure tests",
+                "base": {"algorithm": "appo", "env": {"kind": "auv", "max_episode_steps": 200},
+                         "budget": {"episodes": 40},
+                         "ppo": {"hidden": [16, 16], "num_envs": 2, "rollout": {"steps": 128}, "minibatch_size": 64},
+                         "appo": {"arms": [0.1, 0.2, 0.3], "eval_episodes": 2}},
+                "grid": {"env.difficulty": ["easy", "hard"], "seed": {"range": [0, 3]}},
+                "variants": [{"name": "ppo", "set": {"algorithm": "ppo"}}]}"#,
+        )
+        .unwrap();
+        let db = dir.join("fixture.sqlite");
+        farm(&[
+            "run",
+            manifest.to_str().unwrap(),
+            "--db",
+            db.to_str().unwrap(),
+            "--quiet",
+        ]);
+        db
+    })
+}
+
+fn dir_of(db: &Path, name: &str) -> PathBuf {
+    let dir = db.parent().unwrap().join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+const FIGURES: [&str; 5] = [
+    "fig3_reward_curves",
+    "fig4_trajectories",
+    "fig5_mean_variance",
+    "bandit_pulls",
+    "bandit_values",
+];
+
+#[test]
+fn plot_writes_every_figure_as_valid_svg_and_png_with_the_groups_in_the_legends() {
+    let db = fixture();
+    let out = dir_of(db, "figures");
+    let printed = farm(&[
+        "plot",
+        "--db",
+        db.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!printed.contains("skipped"), "{printed}");
+    for name in FIGURES {
+        let svg = std::fs::read_to_string(out.join("fixture").join(format!("{name}.svg")))
+            .unwrap_or_else(|e| panic!("{name}.svg: {e}"));
+        let tree = usvg::Tree::from_str(&svg, &usvg::Options::default())
+            .unwrap_or_else(|e| panic!("{name}.svg is not valid SVG: {e}"));
+        let size = tree.size().to_int_size();
+        assert!(
+            size.width() >= 600 && size.height() >= 200,
+            "{name}: {size:?}"
+        );
+
+        let png = std::fs::read(out.join("fixture").join(format!("{name}.png"))).unwrap();
+        let pixmap = tiny_skia::Pixmap::decode_png(&png)
+            .unwrap_or_else(|e| panic!("{name}.png is not a PNG: {e}"));
+        // Drawn at 2x the SVG's size.
+        assert_eq!(
+            (pixmap.width(), pixmap.height()),
+            (2 * size.width(), 2 * size.height()),
+            "{name}.png"
+        );
+        let inked = pixmap
+            .pixels()
+            .iter()
+            .filter(|p| p.red() < 128 && p.green() < 128 && p.blue() < 128)
+            .count();
+        assert!(
+            inked > 1000,
+            "{name}.png has almost no dark ink: {inked} pixels"
+        );
+
+        let groups_shown: Vec<&str> = if name.starts_with("bandit") {
+            GROUPS[..2].to_vec()
+        } else {
+            GROUPS.to_vec()
+        };
+        for group in groups_shown {
+            assert!(
+                svg.contains(group),
+                "{name}.svg does not name group {group}"
+            );
+        }
+    }
+    let curves = std::fs::read_to_string(out.join("fixture/fig3_reward_curves.svg")).unwrap();
+    assert!(curves.contains("appo · easy (3 seeds)"));
+    assert_eq!(curves.matches("<polygon").count(), 4, "one band per group");
+    let pulls = std::fs::read_to_string(out.join("fixture/bandit_pulls.svg")).unwrap();
+    for clip in ["ε = 0.1", "ε = 0.2", "ε = 0.3"] {
+        assert!(pulls.contains(clip), "the bandit legend lacks {clip}");
+    }
+    let paths = std::fs::read_to_string(out.join("fixture/fig4_trajectories.svg")).unwrap();
+    assert_eq!(paths.matches("<polyline").count(), 4, "one path per panel");
+
+    // The same store gives the same files, byte for byte.
+    let again = dir_of(db, "figures-again");
+    farm(&[
+        "plot",
+        "--db",
+        db.to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    for name in FIGURES {
+        for ext in ["svg", "png"] {
+            let file = format!("fixture/{name}.{ext}");
+            assert!(
+                std::fs::read(out.join(&file)).unwrap()
+                    == std::fs::read(again.join(&file)).unwrap(),
+                "{file} differs between two plots of one store"
+            );
+        }
+    }
+}
+
+#[test]
+fn report_stats_agree_with_the_stored_summaries() {
+    let db = fixture();
+    let text = farm(&[
+        "report",
+        "--db",
+        db.to_str().unwrap(),
+        "--stats",
+        "--format",
+        "json",
+        "--resamples",
+        "500",
+    ]);
+    let report: Value = serde_json::from_str(&text).unwrap();
+    let store = farm::farm::store::Store::open(db).unwrap();
+    let jobs = store.jobs("fixture").unwrap();
+    let groups = report["statistics"].as_array().unwrap();
+    assert_eq!(groups.len(), 4);
+    for g in groups {
+        let label = g["group"].as_str().unwrap();
+        let (algorithm, difficulty) = label.split_once(" · ").unwrap();
+        let scores: Vec<f64> = jobs
+            .iter()
+            .filter(|j| j.algorithm == algorithm && j.difficulty.as_deref() == Some(difficulty))
+            .map(|j| j.summary.as_ref().unwrap().last100_mean)
+            .collect();
+        assert_eq!(scores.len(), 3, "{label}");
+        assert_eq!(g["runs"], 3);
+        assert_eq!(g["tasks"], 1);
+        let mean = scores.iter().sum::<f64>() / 3.0;
+        assert!((g["mean"].as_f64().unwrap() - mean).abs() < 1e-9, "{label}");
+        let mut sorted = scores.clone();
+        sorted.sort_by(f64::total_cmp);
+        assert!(
+            (g["median"].as_f64().unwrap() - sorted[1]).abs() < 1e-9,
+            "{label}"
+        );
+        for stat in ["mean", "median", "iqm"] {
+            let (low, estimate, high) = (
+                g[format!("{stat}_low")].as_f64().unwrap(),
+                g[stat].as_f64().unwrap(),
+                g[format!("{stat}_high")].as_f64().unwrap(),
+            );
+            assert!(
+                sorted[0] <= low && low <= estimate && estimate <= high && high <= sorted[2],
+                "{label} {stat}: [{low}, {high}] around {estimate}, seeds {sorted:?}"
+            );
+        }
+    }
+    // Every ordered pair once, and P(X > Y) + P(Y > X) = 1 (ties count a half each way).
+    let pairs = report["improvements"].as_array().unwrap();
+    assert_eq!(pairs.len(), 12);
+    for p in pairs {
+        let mirror = pairs
+            .iter()
+            .find(|q| q["x"] == p["y"] && q["y"] == p["x"])
+            .unwrap();
+        let sum = p["p_x_greater_y"].as_f64().unwrap() + mirror["p_x_greater_y"].as_f64().unwrap();
+        assert!((sum - 1.0).abs() < 1e-12, "{p} and {mirror}");
+    }
+
+    // Grouping by algorithm makes the difficulties tasks: two groups of two tasks.
+    let text = farm(&[
+        "report",
+        "--db",
+        db.to_str().unwrap(),
+        "--stats",
+        "--format",
+        "json",
+        "--group-by",
+        "algorithm",
+        "--resamples",
+        "200",
+    ]);
+    let report: Value = serde_json::from_str(&text).unwrap();
+    let groups = report["statistics"].as_array().unwrap();
+    assert_eq!(groups.len(), 2);
+    assert!(groups.iter().all(|g| g["tasks"] == 2 && g["runs"] == 6));
+}
+
+/// The HTML page of the fixture store, written once.
+fn html_report(db: &Path) -> PathBuf {
+    let path = db.parent().unwrap().join("report.html");
+    if !path.exists() {
+        farm(&[
+            "report",
+            "--db",
+            db.to_str().unwrap(),
+            "--html",
+            path.to_str().unwrap(),
+            "--resamples",
+            "200",
+        ]);
+    }
+    path
+}
+
+#[test]
+fn the_html_report_is_one_self_contained_page_with_every_figure() {
+    let page = std::fs::read_to_string(html_report(fixture())).unwrap();
+    assert_eq!(page.matches("<figure").count(), FIGURES.len());
+    assert!(page.contains("data-figures=\"5\""));
+    assert!(
+        page.contains("tiny AUV sweep for the figure tests"),
+        "manifest missing"
+    );
+    assert!(page.contains("Probability of improvement"));
+    for group in GROUPS {
+        assert!(page.contains(group), "{group} missing");
+    }
+    // Nothing is fetched: no external scripts, styles, images or fonts.
+    for reference in ["src=\"http", "href=\"http", "<link", "url(http"] {
+        assert!(!page.contains(reference), "the page loads {reference}");
+    }
+}
+
+/// Needs Chromium (Debian's `chromium`): `scripts/test.sh` installs it and runs this.
+#[test]
+#[ignore = "needs Chromium; run by scripts/test.sh"]
+fn the_html_report_renders_in_headless_chromium_without_errors() {
+    let page = html_report(fixture());
+    let browser = std::env::var("FARM_CHROMIUM").unwrap_or_else(|_| "chromium".into());
+    let profile = page.parent().unwrap().join("chromium-profile");
+    let artefacts = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/artefacts");
+    std::fs::create_dir_all(&artefacts).unwrap();
+    let screenshot = artefacts.join("report.png");
+    let _ = std::fs::remove_file(&screenshot);
+    let chromium = |extra: &[String]| {
+        let output = Command::new(&browser)
+            .args([
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-quic",
+                "--no-first-run",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--hide-scrollbars",
+                "--virtual-time-budget=10000",
+                &format!("--user-data-dir={}", profile.display()),
+            ])
+            .args(extra)
+            .arg(format!("file://{}", page.display()))
+            .output()
+            .unwrap_or_else(|e| panic!("cannot start {browser}: {e} (set FARM_CHROMIUM)"));
+        assert!(
+            output.status.success(),
+            "{browser} failed: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        output
+    };
+    let dom = String::from_utf8(chromium(&["--dump-dom".into()]).stdout).unwrap();
+    assert!(
+        dom.contains("data-rendered=\"ok\""),
+        "the page's own check did not pass: {}",
+        dom.lines()
+            .find(|l| l.contains("data-rendered"))
+            .unwrap_or("no <body data-rendered> at all")
+    );
+    chromium(&[
+        format!("--screenshot={}", screenshot.display()),
+        "--window-size=1500,2400".into(),
+    ]);
+    let shot = tiny_skia::Pixmap::decode_png(&std::fs::read(&screenshot).unwrap()).unwrap();
+    assert_eq!((shot.width(), shot.height()), (1500, 2400));
+    let distinct: std::collections::BTreeSet<[u8; 3]> = shot
+        .pixels()
+        .iter()
+        .map(|p| [p.red(), p.green(), p.blue()])
+        .collect();
+    assert!(distinct.len() > 50, "the screenshot is nearly blank");
+}
