@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The test command of README.md: every test, including those that need outside programs,
 # which this script installs when they are absent (Debian packages, so root and apt):
-#   * Chromium, for the HTML report's headless-browser check.
+#   * Chromium, for the HTML report's headless-browser check;
+#   * a one-node Slurm (scripts/slurm-up.sh), for the job-array test; stopped on exit.
 # Tests that need them are #[ignore]d in a plain `cargo test` and run here with
 # --include-ignored, so a missing program fails loudly instead of skipping quietly.
 set -euo pipefail
@@ -19,5 +20,12 @@ if ((${#need_packages[@]})); then
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need_packages[@]}" >/dev/null
 fi
 export FARM_CHROMIUM="${FARM_CHROMIUM:-$(command -v chromium)}"
+
+if [[ -z "${SLURM_CONF:-}" ]]; then
+    export FARM_SLURM_STATE="${FARM_SLURM_STATE:-$(mktemp -d /tmp/farm-slurm.XXXXXX)}"
+    trap 'scripts/slurm-down.sh' EXIT
+    scripts/slurm-up.sh
+    export SLURM_CONF="$FARM_SLURM_STATE/slurm.conf"
+fi
 
 cargo test --release -- --include-ignored

@@ -123,7 +123,7 @@ fn kill_minus_nine_at_any_point_then_resume_loses_and_duplicates_nothing() {
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
         if i == 0 {
-            let interrupted = Store::open(&db).unwrap().counts("tiny").unwrap();
+            let interrupted = Store::open(&db).unwrap().counts("tiny", None).unwrap();
             assert!(
                 interrupted.done < 6,
                 "the kill came after the sweep ended: {interrupted:?}"

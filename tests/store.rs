@@ -39,13 +39,13 @@ fn episode(index: u64) -> TrainEvent {
 fn claim_record_finish() {
     let (store, _) = fresh_store("basic");
     assert_eq!(
-        store.counts("tiny").unwrap(),
+        store.counts("tiny", None).unwrap(),
         JobCounts {
             pending: 4,
             ..Default::default()
         }
     );
-    let claim = store.claim("tiny", STALE, false).unwrap().unwrap();
+    let claim = store.claim("tiny", None, STALE, false).unwrap().unwrap();
     assert_eq!(claim.config.seed, 0, "jobs are claimed in manifest order");
     assert_eq!(claim.attempts, 1);
     store
@@ -64,7 +64,7 @@ fn claim_record_finish() {
         .finish(&claim.key, &Summary::of(&episodes, 400, 0, 1.0))
         .unwrap();
     assert_eq!(
-        store.counts("tiny").unwrap(),
+        store.counts("tiny", None).unwrap(),
         JobCounts {
             pending: 3,
             done: 1,
@@ -76,20 +76,20 @@ fn claim_record_finish() {
     store
         .register(&manifest, MANIFEST, &manifest.expand().unwrap())
         .unwrap();
-    assert_eq!(store.counts("tiny").unwrap().done, 1);
+    assert_eq!(store.counts("tiny", None).unwrap().done, 1);
 }
 
 #[test]
 fn a_released_job_is_redone_from_scratch() {
     let (store, _) = fresh_store("release");
-    let claim = store.claim("tiny", STALE, false).unwrap().unwrap();
+    let claim = store.claim("tiny", None, STALE, false).unwrap().unwrap();
     store.record(&[(claim.key.clone(), episode(0))]).unwrap();
     store.release(&claim.key).unwrap();
     assert!(
         store.episodes(&claim.key).unwrap().is_empty(),
         "partial rows are discarded"
     );
-    let again = store.claim("tiny", STALE, false).unwrap().unwrap();
+    let again = store.claim("tiny", None, STALE, false).unwrap().unwrap();
     assert_eq!(again.key, claim.key);
     assert_eq!(again.attempts, 2);
 }
@@ -98,13 +98,13 @@ fn a_released_job_is_redone_from_scratch() {
 fn jobs_of_a_dead_or_silent_owner_are_taken_back_and_cleaned() {
     let (store, _) = fresh_store("recover");
     let mut claims = vec![];
-    while let Some(claim) = store.claim("tiny", STALE, false).unwrap() {
+    while let Some(claim) = store.claim("tiny", None, STALE, false).unwrap() {
         store.record(&[(claim.key.clone(), episode(0))]).unwrap();
         claims.push(claim);
     }
     assert_eq!(claims.len(), 4);
     assert!(
-        store.claim("tiny", STALE, false).unwrap().is_none(),
+        store.claim("tiny", None, STALE, false).unwrap().is_none(),
         "our own running jobs are not stale"
     );
 
@@ -129,9 +129,10 @@ fn jobs_of_a_dead_or_silent_owner_are_taken_back_and_cleaned() {
         .stage_owner_for_tests(&claims[3].key, "other-host:13:1", now)
         .unwrap();
 
-    let taken: BTreeSet<String> = std::iter::from_fn(|| store.claim("tiny", STALE, false).unwrap())
-        .map(|c| c.key)
-        .collect();
+    let taken: BTreeSet<String> =
+        std::iter::from_fn(|| store.claim("tiny", None, STALE, false).unwrap())
+            .map(|c| c.key)
+            .collect();
     assert_eq!(
         taken,
         BTreeSet::from([claims[1].key.clone(), claims[2].key.clone()])
@@ -148,7 +149,7 @@ fn jobs_of_a_dead_or_silent_owner_are_taken_back_and_cleaned() {
 #[test]
 fn failed_jobs_keep_their_reason_and_are_retried_only_when_asked() {
     let (store, _) = fresh_store("fail");
-    let claim = store.claim("tiny", STALE, false).unwrap().unwrap();
+    let claim = store.claim("tiny", None, STALE, false).unwrap().unwrap();
     store
         .fail(&claim.key, "non-finite PPO loss at update 3")
         .unwrap();
@@ -156,12 +157,12 @@ fn failed_jobs_keep_their_reason_and_are_retried_only_when_asked() {
     assert_eq!(status, "failed");
     assert_eq!(error.as_deref(), Some("non-finite PPO loss at update 3"));
     let mut others = 0;
-    while let Some(c) = store.claim("tiny", STALE, false).unwrap() {
+    while let Some(c) = store.claim("tiny", None, STALE, false).unwrap() {
         assert_ne!(c.key, claim.key);
         others += 1;
     }
     assert_eq!(others, 3);
-    let retried = store.claim("tiny", STALE, true).unwrap().unwrap();
+    let retried = store.claim("tiny", None, STALE, true).unwrap().unwrap();
     assert_eq!(retried.key, claim.key);
     assert_eq!(retried.attempts, 2);
 }
@@ -175,7 +176,7 @@ fn two_writers_on_one_file_never_claim_the_same_job() {
                 let path = path.clone();
                 scope.spawn(move || {
                     let store = Store::open(&path).unwrap();
-                    std::iter::from_fn(|| store.claim("tiny", STALE, false).unwrap())
+                    std::iter::from_fn(|| store.claim("tiny", None, STALE, false).unwrap())
                         .map(|c| c.key)
                         .collect()
                 })
@@ -192,7 +193,7 @@ fn two_writers_on_one_file_never_claim_the_same_job() {
 #[test]
 fn re_registering_an_edited_manifest_keeps_results_and_follows_the_new_job_list() {
     let (store, _) = fresh_store("edit");
-    let claim = store.claim("tiny", STALE, false).unwrap().unwrap();
+    let claim = store.claim("tiny", None, STALE, false).unwrap().unwrap();
     store.record(&[(claim.key.clone(), episode(0))]).unwrap();
     store
         .finish(
@@ -207,7 +208,7 @@ fn re_registering_an_edited_manifest_keeps_results_and_follows_the_new_job_list(
         .register(&manifest, &edited, &manifest.expand().unwrap())
         .unwrap();
     assert_eq!(
-        store.counts("tiny").unwrap(),
+        store.counts("tiny", None).unwrap(),
         JobCounts {
             pending: 1,
             done: 1,

@@ -4,6 +4,7 @@
 //! Errors are printed as `farm: {error:#}` (the whole context chain). Exit codes:
 //! 0 success, 1 a command failed, 2 bad usage or bad input (flags, config files).
 
+mod cluster_cmd;
 mod env_cmd;
 pub mod plan_cmd;
 pub mod plot_cmd;
@@ -38,6 +39,11 @@ enum Command {
     /// One row per group of jobs: seeds done, last-100 mean ± std across seeds, variance,
     /// success rate, env steps, wall time; `--stats` adds bootstrap intervals, `--html` a page.
     Report(report_cmd::ReportArgs),
+    /// Fold shard stores (from `farm run --shard`) into one store, idempotently.
+    Merge(cluster_cmd::MergeArgs),
+    /// Write (and with --submit or --wait, submit) a Slurm job array running a manifest's
+    /// shards; --wait then merges them.
+    Slurm(cluster_cmd::SlurmArgs),
     /// Draw the paper's Fig. 3-5 and the bandit's choices from the store (SVG and PNG).
     Plot(plot_cmd::PlotArgs),
 }
@@ -58,6 +64,8 @@ pub fn main() -> ExitCode {
         Command::Status(args) => report_cmd::status(&args),
         Command::Report(args) => report_cmd::report(&args),
         Command::Plot(args) => plot_cmd::run(&args),
+        Command::Merge(args) => cluster_cmd::merge(&args),
+        Command::Slurm(args) => cluster_cmd::slurm(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,6 +1,7 @@
 //! `farm run`: a manifest's jobs on all cores, into the store, resumable.
 
 use crate::farm::runner::{self, RunEvent, RunOptions};
+use crate::farm::shard::Shard;
 use crate::farm::store::Store;
 use crate::farm::store::Summary;
 use anyhow::{Context, Result, bail};
@@ -29,6 +30,10 @@ pub struct RunArgs {
     /// No progress lines; only a line per finished job.
     #[arg(long)]
     quiet: bool,
+    /// Run only shard M of N (0 ≤ M < N): a stable partition of the manifest's jobs by
+    /// key, for running one sweep on many machines (`docs/CLUSTER.md`).
+    #[arg(long, value_name = "M/N")]
+    shard: Option<Shard>,
 }
 
 /// Set by a first Ctrl-C (stop at the next episode boundary); a second exits at once.
@@ -54,10 +59,17 @@ pub fn run(args: &RunArgs) -> Result<()> {
     init_logging(&args.db)?;
     tracing::info!(sweep = %manifest.name, jobs = jobs.len(), db = %args.db.display(), "run started");
     store.register(&manifest, &text, &jobs)?;
-    let before = store.counts(&manifest.name)?;
-    let total = jobs.len() as u64;
+    let before = store.counts(&manifest.name, args.shard)?;
+    let total = match args.shard {
+        Some(shard) => jobs.iter().filter(|j| shard.contains(&j.key)).count() as u64,
+        None => jobs.len() as u64,
+    };
+    let shard_note = args
+        .shard
+        .map(|s| format!(" in shard {s} (of {} in all)", jobs.len()))
+        .unwrap_or_default();
     eprintln!(
-        "farm: sweep {}: {} jobs, {} already done, store {}",
+        "farm: sweep {}: {} jobs{shard_note}, {} already done, store {}",
         manifest.name,
         total,
         before.done,
@@ -65,6 +77,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     );
     let mut options = RunOptions {
         retry_failed: args.retry_failed,
+        shard: args.shard,
         ..RunOptions::default()
     };
     if let Some(jobs) = args.jobs {
@@ -86,7 +99,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         &mut |event| reporter.report(event),
     )?;
     reporter.finish();
-    let after = store.counts(&manifest.name)?;
+    let after = store.counts(&manifest.name, args.shard)?;
     let wall = started.elapsed().as_secs_f64();
     eprintln!(
         "farm: sweep {}: {} done, {} failed, {} pending, {} running elsewhere ({:.1} s; store {:.3} s = {:.2} %)",

@@ -1,5 +1,6 @@
-//! The farm: experiment manifests expanded into jobs (and, to come, the scheduler and the
-//! SQLite store).
+//! The farm: experiment manifests expanded into jobs, the SQLite store, the runner that
+//! trains jobs on a thread pool, and what takes a sweep past one machine (shards, merge,
+//! Slurm job arrays).
 //!
 //! **Architecture invariant:** a job's identity is its [`manifest::Job::key`], a hash of
 //! its canonical resolved `RunConfig`. It does not depend on the order of keys in the
@@ -8,4 +9,6 @@
 
 pub mod manifest;
 pub mod runner;
+pub mod shard;
+pub mod slurm;
 pub mod store;

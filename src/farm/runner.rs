@@ -11,6 +11,7 @@
 //! in batched transactions. A job's results depend only on its config: the pool size and
 //! the order jobs finish in change nothing that is stored except timings.
 
+use super::shard::Shard;
 use super::store::{Claim, Store, StoreError, Summary};
 use crate::algo::{self, EpisodeRecord, TrainEvent};
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
@@ -28,6 +29,8 @@ pub struct RunOptions {
     pub jobs: usize,
     /// Also redo jobs that failed before.
     pub retry_failed: bool,
+    /// Run only this shard's jobs (`None`: all).
+    pub shard: Option<Shard>,
     /// A running job whose heartbeat is older than this is taken back.
     pub stale_after: Duration,
     /// How often running jobs' heartbeats are refreshed.
@@ -41,6 +44,7 @@ impl Default for RunOptions {
         RunOptions {
             jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
             retry_failed: false,
+            shard: None,
             stale_after: Duration::from_secs(60),
             heartbeat_every: Duration::from_secs(10),
             batch_size: 512,
@@ -139,7 +143,12 @@ pub fn run(
         // Keep every worker busy while there is work and no stop.
         while !exhausted && !stop.load(Ordering::SeqCst) && running.len() < options.jobs.max(1) {
             match timed(&mut stats.store_seconds, || {
-                store.claim(sweep, options.stale_after, options.retry_failed)
+                store.claim(
+                    sweep,
+                    options.shard,
+                    options.stale_after,
+                    options.retry_failed,
+                )
             })? {
                 Some(claim) => {
                     tracing::info!(job = %claim.key, attempt = claim.attempts, "claimed {}", label(&claim));

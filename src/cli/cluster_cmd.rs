@@ -1,0 +1,234 @@
+//! `farm merge` and `farm slurm`: a sweep past one machine. Shards run anywhere with
+//! `farm run --shard M/N` into their own stores; `merge` folds them into one.
+
+use super::UsageError;
+use crate::farm::shard::Shard;
+use crate::farm::slurm::ArrayJob;
+use crate::farm::store::{MergeStats, Store};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// The store to merge into (created if absent).
+    #[arg(long, default_value = "results/farm.sqlite")]
+    into: PathBuf,
+    /// The shard stores to fold in.
+    #[arg(required = true)]
+    shards: Vec<PathBuf>,
+}
+
+pub fn merge(args: &MergeArgs) -> Result<()> {
+    for shard in &args.shards {
+        if !shard.exists() {
+            bail!(UsageError(format!("no store at {}", shard.display())));
+        }
+    }
+    merge_into(&args.into, &args.shards)?;
+    Ok(())
+}
+
+/// Folds `shards` into `into`, one transaction each, and says what each brought.
+fn merge_into(into: &Path, shards: &[PathBuf]) -> Result<MergeStats> {
+    if let Some(dir) = into.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("failed to create {}", dir.display()))?;
+    }
+    let target = Store::open(into).with_context(|| format!("failed to open {}", into.display()))?;
+    let mut total = MergeStats::default();
+    for shard in shards {
+        if std::fs::canonicalize(shard).ok() == std::fs::canonicalize(into).ok() {
+            bail!(UsageError(format!(
+                "{} is the store being merged into",
+                shard.display()
+            )));
+        }
+        let stats = target.merge_from(shard)?;
+        eprintln!(
+            "farm: merged {}: {} new jobs, {} completed here, {} already identical, {} unfinished there",
+            shard.display(),
+            stats.added,
+            stats.completed,
+            stats.identical,
+            stats.unfinished
+        );
+        total.added += stats.added;
+        total.completed += stats.completed;
+        total.identical += stats.identical;
+        total.unfinished += stats.unfinished;
+    }
+    Ok(total)
+}
+
+#[derive(Debug, Args)]
+pub struct SlurmArgs {
+    /// The experiment manifest (JSON); it must be readable on the compute nodes.
+    manifest: PathBuf,
+    /// Array tasks, one shard each.
+    #[arg(long, default_value_t = 4)]
+    shards: u64,
+    /// Run at most K tasks at once (`--array=…%K`).
+    #[arg(long, value_name = "K")]
+    throttle: Option<u64>,
+    /// Slurm partition.
+    #[arg(long)]
+    partition: Option<String>,
+    /// Wall-time limit per task (Slurm syntax, e.g. 04:00:00).
+    #[arg(long)]
+    time: Option<String>,
+    /// CPUs per task; each task runs that many jobs at once.
+    #[arg(long, default_value_t = 2)]
+    cpus_per_task: u64,
+    /// Directory of the shard stores.
+    #[arg(long, default_value = "results/shards")]
+    shards_dir: PathBuf,
+    /// Where the script and the task logs go.
+    #[arg(long, default_value = "results/slurm")]
+    script_dir: PathBuf,
+    /// The farm binary the tasks run (default: this one).
+    #[arg(long)]
+    farm: Option<PathBuf>,
+    /// Submit the script with sbatch.
+    #[arg(long)]
+    submit: bool,
+    /// Submit, wait for every task to end, then merge the shards into --into.
+    #[arg(long)]
+    wait: bool,
+    /// The store --wait merges into.
+    #[arg(long, default_value = "results/farm.sqlite")]
+    into: PathBuf,
+}
+
+fn absolute(path: &Path) -> Result<PathBuf> {
+    std::path::absolute(path).with_context(|| format!("cannot resolve {}", path.display()))
+}
+
+pub fn slurm(args: &SlurmArgs) -> Result<()> {
+    let (manifest, jobs) = super::plan_cmd::load(&args.manifest)?;
+    if args.shards == 0 {
+        bail!(UsageError("--shards must be at least 1".into()));
+    }
+    if args.cpus_per_task == 0 || args.throttle == Some(0) {
+        bail!(UsageError(
+            "--cpus-per-task and --throttle must be at least 1".into()
+        ));
+    }
+    let farm = match &args.farm {
+        Some(path) => absolute(path)?,
+        None => std::env::current_exe().context("cannot find the farm binary; pass --farm")?,
+    };
+    let array = ArrayJob {
+        sweep: manifest.name.clone(),
+        manifest: absolute(&args.manifest)?,
+        farm,
+        workdir: absolute(Path::new("."))?,
+        shards_dir: absolute(&args.shards_dir)?,
+        logs_dir: absolute(&args.script_dir)?,
+        shards: args.shards,
+        throttle: args.throttle,
+        partition: args.partition.clone(),
+        time: args.time.clone(),
+        cpus_per_task: args.cpus_per_task,
+    };
+    for dir in [&array.shards_dir, &array.logs_dir] {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("failed to create {}", dir.display()))?;
+    }
+    let script = array.logs_dir.join(format!("{}.sbatch", manifest.name));
+    std::fs::write(&script, array.script())
+        .with_context(|| format!("failed to write {}", script.display()))?;
+    let empty = (0..args.shards)
+        .filter(|&m| !jobs.iter().any(|j| Shard::of(&j.key, args.shards) == m))
+        .count();
+    println!(
+        "wrote {}: {} jobs in {} array tasks{}",
+        script.display(),
+        jobs.len(),
+        args.shards,
+        if empty > 0 {
+            format!(" ({empty} of them with no job)")
+        } else {
+            String::new()
+        }
+    );
+    if !(args.submit || args.wait) {
+        println!("submit it with: sbatch {}", script.display());
+        return Ok(());
+    }
+    let mut sbatch = Command::new("sbatch");
+    sbatch.arg("--parsable");
+    if args.wait {
+        sbatch.arg("--wait");
+    }
+    let output = sbatch
+        .arg(&script)
+        .output()
+        .context("failed to run sbatch: is Slurm installed and on PATH?")?;
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let job_id = stdout.trim().split(';').next().unwrap_or("").to_string();
+    if !args.wait {
+        if !output.status.success() {
+            bail!(
+                "sbatch refused the script: {}",
+                String::from_utf8_lossy(&output.stderr).trim()
+            );
+        }
+        println!(
+            "submitted job array {job_id}; when it is done: farm merge --into {} {}/{}-*.sqlite",
+            args.into.display(),
+            args.shards_dir.display(),
+            manifest.name
+        );
+        return Ok(());
+    }
+    // `sbatch --wait` exits with the highest task exit code; merge what finished either way.
+    let shards: Vec<PathBuf> = (0..args.shards)
+        .map(|m| array.shard_store(m))
+        .filter(|p| p.exists())
+        .collect();
+    merge_into(&args.into, &shards)?;
+    let mut unfinished = Vec::new();
+    for m in 0..args.shards {
+        let shard = Shard {
+            index: m,
+            count: args.shards,
+        };
+        let expected = jobs.iter().filter(|j| shard.contains(&j.key)).count() as u64;
+        let done = if array.shard_store(m).exists() {
+            Store::open(&array.shard_store(m))?
+                .counts(&manifest.name, Some(shard))?
+                .done
+        } else {
+            0
+        };
+        if done < expected {
+            unfinished.push(m.to_string());
+        }
+    }
+    if !output.status.success() || !unfinished.is_empty() {
+        bail!(
+            "job array {job_id} did not finish every shard (unfinished: {}; sbatch: {}); logs in {}; resubmit with `sbatch --array={} {}`, then `farm merge`",
+            if unfinished.is_empty() {
+                "none".into()
+            } else {
+                unfinished.join(",")
+            },
+            String::from_utf8_lossy(&output.stderr).trim(),
+            array.logs_dir.display(),
+            if unfinished.is_empty() {
+                "M".into()
+            } else {
+                unfinished.join(",")
+            },
+            script.display()
+        );
+    }
+    println!(
+        "job array {job_id} finished; merged {} shards into {}",
+        shards.len(),
+        args.into.display()
+    );
+    Ok(())
+}

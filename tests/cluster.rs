@@ -1,0 +1,316 @@
+//! Past one machine: shards partition a sweep stably, merging is idempotent and refuses
+//! conflicts, and a sweep run as shards (by hand or as a real Slurm job array) merges into
+//! exactly the store a local `farm run` makes.
+
+use farm::farm::manifest::Manifest;
+use farm::farm::shard::Shard;
+use farm::farm::store::Store;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn farm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_farm"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn farm_ok(args: &[&str]) -> String {
+    let output = farm(args);
+    assert!(
+        output.status.success(),
+        "farm {args:?} failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("farm-cluster-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn keys(seeds: u64) -> Vec<String> {
+    let text = format!(
+        r#"{{"name": "s", "base": {{"algorithm": "ppo", "env": {{"kind": "pendulum"}}, "budget": {{"env_steps": 1000}}}},
+            "grid": {{"seed": {{"range": [0, {seeds}]}}, "ppo.learning_rate": [0.001, 0.0003]}}}}"#
+    );
+    Manifest::parse(&text)
+        .unwrap()
+        .expand()
+        .unwrap()
+        .into_iter()
+        .map(|j| j.key)
+        .collect()
+}
+
+#[test]
+fn shards_partition_the_jobs_and_keep_them_when_the_manifest_grows() {
+    let small = keys(20);
+    let large = keys(60);
+    for count in 1..=7 {
+        for key in &large {
+            let owners: Vec<u64> = (0..count)
+                .filter(|&index| Shard { index, count }.contains(key))
+                .collect();
+            assert_eq!(
+                owners.len(),
+                1,
+                "{key} must be in exactly one of {count} shards"
+            );
+        }
+        // The 40 jobs of the small manifest keep their shards in the large one.
+        let assign = |keys: &[String]| -> std::collections::BTreeMap<String, u64> {
+            (0..count)
+                .flat_map(|index| {
+                    keys.iter()
+                        .filter(move |k| Shard { index, count }.contains(k))
+                        .map(move |k| (k.clone(), index))
+                })
+                .collect()
+        };
+        let (in_small, in_large) = (assign(&small), assign(&large));
+        for (key, shard) in &in_small {
+            assert_eq!(
+                in_large.get(key),
+                Some(shard),
+                "{key} moved when the manifest grew"
+            );
+        }
+        // And no shard of a 120-job sweep is starved.
+        for index in 0..count {
+            let members = large
+                .iter()
+                .filter(|k| Shard { index, count }.contains(k))
+                .count();
+            assert!(
+                members * count as usize >= large.len() / 3,
+                "shard {index}/{count}: {members}"
+            );
+        }
+    }
+    assert_eq!(
+        "2/4".parse::<Shard>().unwrap(),
+        Shard { index: 2, count: 4 }
+    );
+    for bad in ["4/4", "1", "a/b", "0/0", "-1/3"] {
+        assert!(bad.parse::<Shard>().is_err(), "{bad} accepted");
+    }
+}
+
+/// A small sweep of eight quick Pendulum jobs.
+fn manifest(dir: &Path) -> PathBuf {
+    let path = dir.join("sweep.json");
+    std::fs::write(
+        &path,
+        r#"{"name": "sweep", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+            "budget": {"env_steps": 3000}, "ppo": {"hidden": [16, 16], "num_envs": 2, "rollout": {"steps": 256}}},
+            "grid": {"seed": {"range": [0, 4]}},
+            "variants": [{"name": "appo", "set": {"algorithm": "appo", "appo.arms": [0.1, 0.2], "appo.eval_episodes": 2}}]}"#,
+    )
+    .unwrap();
+    path
+}
+
+/// Every job of the sweep with everything it produced (wall times aside).
+fn contents(db: &Path) -> Vec<String> {
+    let store = Store::open(db).unwrap();
+    let mut jobs = store.jobs("sweep").unwrap();
+    jobs.sort_by(|a, b| a.key.cmp(&b.key));
+    jobs.iter()
+        .map(|j| {
+            let mut summary = j.summary.clone().unwrap();
+            summary.wall_seconds = 0.0;
+            format!(
+                "{} {} {:?} {:?} {:?} {:?}",
+                j.key,
+                j.status,
+                summary,
+                store.episodes(&j.key).unwrap(),
+                store.bandit_pulls(&j.key).unwrap(),
+                store.trajectories(&j.key).unwrap(),
+            )
+        })
+        .collect()
+}
+
+fn run_local(dir: &Path, manifest: &Path) -> PathBuf {
+    let local = dir.join("local.sqlite");
+    farm_ok(&[
+        "run",
+        manifest.to_str().unwrap(),
+        "--db",
+        local.to_str().unwrap(),
+        "--quiet",
+    ]);
+    local
+}
+
+#[test]
+fn shards_merged_equal_a_local_run_and_merging_again_changes_nothing() {
+    let dir = scratch("merge");
+    let manifest = manifest(&dir);
+    let shards: Vec<PathBuf> = (0..3)
+        .map(|m| dir.join(format!("shard-{m}.sqlite")))
+        .collect();
+    for (m, shard) in shards.iter().enumerate() {
+        let printed = farm_ok(&[
+            "run",
+            manifest.to_str().unwrap(),
+            "--shard",
+            &format!("{m}/3"),
+            "--db",
+            shard.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert!(
+            printed.contains(&format!("in shard {m}/3 (of 8 in all)")),
+            "{printed}"
+        );
+    }
+    let merged = dir.join("merged.sqlite");
+    let mut args = vec!["merge", "--into", merged.to_str().unwrap()];
+    args.extend(shards.iter().map(|s| s.to_str().unwrap()));
+    farm_ok(&args);
+    let local = run_local(&dir, &manifest);
+    let once = contents(&merged);
+    assert_eq!(once.len(), 8);
+    assert_eq!(
+        once,
+        contents(&local),
+        "merged shards differ from a local run"
+    );
+
+    // Again, and the local store on top: nothing changes; every job was already there.
+    farm_ok(&args);
+    let printed = farm_ok(&[
+        "merge",
+        "--into",
+        merged.to_str().unwrap(),
+        local.to_str().unwrap(),
+    ]);
+    assert!(
+        printed.contains("0 new jobs, 0 completed here, 8 already identical"),
+        "{printed}"
+    );
+    assert_eq!(contents(&merged), once);
+}
+
+#[test]
+fn merging_a_different_result_for_a_job_is_refused_and_changes_nothing() {
+    let dir = scratch("conflict");
+    let manifest = manifest(&dir);
+    let target = run_local(&dir, &manifest);
+    let tampered = dir.join("tampered.sqlite");
+    farm_ok(&[
+        "run",
+        manifest.to_str().unwrap(),
+        "--db",
+        tampered.to_str().unwrap(),
+        "--quiet",
+    ]);
+    // One episode of one job computed differently.
+    let status = Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3, sys; db = sqlite3.connect(sys.argv[1]); \
+             db.execute('UPDATE episodes SET episode_return = episode_return + 1 WHERE rowid = 1'); db.commit()",
+            tampered.to_str().unwrap(),
+        ])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let before = contents(&target);
+    let output = farm(&[
+        "merge",
+        "--into",
+        target.to_str().unwrap(),
+        tampered.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("done in both stores with different results (table `episodes` differs)"),
+        "{stderr}"
+    );
+    assert_eq!(contents(&target), before);
+}
+
+#[test]
+fn slurm_writes_an_array_script_with_the_options_asked_for() {
+    let dir = scratch("script");
+    let manifest = manifest(&dir);
+    let script_dir = dir.join("slurm");
+    let output = farm(&[
+        "slurm",
+        manifest.to_str().unwrap(),
+        "--shards",
+        "5",
+        "--throttle",
+        "2",
+        "--partition",
+        "gpu",
+        "--time",
+        "01:30:00",
+        "--cpus-per-task",
+        "4",
+        "--script-dir",
+        script_dir.to_str().unwrap(),
+        "--shards-dir",
+        dir.join("shards").to_str().unwrap(),
+    ]);
+    assert!(output.status.success());
+    let script = std::fs::read_to_string(script_dir.join("sweep.sbatch")).unwrap();
+    for line in [
+        "#SBATCH --array=0-4%2",
+        "#SBATCH --partition=gpu",
+        "#SBATCH --time=01:30:00",
+        "#SBATCH --cpus-per-task=4",
+        "--shard \"${SLURM_ARRAY_TASK_ID}/5\"",
+    ] {
+        assert!(script.contains(line), "script lacks {line}:\n{script}");
+    }
+    let bad = farm(&["run", manifest.to_str().unwrap(), "--shard", "3/3"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("0 ≤ M < N"));
+}
+
+/// Needs a running Slurm (`scripts/slurm-up.sh`; `scripts/test.sh` starts one).
+#[test]
+#[ignore = "needs Slurm; run by scripts/test.sh"]
+fn a_slurm_job_array_of_four_shards_merges_into_the_local_result() {
+    let dir = scratch("slurm");
+    let manifest = manifest(&dir);
+    let merged = dir.join("merged.sqlite");
+    let output = Command::new(env!("CARGO_BIN_EXE_farm"))
+        .current_dir(&dir)
+        .args([
+            "slurm",
+            manifest.to_str().unwrap(),
+            "--shards",
+            "4",
+            "--cpus-per-task",
+            "1",
+            "--into",
+            merged.to_str().unwrap(),
+            "--wait",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "farm slurm --wait failed: {}{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    for m in 0..4 {
+        assert!(
+            dir.join(format!("results/shards/sweep-{m}.sqlite"))
+                .exists()
+        );
+        assert!(dir.join(format!("results/slurm/sweep-{m}.out")).exists());
+    }
+    assert_eq!(contents(&merged), contents(&run_local(&dir, &manifest)));
+}
