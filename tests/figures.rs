@@ -152,20 +152,24 @@ fn plot_writes_every_figure_as_valid_svg_and_png_with_the_groups_in_the_legends(
     }
 }
 
-#[test]
-fn report_stats_agree_with_the_stored_summaries() {
-    let db = fixture();
-    let text = farm(&[
+/// `farm report --stats --format json` of `db` with `extra` flags, parsed.
+fn stats_json(db: &Path, extra: &[&str]) -> Value {
+    let mut args = vec![
         "report",
         "--db",
         db.to_str().unwrap(),
         "--stats",
         "--format",
         "json",
-        "--resamples",
-        "500",
-    ]);
-    let report: Value = serde_json::from_str(&text).unwrap();
+    ];
+    args.extend_from_slice(extra);
+    serde_json::from_str(&farm(&args)).unwrap()
+}
+
+#[test]
+fn report_stats_agree_with_the_stored_summaries() {
+    let db = fixture();
+    let report = stats_json(db, &["--resamples", "500"]);
     let store = farm::farm::store::Store::open(db).unwrap();
     let jobs = store.jobs("fixture").unwrap();
     let groups = report["statistics"].as_array().unwrap();
@@ -214,19 +218,7 @@ fn report_stats_agree_with_the_stored_summaries() {
     }
 
     // Grouping by algorithm makes the difficulties tasks: two groups of two tasks.
-    let text = farm(&[
-        "report",
-        "--db",
-        db.to_str().unwrap(),
-        "--stats",
-        "--format",
-        "json",
-        "--group-by",
-        "algorithm",
-        "--resamples",
-        "200",
-    ]);
-    let report: Value = serde_json::from_str(&text).unwrap();
+    let report = stats_json(db, &["--group-by", "algorithm", "--resamples", "200"]);
     let groups = report["statistics"].as_array().unwrap();
     assert_eq!(groups.len(), 2);
     assert!(groups.iter().all(|g| g["tasks"] == 2 && g["runs"] == 6));

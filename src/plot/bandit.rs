@@ -1,7 +1,7 @@
 //! Beyond the paper: what APPO's bandit did. A heat-strip per run of the clip bound it
 //! pulled at each update, and each arm's final value estimate per group.
 
-use super::svg::{Axes, Canvas, colour, escape, legend, legend_rows};
+use super::svg::{Axes, Canvas, Chart, colour, escape, group_items, legend, legend_rows};
 
 /// One APPO run's bandit history.
 #[derive(Debug, Clone)]
@@ -167,31 +167,22 @@ pub fn render_values(title: &str, runs: &[BanditRun]) -> String {
                 .collect()
         })
         .collect();
-    let (width, plot_height) = (900.0, 380.0);
-    let items: Vec<(&str, String)> = groups
-        .iter()
-        .enumerate()
-        .map(|(i, (g, m))| (colour(i), format!("{g} ({} seeds)", m.len())))
-        .collect();
-    let legend_height = 20.0 * legend_rows(width - 120.0, &items) as f64;
-    let mut canvas = Canvas::new(width, 50.0 + plot_height + 60.0 + legend_height + 10.0);
-    canvas.text(80.0, 30.0, 17.0, "start", "#111", title);
     let points = lines.iter().flatten();
     let (x_hi, y_lo, y_hi) = points.fold(
         (0.0f64, f64::INFINITY, f64::NEG_INFINITY),
         |(x, lo, hi), p| (x.max(p.0), lo.min(p.1), hi.max(p.1)),
     );
-    let axes = Axes::new(
-        (80.0, 50.0, width - 120.0, plot_height),
-        (0.0, x_hi),
-        (y_lo, y_hi),
+    let mut chart = Chart::new(
+        title,
+        380.0,
+        ((0.0, x_hi), (y_lo, y_hi)),
+        (
+            "clip bound ε of the arm",
+            "final value estimate (mean over seeds)",
+        ),
+        group_items(groups.iter().map(|(g, m)| (*g, m.len()))),
     );
-    axes.draw(
-        &mut canvas,
-        "clip bound ε of the arm",
-        "final value estimate (mean over seeds)",
-        true,
-    );
+    let (canvas, axes) = (&mut chart.canvas, &chart.axes);
     for (i, line) in lines.iter().enumerate() {
         let pixels: Vec<(f64, f64)> = line.iter().map(|p| axes.at(p.0, p.1)).collect();
         canvas.polyline(&pixels, colour(i), 2.0);
@@ -199,12 +190,5 @@ pub fn render_values(title: &str, runs: &[BanditRun]) -> String {
             canvas.circle(p, 4.0, colour(i));
         }
     }
-    legend(
-        &mut canvas,
-        80.0,
-        50.0 + plot_height + 56.0,
-        width - 120.0,
-        &items,
-    );
-    canvas.finish()
+    chart.finish()
 }

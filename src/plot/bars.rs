@@ -1,7 +1,7 @@
 //! Fig. 5: the mean and the variance of the last-100-episode return per group, as bars
 //! (the mean over seeds) with 95 % bootstrap error bars and each seed as a dot.
 
-use super::svg::{Axes, Canvas, colour, legend, legend_rows};
+use super::svg::{Axes, Canvas, colour, group_items, legend, legend_rows};
 use crate::report::stats::{self, Bootstrap};
 use crate::rng::ChaCha8Rng;
 use rand::SeedableRng;
@@ -24,11 +24,7 @@ type Column = fn(&BarGroup) -> &[f64];
 pub fn render(title: &str, groups: &[BarGroup], bootstrap: &Bootstrap) -> String {
     let (panel_width, panel_height, gap) = (420.0, 360.0, 110.0);
     let width = 90.0 + 2.0 * panel_width + gap + 30.0;
-    let items: Vec<(&str, String)> = groups
-        .iter()
-        .enumerate()
-        .map(|(i, g)| (colour(i), format!("{} ({} seeds)", g.label, g.means.len())))
-        .collect();
+    let items = group_items(groups.iter().map(|g| (g.label.as_str(), g.means.len())));
     let legend_height = 20.0 * legend_rows(width - 120.0, &items) as f64;
     let height = 60.0 + panel_height + 40.0 + legend_height + 10.0;
     let mut canvas = Canvas::new(width, height);

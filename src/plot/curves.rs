@@ -1,7 +1,7 @@
 //! Fig. 3: episode return against training episode, one line per group: the mean over
 //! seeds with a shaded percentile-bootstrap interval.
 
-use super::svg::{Axes, Canvas, colour, legend, legend_rows};
+use super::svg::{Chart, colour, group_items};
 use crate::report::stats::{self, Bootstrap};
 use crate::rng::ChaCha8Rng;
 use rand::SeedableRng;
@@ -100,38 +100,27 @@ pub fn render(title: &str, groups: &[CurveGroup], options: &CurveOptions) -> Str
         .enumerate()
         .map(|(i, g)| band(g, options, options.bootstrap.seed.wrapping_add(i as u64)))
         .collect();
-    let (width, plot_height) = (900.0, 440.0);
-    let items: Vec<(&str, String)> = groups
-        .iter()
-        .enumerate()
-        .map(|(i, g)| (colour(i), format!("{} ({} seeds)", g.label, g.runs.len())))
-        .collect();
-    let legend_height = 20.0 * legend_rows(width - 120.0, &items) as f64;
-    let height = 50.0 + plot_height + 60.0 + legend_height + 10.0;
-    let mut canvas = Canvas::new(width, height);
-    canvas.text(80.0, 30.0, 17.0, "start", "#111", title);
-
     let points = bands.iter().flatten();
     let x_max = points.clone().map(|p| p.0).fold(1.0, f64::max);
     let (y_lo, y_hi) = points.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
         (lo.min(p.2), hi.max(p.3))
     });
-    let axes = Axes::new(
-        (80.0, 50.0, width - 120.0, plot_height),
-        (0.0, x_max),
-        (y_lo, y_hi),
-    );
     let smoothing = if options.smoothing > 1 {
         format!(", moving average over {} episodes", options.smoothing)
     } else {
         String::new()
     };
-    axes.draw(
-        &mut canvas,
-        "training episode",
-        &format!("episode return (mean over seeds, 95 % CI{smoothing})"),
-        true,
+    let mut chart = Chart::new(
+        title,
+        440.0,
+        ((0.0, x_max), (y_lo, y_hi)),
+        (
+            "training episode",
+            &format!("episode return (mean over seeds, 95 % CI{smoothing})"),
+        ),
+        group_items(groups.iter().map(|g| (g.label.as_str(), g.runs.len()))),
     );
+    let (canvas, axes) = (&mut chart.canvas, &chart.axes);
     for (i, band) in bands.iter().enumerate() {
         if band.is_empty() {
             continue;
@@ -142,12 +131,5 @@ pub fn render(title: &str, groups: &[CurveGroup], options: &CurveOptions) -> Str
         let line: Vec<(f64, f64)> = band.iter().map(|p| axes.at(p.0, p.1)).collect();
         canvas.polyline(&line, colour(i), 2.0);
     }
-    legend(
-        &mut canvas,
-        80.0,
-        50.0 + plot_height + 56.0,
-        width - 120.0,
-        &items,
-    );
-    canvas.finish()
+    chart.finish()
 }

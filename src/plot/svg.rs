@@ -311,3 +311,55 @@ pub fn legend_rows(width: f64, items: &[(&str, String)]) -> usize {
     let mut scratch = Canvas::new(0.0, 0.0);
     (legend(&mut scratch, 0.0, 0.0, width, items) / 20.0).round() as usize
 }
+
+/// Legend entries for groups in palette order: "label (n seeds)".
+pub fn group_items<'a>(
+    groups: impl IntoIterator<Item = (&'a str, usize)>,
+) -> Vec<(&'static str, String)> {
+    groups
+        .into_iter()
+        .enumerate()
+        .map(|(i, (label, seeds))| (colour(i), format!("{label} ({seeds} seeds)")))
+        .collect()
+}
+
+/// A titled chart with one plotting area and a legend under it, 900 px wide.
+pub struct Chart {
+    /// The canvas, title and axes drawn.
+    pub canvas: Canvas,
+    /// The plotting area.
+    pub axes: Axes,
+    items: Vec<(&'static str, String)>,
+    legend_top: f64,
+}
+
+impl Chart {
+    /// A chart of data ranges `x` and `y`, `plot_height` px tall, with axis labels.
+    pub fn new(
+        title: &str,
+        plot_height: f64,
+        (x, y): ((f64, f64), (f64, f64)),
+        (x_label, y_label): (&str, &str),
+        items: Vec<(&'static str, String)>,
+    ) -> Chart {
+        const WIDTH: f64 = 900.0;
+        let legend_height = 20.0 * legend_rows(WIDTH - 120.0, &items) as f64;
+        let mut canvas = Canvas::new(WIDTH, 50.0 + plot_height + 60.0 + legend_height + 10.0);
+        canvas.text(80.0, 30.0, 17.0, "start", "#111", title);
+        let axes = Axes::new((80.0, 50.0, WIDTH - 120.0, plot_height), x, y);
+        axes.draw(&mut canvas, x_label, y_label, true);
+        Chart {
+            canvas,
+            axes,
+            items,
+            legend_top: 50.0 + plot_height + 56.0,
+        }
+    }
+
+    /// The document, legend drawn.
+    pub fn finish(mut self) -> String {
+        let width = self.canvas.width - 120.0;
+        legend(&mut self.canvas, 80.0, self.legend_top, width, &self.items);
+        self.canvas.finish()
+    }
+}
