@@ -338,39 +338,34 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                 markdown,
             )?;
             if args.stats {
-                if markdown {
-                    writeln!(
-                        out,
-                        "\nFinal score (last-100 mean) per group, {:.0} % stratified bootstrap intervals ({} resamples):\n",
-                        100.0 * bootstrap.confidence,
-                        bootstrap.resamples
-                    )?;
-                } else {
-                    writeln!(out)?;
-                }
-                write_table(
-                    &mut out,
-                    &group_stats,
-                    &interval_columns(
-                        &["sweep", "group", "tasks", "runs"],
-                        &["mean", "median", "iqm"],
+                let blocks = [
+                    (
+                        format!(
+                            "Final score (last-100 mean) per group, {:.0} % stratified bootstrap intervals ({} resamples):",
+                            100.0 * bootstrap.confidence,
+                            bootstrap.resamples
+                        ),
+                        &group_stats,
+                        interval_columns(
+                            &["sweep", "group", "tasks", "runs"],
+                            &["mean", "median", "iqm"],
+                        ),
                     ),
-                    markdown,
-                )?;
-                if markdown {
-                    writeln!(
-                        out,
-                        "\nProbability of improvement P(X > Y), averaged over shared tasks:\n"
-                    )?;
-                } else {
-                    writeln!(out)?;
+                    (
+                        "Probability of improvement P(X > Y), averaged over shared tasks:".into(),
+                        &pair_stats,
+                        interval_columns(&["sweep", "x", "y", "tasks"], &["p_x_greater_y"]),
+                    ),
+                ];
+                // Markdown captions each table; CSV separates the blocks by a blank line.
+                for (caption, rows, columns) in blocks {
+                    if markdown {
+                        writeln!(out, "\n{caption}\n")?;
+                    } else {
+                        writeln!(out)?;
+                    }
+                    write_table(&mut out, rows, &columns, markdown)?;
                 }
-                write_table(
-                    &mut out,
-                    &pair_stats,
-                    &interval_columns(&["sweep", "x", "y", "tasks"], &["p_x_greater_y"]),
-                    markdown,
-                )?;
             }
         }
     }

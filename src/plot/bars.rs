@@ -1,5 +1,5 @@
 //! Fig. 5: the mean and the variance of the last-100-episode return per group, as bars
-//! (the mean over seeds) with 95 % bootstrap error bars and each seed as a dot.
+//! (the mean over seeds) with bootstrap error bars (95 % by default) and each seed as a dot.
 
 use super::svg::{Axes, Canvas, colour, group_items, legend, legend_rows};
 use crate::report::stats::{self, Bootstrap};

@@ -116,7 +116,10 @@ pub fn render(title: &str, groups: &[CurveGroup], options: &CurveOptions) -> Str
         ((0.0, x_max), (y_lo, y_hi)),
         (
             "training episode",
-            &format!("episode return (mean over seeds, 95 % CI{smoothing})"),
+            &format!(
+                "episode return (mean over seeds, {:.0} % CI{smoothing})",
+                100.0 * options.bootstrap.confidence
+            ),
         ),
         group_items(groups.iter().map(|g| (g.label.as_str(), g.runs.len()))),
     );

@@ -26,6 +26,17 @@ pub struct Figure {
     pub svg: String,
 }
 
+impl Figure {
+    /// A figure titled `title`, drawn by `render` (which gets the title to print).
+    fn new(name: &'static str, title: String, render: impl FnOnce(&str) -> String) -> Figure {
+        Figure {
+            name,
+            svg: render(&title),
+            title,
+        }
+    }
+}
+
 /// How a sweep's figures are drawn.
 #[derive(Debug, Clone)]
 pub struct FigureOptions {
@@ -80,12 +91,11 @@ pub fn sweep_figures(
         bootstrap: options.bootstrap,
         ..curves::CurveOptions::default()
     };
-    let title = format!("Reward curves — {sweep}");
-    figures.push(Figure {
-        name: "fig3_reward_curves",
-        svg: curves::render(&title, &curves, &curve_options),
-        title,
-    });
+    figures.push(Figure::new(
+        "fig3_reward_curves",
+        format!("Reward curves — {sweep}"),
+        |title| curves::render(title, &curves, &curve_options),
+    ));
 
     let mut panels = Vec::new();
     for g in &groups {
@@ -98,12 +108,11 @@ pub fn sweep_figures(
             "{sweep}: fig4_trajectories needs AUV jobs finished by this farm version (none store trajectories)"
         ));
     } else {
-        let title = format!("Trajectories of the final policies — {sweep}");
-        figures.push(Figure {
-            name: "fig4_trajectories",
-            svg: trajectories::render(&title, &panels),
-            title,
-        });
+        figures.push(Figure::new(
+            "fig4_trajectories",
+            format!("Trajectories of the final policies — {sweep}"),
+            |title| trajectories::render(title, &panels),
+        ));
     }
 
     let bars: Vec<bars::BarGroup> = groups
@@ -117,12 +126,11 @@ pub fn sweep_figures(
             }
         })
         .collect();
-    let title = format!("Mean and variance of the last-100-episode return — {sweep}");
-    figures.push(Figure {
-        name: "fig5_mean_variance",
-        svg: bars::render(&title, &bars, &options.bootstrap),
-        title,
-    });
+    figures.push(Figure::new(
+        "fig5_mean_variance",
+        format!("Mean and variance of the last-100-episode return — {sweep}"),
+        |title| bars::render(title, &bars, &options.bootstrap),
+    ));
 
     let mut runs = Vec::new();
     for g in &groups {
@@ -149,18 +157,16 @@ pub fn sweep_figures(
             "{sweep}: the bandit figures need finished APPO jobs"
         ));
     } else {
-        let title = format!("Clip bound chosen by the bandit at each update — {sweep}");
-        figures.push(Figure {
-            name: "bandit_pulls",
-            svg: bandit::render_pulls(&title, &runs),
-            title,
-        });
-        let title = format!("Final value estimate of each arm — {sweep}");
-        figures.push(Figure {
-            name: "bandit_values",
-            svg: bandit::render_values(&title, &runs),
-            title,
-        });
+        figures.push(Figure::new(
+            "bandit_pulls",
+            format!("Clip bound chosen by the bandit at each update — {sweep}"),
+            |title| bandit::render_pulls(title, &runs),
+        ));
+        figures.push(Figure::new(
+            "bandit_values",
+            format!("Final value estimate of each arm — {sweep}"),
+            |title| bandit::render_values(title, &runs),
+        ));
     }
     Ok((figures, skipped))
 }

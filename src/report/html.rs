@@ -76,7 +76,17 @@ pub fn render(sections: &[Section]) -> String {
             escape(&section.manifest)
         );
         let _ = writeln!(out, "<h3>Groups</h3>");
-        table(out, &section.table_columns, &section.table);
+        table(
+            out,
+            section.table_columns.iter().map(String::as_str),
+            section.table.iter().map(|row| {
+                section
+                    .table_columns
+                    .iter()
+                    .map(|c| cell_text(&row[c]))
+                    .collect()
+            }),
+        );
         statistics(out, &section.statistics);
         let _ = writeln!(out, "<h3>Figures</h3>");
         for figure in &section.figures {
@@ -105,16 +115,21 @@ pub fn write(path: &Path, sections: &[Section]) -> std::io::Result<()> {
     std::fs::write(path, render(sections))
 }
 
-fn table(out: &mut String, columns: &[String], rows: &[Value]) {
-    let _ = write!(out, "<table>\n<tr>");
-    for c in columns {
-        let _ = write!(out, "<th>{}</th>", escape(c));
+/// A table of `header` and text `rows`, every cell escaped.
+fn table<'a>(
+    out: &mut String,
+    header: impl IntoIterator<Item = &'a str>,
+    rows: impl IntoIterator<Item = Vec<String>>,
+) {
+    out.push_str("<table>\n<tr>");
+    for name in header {
+        let _ = write!(out, "<th>{}</th>", escape(name));
     }
     out.push_str("</tr>\n");
     for row in rows {
         out.push_str("<tr>");
-        for c in columns {
-            let _ = write!(out, "<td>{}</td>", escape(&cell_text(&row[c])));
+        for cell in row {
+            let _ = write!(out, "<td>{}</td>", escape(&cell));
         }
         out.push_str("</tr>\n");
     }
@@ -143,38 +158,38 @@ fn statistics(out: &mut String, statistics: &Statistics) {
     };
     let _ = writeln!(
         out,
-        "<h3>Final scores across seeds</h3>\n<p>95 % intervals; {}.</p>\n<table>\n<tr><th>group</th><th>tasks</th><th>runs</th><th>mean</th><th>median</th><th>IQM</th></tr>",
+        "<h3>Final scores across seeds</h3>\n<p>{:.0} % intervals; {}.</p>",
+        100.0 * statistics.confidence,
         escape(&tasks)
     );
-    for g in &statistics.groups {
-        let _ = writeln!(
-            out,
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            escape(&g.label),
-            g.tasks,
-            g.runs,
-            interval(&g.mean),
-            interval(&g.median),
-            interval(&g.iqm)
-        );
-    }
-    out.push_str("</table>\n");
+    table(
+        out,
+        ["group", "tasks", "runs", "mean", "median", "IQM"],
+        statistics.groups.iter().map(|g| {
+            vec![
+                g.label.clone(),
+                g.tasks.to_string(),
+                g.runs.to_string(),
+                interval(&g.mean),
+                interval(&g.median),
+                interval(&g.iqm),
+            ]
+        }),
+    );
     if statistics.improvements.is_empty() {
         return;
     }
-    let _ = writeln!(
+    out.push_str("<h3>Probability of improvement</h3>\n");
+    table(
         out,
-        "<h3>Probability of improvement</h3>\n<table>\n<tr><th>X</th><th>Y</th><th>tasks</th><th>P(X &gt; Y)</th></tr>"
+        ["X", "Y", "tasks", "P(X > Y)"],
+        statistics.improvements.iter().map(|p| {
+            vec![
+                p.x.clone(),
+                p.y.clone(),
+                p.tasks.to_string(),
+                interval(&p.probability),
+            ]
+        }),
     );
-    for p in &statistics.improvements {
-        let _ = writeln!(
-            out,
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            escape(&p.x),
-            escape(&p.y),
-            p.tasks,
-            interval(&p.probability)
-        );
-    }
-    out.push_str("</table>\n");
 }

@@ -153,6 +153,8 @@ pub struct Improvement {
 /// Per-group statistics and pairwise probabilities of improvement.
 #[derive(Debug, Clone, Default)]
 pub struct Statistics {
+    /// Coverage of every interval (the bootstrap's confidence).
+    pub confidence: f64,
     /// The dimensions that make a task within a group (empty: one task).
     pub task_dimensions: Vec<String>,
     /// One entry per group with finished runs.
@@ -232,6 +234,7 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
         }
     }
     Statistics {
+        confidence: bootstrap.confidence,
         task_dimensions,
         groups,
         improvements,
