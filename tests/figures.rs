@@ -318,3 +318,29 @@ fn the_html_report_renders_in_headless_chromium_without_errors() {
         .collect();
     assert!(distinct.len() > 50, "the screenshot is nearly blank");
 }
+
+#[test]
+fn png_text_is_drawn_with_the_bundled_font_and_intervals_carry_their_confidence() {
+    // A document of nothing but text: with no usable font resvg would draw nothing.
+    let svg = r#"<svg xmlns="http://www.w3.org/2000/svg" width="200" height="40" font-family="DejaVu Sans, sans-serif"><text x="4" y="28" font-size="24">appo · ε</text></svg>"#;
+    let pixmap = tiny_skia::Pixmap::decode_png(&farm::plot::png::render(svg).unwrap()).unwrap();
+    let inked = pixmap.pixels().iter().filter(|p| p.alpha() > 128).count();
+    assert!(inked > 200, "text drew {inked} pixels");
+
+    let db = fixture();
+    let out = dir_of(db, "figures-90");
+    farm(&[
+        "plot",
+        "--db",
+        db.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--confidence",
+        "0.9",
+    ]);
+    let curves = std::fs::read_to_string(out.join("fixture/fig3_reward_curves.svg")).unwrap();
+    assert!(
+        curves.contains("90 % CI"),
+        "the band is labelled with another confidence"
+    );
+}
