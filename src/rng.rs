@@ -49,17 +49,6 @@ pub fn substream(seed: u64, purpose: Purpose, index: u64) -> ChaCha8Rng {
     )
 }
 
-/// A seed for the `index`-th member of a family (say, the k-th env of a learner) whose
-/// member 0 keeps `seed` itself: the first env of a run and its evaluation envs then share
-/// one layout sequence.
-pub fn member_seed(seed: u64, index: u64) -> u64 {
-    if index == 0 {
-        seed
-    } else {
-        splitmix64(seed ^ splitmix64(index))
-    }
-}
-
 /// SplitMix64's finaliser: a bijective mixer with good avalanche.
 fn splitmix64(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);

@@ -199,8 +199,13 @@ fn report_stats_agree_with_the_stored_summaries() {
                 g[stat].as_f64().unwrap(),
                 g[format!("{stat}_high")].as_f64().unwrap(),
             );
+            // A resample of one seed thrice has the mean (3x)/3, which may miss x by an ulp.
+            let ulps = 1e-12 * sorted[0].abs().max(sorted[2].abs());
             assert!(
-                sorted[0] <= low && low <= estimate && estimate <= high && high <= sorted[2],
+                sorted[0] - ulps <= low
+                    && low <= estimate
+                    && estimate <= high
+                    && high <= sorted[2] + ulps,
                 "{label} {stat}: [{low}, {high}] around {estimate}, seeds {sorted:?}"
             );
         }

@@ -199,3 +199,40 @@ fn the_time_limit_truncates() {
         assert!((step.reward + 0.2).abs() < 1e-12);
     }
 }
+
+/// With `goal_reward` 0 a reached target must still hand over to the next one: the step
+/// after it measures progress towards the next target, not a jump from the old distance
+/// (which cost −45 to −127 when the switch was keyed on the payment).
+#[test]
+fn the_next_target_is_measured_when_a_target_is_reached_even_if_it_pays_nothing() {
+    let mut config = AuvConfig::default();
+    config.reward.goal_reward = 0.0;
+    let (mut env, mut obs) = scenario(
+        config,
+        &[],
+        [10.0, 20.0, 0.0],
+        vec![[13.0, 20.0], [30.0, 30.0]],
+    );
+    let mut reached_at = None;
+    for i in 0..100 {
+        let step = env.step(&[1.0, 0.0], &mut obs);
+        let progress = step.info.reward_terms[2];
+        if let Some(at) = reached_at {
+            // One 0.25 s step at ≤ 1 m/s moves ≤ 0.25 m and turns ≤ 0.4 rad: |r_e| ≤ 0.2 +
+            // 5·0.25 + 2·0.4 = 2.25.
+            assert!(
+                progress.abs() < 2.25,
+                "step {i}, {} after the first target: progress {progress}",
+                i - at
+            );
+        }
+        if step.info.targets_reached == 1 && reached_at.is_none() {
+            reached_at = Some(i);
+            assert_eq!(env.current_target(), 1);
+        }
+        if reached_at.is_some_and(|at| i > at + 3) {
+            return;
+        }
+    }
+    panic!("the first target was never reached");
+}

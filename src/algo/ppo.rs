@@ -8,7 +8,7 @@
 //! the clipped surrogate of paper Eq. 20); [`train`], the loop. The losses are the free
 //! functions [`clipped_surrogate`] and [`value_loss`], written with their gradients.
 
-use super::policy::{Policy, PolicyRef};
+use super::policy::{Policy, PolicyRef, command_from_unit};
 use super::{
     Budget, EpisodeRecord, EventSink, RunConfig, TrainError, TrainEvent, TrainOutcome, UpdateRecord,
 };
@@ -275,6 +275,9 @@ pub(crate) struct Ppo {
     minibatch_rng: ChaCha8Rng,
     obs_dim: usize,
     act_dim: usize,
+    /// The actor acts in [−1, 1] per dimension; commands are bias + scale·u.
+    action_scale: Vec<f32>,
+    action_bias: Vec<f32>,
 
     actor: Mlp,
     log_std: Vec<f32>,
@@ -313,6 +316,7 @@ pub(crate) struct Ppo {
     critic_scratch: MlpScratch,
     noise: Vec<f32>,
     step_actions: Vec<f32>,
+    step_commands: Vec<f32>,
     indices: Vec<u32>,
     mb_obs: Vec<f32>,
     mb_actions: Vec<f32>,
@@ -339,9 +343,12 @@ impl Ppo {
         let config = run.ppo.clone();
         let n = config.num_envs;
         let envs: Vec<Box<dyn Env>> = (0..n)
-            .map(|i| run.env.build(rng::member_seed(run.seed, i as u64)))
+            // One layout seed: every env walks the run's layout schedule (for `easy`, the
+            // one site); their starts come from their own reset streams.
+            .map(|_| run.env.build(run.seed))
             .collect::<Result<_, _>>()?;
         let spec = envs[0].spec().clone();
+        let (action_scale, action_bias) = spec.action_scale_bias();
         let (obs_dim, act_dim) = (spec.observation_dim(), spec.action_dim());
         let horizon = match config.rollout {
             Rollout::Steps(steps) => steps,
@@ -407,6 +414,7 @@ impl Ppo {
             episode_terms: vec![[0.0; MAX_REWARD_TERMS]; n],
             noise: vec![0.0; n * act_dim],
             step_actions: vec![0.0; n * act_dim],
+            step_commands: vec![0.0; n * act_dim],
             indices: (0..capacity as u32).collect(),
             mb_obs: vec![0.0; config.minibatch_size * obs_dim],
             mb_actions: vec![0.0; config.minibatch_size * act_dim],
@@ -424,6 +432,8 @@ impl Ppo {
             envs,
             obs_dim,
             act_dim,
+            action_scale,
+            action_bias,
             actor,
             critic,
             config,
@@ -456,6 +466,8 @@ impl Ppo {
     pub(crate) fn policy(&self) -> PolicyRef<'_> {
         PolicyRef::Gaussian {
             actor: &self.actor,
+            action_scale: &self.action_scale,
+            action_bias: &self.action_bias,
             obs_norm: self.config.normalize_obs.then_some(&self.obs_rms),
         }
     }
@@ -464,6 +476,8 @@ impl Ppo {
     pub(crate) fn to_policy(&self) -> Policy {
         Policy::Gaussian {
             actor: self.actor.clone(),
+            action_scale: self.action_scale.clone(),
+            action_bias: self.action_bias.clone(),
             log_std: self.log_std.clone(),
             obs_norm: self.config.normalize_obs.then(|| self.obs_rms.clone()),
             reward_norm: self
@@ -498,12 +512,19 @@ impl Ppo {
                 self.log_probs[row + i] = gaussian::log_prob(mean, &self.log_std, action);
             }
             self.actions[row * a..(row + n) * a].copy_from_slice(&self.step_actions);
+            command_from_unit(
+                &self.step_actions,
+                &self.action_scale,
+                &self.action_bias,
+                &mut self.step_commands,
+            );
 
             let mut episode_ended = false;
             let mut stop = false;
             for i in 0..n {
                 let obs = &mut self.raw_obs[i * d..(i + 1) * d];
-                let step = self.envs[i].step(&self.step_actions[i * a..(i + 1) * a], obs);
+                let step = self.envs[i].step(&self.step_commands[i * a..(i + 1) * a], obs);
+                self.envs[i].spec().hide_episode_flags(obs);
                 self.env_steps += 1;
                 self.episode_return[i] += step.reward;
                 self.episode_length[i] += 1;
@@ -816,5 +837,89 @@ pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, 
         if let Collected::BudgetDone = collected {
             return Ok(ppo.outcome(0, false));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::Algorithm;
+    use crate::env::{EnvConfig, EnvKind};
+    use std::ops::ControlFlow;
+
+    fn auv_run(edit: impl FnOnce(&mut RunConfig)) -> RunConfig {
+        let mut run = RunConfig::defaults(Algorithm::Ppo, EnvKind::Auv);
+        run.ppo.hidden = vec![16, 16];
+        run.ppo.rollout = Rollout::Steps(64);
+        edit(&mut run);
+        run
+    }
+
+    fn collect_once(ppo: &mut Ppo, budget: &Budget) {
+        ppo.start();
+        let mut sink = |_| ControlFlow::Continue(());
+        ppo.collect(budget, &mut sink);
+    }
+
+    /// χ = 1 only on final observations, which the normaliser never sees: a bootstrap
+    /// from such an observation fed the critic a clipped +10 it never trained on.
+    #[test]
+    fn truncation_bootstraps_see_the_done_flag_hidden() {
+        let run = auv_run(|run| {
+            let EnvConfig::Auv(auv) = &mut run.env else {
+                unreachable!()
+            };
+            auv.max_episode_steps = 5;
+        });
+        let mut ppo = Ppo::new(&run).unwrap();
+        collect_once(&mut ppo, &run.budget);
+        let d = ppo.obs_dim;
+        let done_index = ppo.envs[0].spec().episode_flags[0];
+        let truncated = ppo.truncations.len();
+        assert!(
+            truncated > 0,
+            "5-step episodes truncate in a 64-step rollout"
+        );
+        for k in 0..truncated {
+            assert_eq!(ppo.truncated_obs[k * d + done_index], 0.0, "bootstrap {k}");
+        }
+    }
+
+    /// The actor starts with a mean near 0; unscaled, that commanded v = 0, the lower
+    /// bound, and half of all exploratory speeds clipped to standing still.
+    #[test]
+    fn a_fresh_policy_commands_mid_range_speed() {
+        let run = auv_run(|_| {});
+        let mut ppo = Ppo::new(&run).unwrap();
+        ppo.start();
+        let mut scratch = super::super::policy::PolicyScratch::default();
+        let mut command = [0.0; 2];
+        let raw = ppo.raw_obs.clone();
+        ppo.policy().act(&raw, 1, &mut scratch, &mut command);
+        assert!((command[0] - 0.5).abs() < 0.05, "v = {}", command[0]);
+        assert!(command[1].abs() < 0.05, "ω = {}", command[1]);
+
+        collect_once(&mut ppo, &run.budget);
+        let stopped = ppo.actions[..ppo.collected() * 2]
+            .chunks_exact(2)
+            .filter(|u| u[0] <= -1.0)
+            .count();
+        let share = stopped as f64 / ppo.collected() as f64;
+        assert!(share < 0.3, "{share} of speed samples clip to v_min");
+    }
+
+    /// With several envs, `easy` must still be one site: every env gets the run's layout.
+    #[test]
+    fn every_env_of_a_learner_shares_the_run_layout() {
+        let run = auv_run(|run| run.ppo.num_envs = 3);
+        let mut ppo = Ppo::new(&run).unwrap();
+        let d = ppo.obs_dim;
+        let mut observations = vec![vec![0.0f32; d]; 3];
+        // The same reset stream for each: same site → same start, beams and target.
+        for (env, obs) in ppo.envs.iter_mut().zip(&mut observations) {
+            env.reset(&mut rng::stream(7, Purpose::EnvReset), obs);
+        }
+        assert_eq!(observations[0], observations[1]);
+        assert_eq!(observations[0], observations[2]);
     }
 }

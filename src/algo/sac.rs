@@ -260,12 +260,7 @@ impl Sac {
         let env = run.env.build(run.seed)?;
         let spec = env.spec().clone();
         let (d, a) = (spec.observation_dim(), spec.action_dim());
-        let action_scale: Vec<f32> = (0..a)
-            .map(|i| (spec.action_high[i] - spec.action_low[i]) / 2.0)
-            .collect();
-        let action_bias: Vec<f32> = (0..a)
-            .map(|i| (spec.action_high[i] + spec.action_low[i]) / 2.0)
-            .collect();
+        let (action_scale, action_bias) = spec.action_scale_bias();
 
         let mut init_rng = rng::stream(run.seed, Purpose::PolicyInit);
         let hidden = &config.hidden;
@@ -599,6 +594,7 @@ pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, 
             );
         }
         let step = sac.env.step(&action, &mut next_obs);
+        sac.env.spec().hide_episode_flags(&mut next_obs);
         env_steps += 1;
         episode_return += step.reward;
         episode_length += 1;

@@ -41,9 +41,37 @@ pub struct EnvSpec {
     pub state_names: Vec<String>,
     /// Steps after which an episode is truncated.
     pub max_episode_steps: u32,
+    /// Observation components that only the last observation of an episode sets (the
+    /// AUV's done flag χ of Eq. 11). They stay in the env's observation for fidelity, but
+    /// learners zero them ([`EnvSpec::hide_episode_flags`]) before a normaliser or a
+    /// network sees them: a running normaliser never sees a terminal observation, so a
+    /// bootstrap from one would put an input the networks were never trained on through
+    /// first-layer weights that never got a gradient.
+    pub episode_flags: Vec<usize>,
 }
 
 impl EnvSpec {
+    /// Zeroes the [`EnvSpec::episode_flags`] of every row of `observations` (rows of
+    /// [`EnvSpec::observation_dim`] values).
+    pub fn hide_episode_flags(&self, observations: &mut [f32]) {
+        for row in observations.chunks_exact_mut(self.observation_dim()) {
+            for &k in &self.episode_flags {
+                row[k] = 0.0;
+            }
+        }
+    }
+
+    /// Half the range and the midpoint of each action component: a learner's action
+    /// u ∈ [−1, 1] commands bias + scale·u, so a policy centred on 0 starts mid-range
+    /// instead of on a bound (DESIGN.md §3, Actions).
+    pub fn action_scale_bias(&self) -> (Vec<f32>, Vec<f32>) {
+        let low_high = self.action_low.iter().zip(&self.action_high);
+        (
+            low_high.clone().map(|(lo, hi)| (hi - lo) / 2.0).collect(),
+            low_high.map(|(lo, hi)| (hi + lo) / 2.0).collect(),
+        )
+    }
+
     /// Length of an observation vector.
     pub fn observation_dim(&self) -> usize {
         self.observation_names.len()
@@ -171,6 +199,16 @@ pub enum EnvKind {
     Auv,
     /// Gymnasium's Pendulum-v1, for validating learners.
     Pendulum,
+}
+
+impl EnvKind {
+    /// The lowercase name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            EnvKind::Auv => "auv",
+            EnvKind::Pendulum => "pendulum",
+        }
+    }
 }
 
 /// Clips `action` into `[low, high]` component-wise, writing into `out`.

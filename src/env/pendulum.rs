@@ -101,6 +101,7 @@ impl Pendulum {
             ],
             state_names: vec!["theta".into(), "theta_dot".into()],
             max_episode_steps: config.max_episode_steps,
+            episode_flags: Vec::new(),
         };
         Ok(Pendulum {
             config,

@@ -17,6 +17,9 @@
 //! | n+1 | `yaw` | wrap(ψ) / π | [−1, 1] |
 //! | n+2 | `target_bearing` | wrap(atan2(y_T − y, x_T − x) − ψ) / π, positive to port | [−1, 1] |
 //! | n+3 | `done` | χ: 1 on the last observation of an episode, else 0 | [0, 1] |
+//!
+//! χ is an [`EnvSpec::episode_flags`] component: learners zero it before their networks
+//! see an observation, so it never reaches a network (docs/ENVIRONMENT.md).
 
 pub mod controller;
 pub mod reward;
@@ -172,6 +175,7 @@ impl AuvEnv {
                 .map(String::from)
                 .to_vec(),
             max_episode_steps: config.max_episode_steps,
+            episode_flags: vec![n + 3],
         };
         let beam_directions = config
             .sonar
@@ -414,6 +418,7 @@ impl Env for AuvEnv {
             self.heading_error,
         );
         let (mut collision, mut goal) = (0.0, 0.0);
+        let mut target_reached = false;
         let mut outcome = Outcome::Running;
         // A collision ends the episode before a target within reach can pay.
         if shortest_beam < self.config.l_safe {
@@ -421,13 +426,15 @@ impl Env for AuvEnv {
             outcome = Outcome::Collision;
         } else if self.target_distance <= self.config.l_max {
             goal = reward.goal_term(self.config.l_max, self.target_distance);
+            target_reached = true;
             if self.current_target + 1 == self.episode.targets.len() {
                 outcome = Outcome::Goal;
             }
             self.current_target += 1;
         }
         let terminated = outcome != Outcome::Running;
-        if self.current_target < self.episode.targets.len() && goal != 0.0 {
+        // Keyed on reaching, not on the payment: with `goal_reward` 0 a target still counts.
+        if target_reached && self.current_target < self.episode.targets.len() {
             // The next target is now the one whose distance and heading error count.
             let (distance, bearing) = self.target_geometry();
             self.target_distance = distance;
