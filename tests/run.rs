@@ -407,3 +407,107 @@ fn ctrl_c_stops_at_an_episode_boundary_and_the_rerun_completes_the_sweep() {
     assert!(run(&manifest, &db, "2").status.success());
     assert_eq!(episodes_only(&contents(&manifest, &db)), expected);
 }
+
+/// A finished job keeps its final policy bit for bit: `farm eval` and `farm env render
+/// --policy-from-job` act with it later.
+#[test]
+fn finished_jobs_keep_their_final_policy_for_eval_and_render() {
+    let dir = scratch("policies");
+    let manifest = dir.join("auv.json");
+    std::fs::write(
+        &manifest,
+        r#"{"name": "auv_policies", "base": {"algorithm": "ppo",
+            "env": {"kind": "auv", "max_episode_steps": 60}, "budget": {"episodes": 3},
+            "ppo": {"hidden": [16, 16], "rollout": {"steps": 64}}},
+            "variants": [{"name": "sac", "set": {"algorithm": "sac", "sac.hidden": [16, 16],
+                          "sac.learning_starts": 50, "sac.batch_size": 32}}]}"#,
+    )
+    .unwrap();
+    let db = dir.join("policies.sqlite");
+    let output = run(&manifest, &db, "2");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let store = Store::open(&db).unwrap();
+    for job in store.jobs("auv_policies").unwrap() {
+        let blob = store
+            .policy(&job.key)
+            .unwrap()
+            .expect("a done job has a policy");
+        let stored = farm::algo::Policy::from_blob(&blob).unwrap();
+        let config: farm::algo::RunConfig = serde_json::from_value(
+            serde_json::from_str::<serde_json::Value>(
+                &store.jobs_by_key_prefix(&job.key).unwrap()[0].1,
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        let trained = farm::algo::train(&config, &mut |_| std::ops::ControlFlow::Continue(()))
+            .unwrap()
+            .policy;
+        assert_eq!(
+            stored, trained,
+            "{}: the stored policy is the final one",
+            job.algorithm
+        );
+
+        let eval = farm()
+            .args([
+                "eval",
+                "--db",
+                db.to_str().unwrap(),
+                "--job",
+                &job.key[..12],
+            ])
+            .args(["--episodes", "4"])
+            .output()
+            .unwrap();
+        assert!(
+            eval.status.success(),
+            "{}",
+            String::from_utf8_lossy(&eval.stderr)
+        );
+        let summary: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+        assert_eq!(summary["job"], job.key.as_str());
+        assert_eq!(summary["episodes"], 4);
+        let rates = ["success_rate", "collision_rate", "timeout_rate"]
+            .map(|r| summary[r].as_f64().unwrap());
+        assert!((rates.iter().sum::<f64>() - 1.0).abs() < 1e-12, "{summary}");
+
+        let svg = dir.join(format!("{}.svg", job.algorithm));
+        let render = farm()
+            .args(["env", "render", "--db", db.to_str().unwrap()])
+            .args([
+                "--policy-from-job",
+                &job.key,
+                "--out",
+                svg.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            render.status.success(),
+            "{}",
+            String::from_utf8_lossy(&render.stderr)
+        );
+        let text = std::fs::read_to_string(&svg).unwrap();
+        assert!(
+            text.contains(&format!("job {} path", &job.key[..12])),
+            "{text}"
+        );
+    }
+    let missing = farm()
+        .args([
+            "eval",
+            "--db",
+            db.to_str().unwrap(),
+            "--job",
+            "ffffffffffffffff",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("no job with key"));
+}

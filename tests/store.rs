@@ -61,7 +61,7 @@ fn claim_record_finish() {
     // Keys make a duplicate row impossible.
     assert!(store.record(&[(claim.key.clone(), episode(1))]).is_err());
     store
-        .finish(&claim.key, &Summary::of(&episodes, 400, 0, 1.0))
+        .finish(&claim.key, &Summary::of(&episodes, 400, 0, 1.0), b"policy")
         .unwrap();
     assert_eq!(
         store.counts("tiny", None).unwrap(),
@@ -199,6 +199,7 @@ fn re_registering_an_edited_manifest_keeps_results_and_follows_the_new_job_list(
         .finish(
             &claim.key,
             &Summary::of(&store.episodes(&claim.key).unwrap(), 200, 0, 1.0),
+            b"policy",
         )
         .unwrap();
     // Seeds 0-1 only now: seed 0 is done, seed 1 pending, seeds 2-3 leave the sweep.

@@ -3,7 +3,7 @@
 
 use super::policy::{PolicyRef, PolicyScratch};
 use crate::config::ConfigError;
-use crate::env::{Env, EnvConfig};
+use crate::env::{Env, EnvConfig, Outcome};
 use crate::rng::ChaCha8Rng;
 
 /// Evaluation envs with their own reset stream; reused across evaluations.
@@ -14,6 +14,7 @@ pub struct Evaluator {
     actions: Vec<f32>,
     active: Vec<bool>,
     returns: Vec<f64>,
+    outcomes: Vec<Outcome>,
     scratch: PolicyScratch,
 }
 
@@ -39,6 +40,7 @@ impl Evaluator {
             actions: vec![0.0; episodes * act_dim],
             active: vec![false; episodes],
             returns: vec![0.0; episodes],
+            outcomes: vec![Outcome::Running; episodes],
             envs,
             rng,
             scratch: PolicyScratch::default(),
@@ -75,10 +77,16 @@ impl Evaluator {
                 self.returns[i] += step.reward;
                 if step.done() {
                     self.active[i] = false;
+                    self.outcomes[i] = step.info.outcome;
                 }
             }
         }
         (&self.returns, steps)
+    }
+
+    /// How each episode of the last [`Evaluator::run`] ended.
+    pub fn outcomes(&self) -> &[Outcome] {
+        &self.outcomes
     }
 }
 

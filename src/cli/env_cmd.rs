@@ -1,6 +1,7 @@
 //! `farm env info | rollout | render`.
 
 use super::UsageError;
+use crate::algo::policy::PolicyScratch;
 use crate::config::{self, ConfigError};
 use crate::env::auv::world::Difficulty;
 use crate::env::auv::{AuvConfig, AuvEnv};
@@ -70,15 +71,23 @@ pub struct RolloutArgs {
 pub struct RenderArgs {
     #[command(flatten)]
     selection: EnvSelection,
-    /// Seed of the layout and reset streams.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    /// Seed of the layout and reset streams (default 0, or the job's seed with
+    /// --policy-from-job).
+    #[arg(long)]
+    seed: Option<u64>,
     /// Draw the layout of this episode (0-based), to see medium and hard re-draws.
     #[arg(long, default_value_t = 0)]
     episode: u64,
     /// Also run the episode with this policy and draw its path.
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, conflicts_with = "policy_from_job")]
     policy: Option<Policy>,
+    /// Drive the episode with the final policy of this finished job (key or unique
+    /// prefix) from --db, on that job's env config (acting deterministically).
+    #[arg(long, value_name = "KEY")]
+    policy_from_job: Option<String>,
+    /// The store for --policy-from-job.
+    #[arg(long, default_value = "results/farm.sqlite")]
+    db: PathBuf,
     /// Where to write the SVG.
     #[arg(long, default_value = "results/world.svg")]
     out: PathBuf,
@@ -193,6 +202,8 @@ fn info(selection: &EnvSelection) -> Result<()> {
 #[allow(clippy::large_enum_variant)] // one per command; boxing buys nothing
 enum ActionSource {
     Policy(Policy, ChaCha8Rng),
+    /// A trained policy, acting deterministically.
+    Learned(crate::algo::Policy, PolicyScratch),
     Lines {
         reader: Box<dyn BufRead>,
         name: String,
@@ -220,6 +231,10 @@ impl ActionSource {
                     }
                     Policy::TowardTarget => toward_target(env, observation, action),
                 }
+                Ok(Some(()))
+            }
+            ActionSource::Learned(policy, scratch) => {
+                policy.as_ref().act(observation, 1, scratch, action);
                 Ok(Some(()))
             }
             ActionSource::Lines { reader, name, line } => loop {
@@ -398,14 +413,21 @@ fn write_step(
 }
 
 fn render(args: &RenderArgs) -> Result<()> {
-    let EnvConfig::Auv(config) = resolve(&args.selection)? else {
+    let (env_config, seed, learned) = match &args.policy_from_job {
+        Some(key) => {
+            let (key, run, policy) = super::eval_cmd::stored_job(&args.db, key)?;
+            (run.env, args.seed.unwrap_or(run.seed), Some((key, policy)))
+        }
+        None => (resolve(&args.selection)?, args.seed.unwrap_or(0), None),
+    };
+    let EnvConfig::Auv(config) = env_config else {
         bail!(UsageError(
-            "render draws the AUV site: use --env auv".into()
+            "render draws the AUV site: use --env auv (or a job trained on it)".into()
         ));
     };
     let difficulty = config.difficulty;
-    let mut env = AuvEnv::new(config, args.seed)?;
-    let mut reset_rng = rng::stream(args.seed, Purpose::EnvReset);
+    let mut env = AuvEnv::new(config, seed)?;
+    let mut reset_rng = rng::stream(seed, Purpose::EnvReset);
     let mut observation = vec![0.0f32; env.spec().observation_dim()];
     for _ in 0..=args.episode {
         env.reset(&mut reset_rng, &mut observation);
@@ -413,15 +435,27 @@ fn render(args: &RenderArgs) -> Result<()> {
     let title = format!(
         "AUV site: {} difficulty, seed {}, episode {} (layout {}), {} obstacles",
         difficulty.as_str(),
-        args.seed,
+        seed,
         args.episode,
         env.layout_epoch(),
         env.obstacles().len()
     );
     let mut scene = Scene::from_env(&env, title);
-    if let Some(policy) = args.policy {
-        let mut source =
-            ActionSource::Policy(policy, rng::stream(args.seed, Purpose::ActionSampling));
+    let source = match (learned, args.policy) {
+        (Some((key, policy)), _) => Some((
+            ActionSource::Learned(policy, PolicyScratch::default()),
+            format!("job {}", &key[..12.min(key.len())]),
+        )),
+        (None, Some(policy)) => Some((
+            ActionSource::Policy(policy, rng::stream(seed, Purpose::ActionSampling)),
+            policy
+                .to_possible_value()
+                .map(|v| v.get_name().to_string())
+                .unwrap_or_default(),
+        )),
+        (None, None) => None,
+    };
+    if let Some((mut source, name)) = source {
         let mut action = vec![0.0f32; env.spec().action_dim()];
         scene.path.push([scene.pose[0], scene.pose[1]]);
         let outcome = loop {
@@ -432,10 +466,6 @@ fn render(args: &RenderArgs) -> Result<()> {
                 break step.info.outcome;
             }
         };
-        let name = policy
-            .to_possible_value()
-            .map(|v| v.get_name().to_string())
-            .unwrap_or_default();
         scene.title.push_str(&format!(", {name} path: {outcome}"));
     }
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {

@@ -6,6 +6,7 @@
 
 mod cluster_cmd;
 mod env_cmd;
+mod eval_cmd;
 pub mod plan_cmd;
 pub mod plot_cmd;
 pub mod report_cmd;
@@ -30,6 +31,8 @@ enum Command {
     Env(env_cmd::EnvCommand),
     /// Train one run (PPO, APPO or SAC) and write its curve, policy and summary.
     Train(train_cmd::TrainArgs),
+    /// Evaluate a finished job's stored final policy again (deterministic, JSON summary).
+    Eval(eval_cmd::EvalArgs),
     /// Expand an experiment manifest and list its jobs (validating everything first).
     Plan(plan_cmd::PlanArgs),
     /// Run a manifest's jobs on all cores into the store; rerun to resume.
@@ -59,6 +62,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Env(command) => env_cmd::run(command),
         Command::Train(args) => train_cmd::run(&args),
+        Command::Eval(args) => eval_cmd::run(&args),
         Command::Plan(args) => plan_cmd::run(&args),
         Command::Run(args) => run_cmd::run(&args),
         Command::Status(args) => report_cmd::status(&args),

@@ -258,6 +258,9 @@ pub(crate) fn statistics_rows(sweep: &str, statistics: &Statistics) -> (Vec<Valu
             interval(&mut row, "mean", &g.mean);
             interval(&mut row, "median", &g.median);
             interval(&mut row, "iqm", &g.iqm);
+            interval(&mut row, "success", &g.success_mean);
+            interval(&mut row, "success_iqm", &g.success_iqm);
+            row.insert("success_min".into(), json!(g.success_min));
             Value::Object(row)
         })
         .collect();
@@ -341,15 +344,19 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                 let blocks = [
                     (
                         format!(
-                            "Final score (last-100 mean) per group, {:.0} % stratified bootstrap intervals ({} resamples):",
+                            "Final score (last-100 mean return) and last-100 success rate per group, {:.0} % stratified bootstrap intervals ({} resamples):",
                             100.0 * bootstrap.confidence,
                             bootstrap.resamples
                         ),
                         &group_stats,
-                        interval_columns(
-                            &["sweep", "group", "tasks", "runs"],
-                            &["mean", "median", "iqm"],
-                        ),
+                        [
+                            interval_columns(
+                                &["sweep", "group", "tasks", "runs"],
+                                &["mean", "median", "iqm", "success", "success_iqm"],
+                            ),
+                            vec!["success_min".into()],
+                        ]
+                        .concat(),
                     ),
                     (
                         "Probability of improvement P(X > Y), averaged over shared tasks:".into(),

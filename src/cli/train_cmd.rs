@@ -5,6 +5,7 @@ use crate::algo::eval::{Evaluator, mean_std};
 use crate::algo::{self, Algorithm, BanditPullRecord, EpisodeRecord, RunConfig, TrainEvent};
 use crate::env::EnvKind;
 use crate::env::auv::world::Difficulty;
+use crate::farm::store::Summary;
 use crate::rng::{self, Purpose};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -48,19 +49,6 @@ pub struct TrainArgs {
     json: bool,
 }
 
-/// Mean and population variance of the last (up to) 100 episode returns, as the paper's
-/// Fig. 5 reports them.
-pub fn last100(episodes: &[EpisodeRecord]) -> (f64, f64) {
-    let tail: Vec<f64> = episodes
-        .iter()
-        .rev()
-        .take(100)
-        .map(|e| e.episode_return)
-        .collect();
-    let (mean, std) = mean_std(&tail);
-    (mean, std * std)
-}
-
 pub fn run(args: &TrainArgs) -> Result<()> {
     let mut overrides = match &args.config {
         Some(path) => {
@@ -97,7 +85,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         PathBuf::from(format!(
             "results/train/{}-{}-seed{}",
             config.algorithm.as_str(),
-            env_name(args.env),
+            args.env.as_str(),
             config.seed
         ))
     });
@@ -152,11 +140,12 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     )?;
     let (returns, _) = evaluator.run(outcome.policy.as_ref());
     let (eval_mean, eval_std) = mean_std(returns);
-    let (last100_mean, last100_var) = last100(&episodes);
-    let tail = &episodes[episodes.len().saturating_sub(100)..];
-    let rate = |outcome: crate::env::Outcome| {
-        tail.iter().filter(|e| e.outcome == outcome).count() as f64 / tail.len().max(1) as f64
-    };
+    let last100 = Summary::of(
+        &episodes,
+        outcome.env_steps,
+        outcome.eval_steps,
+        train_seconds,
+    );
     let summary = json!({
         "algorithm": config.algorithm,
         "env": args.env,
@@ -164,10 +153,10 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         "env_steps": outcome.env_steps,
         "episodes": outcome.episodes,
         "eval_steps": outcome.eval_steps,
-        "last100_mean": last100_mean,
-        "last100_var": last100_var,
-        "last100_success_rate": rate(crate::env::Outcome::Goal),
-        "last100_collision_rate": rate(crate::env::Outcome::Collision),
+        "last100_mean": last100.last100_mean,
+        "last100_var": last100.last100_var,
+        "last100_success_rate": last100.success_rate,
+        "last100_collision_rate": last100.collision_rate,
         "eval_mean": eval_mean,
         "eval_std": eval_std,
         "eval_episodes": args.eval_episodes,
@@ -220,17 +209,26 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     if args.json {
         writeln!(stdout, "{summary}")?;
     } else {
+        let outcomes = match args.env {
+            EnvKind::Auv => format!(
+                "\n  last-100 outcomes: {:.0} % success, {:.0} % collisions, {:.0} % timeouts",
+                100.0 * last100.success_rate,
+                100.0 * last100.collision_rate,
+                100.0 * (1.0 - last100.success_rate - last100.collision_rate)
+            ),
+            EnvKind::Pendulum => String::new(),
+        };
         writeln!(
             stdout,
-            "{} on {} (seed {}): {} episodes, {} env steps in {:.1} s\n  last-100 return: mean {:.2}, variance {:.2}\n  evaluation ({} episodes, deterministic): {:.2} ± {:.2}\n  wrote {}",
+            "{} on {} (seed {}): {} episodes, {} env steps in {:.1} s\n  last-100 return: mean {:.2}, variance {:.2}{outcomes}\n  evaluation ({} episodes, deterministic): {:.2} ± {:.2}\n  wrote {}",
             config.algorithm.as_str(),
-            env_name(args.env),
+            args.env.as_str(),
             config.seed,
             outcome.episodes,
             outcome.env_steps,
             train_seconds,
-            last100_mean,
-            last100_var,
+            last100.last100_mean,
+            last100.last100_var,
             args.eval_episodes,
             eval_mean,
             eval_std,
@@ -238,11 +236,4 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         )?;
     }
     Ok(())
-}
-
-fn env_name(kind: EnvKind) -> &'static str {
-    match kind {
-        EnvKind::Auv => "auv",
-        EnvKind::Pendulum => "pendulum",
-    }
 }

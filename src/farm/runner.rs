@@ -54,10 +54,22 @@ impl Default for RunOptions {
 
 /// What workers tell the dispatcher.
 enum WorkerEvent {
-    Train { key: String, event: TrainEvent },
-    Finished { key: String, summary: Summary },
-    Failed { key: String, error: String },
-    Stopped { key: String },
+    Train {
+        key: String,
+        event: TrainEvent,
+    },
+    Finished {
+        key: String,
+        summary: Summary,
+        policy: Vec<u8>,
+    },
+    Failed {
+        key: String,
+        error: String,
+    },
+    Stopped {
+        key: String,
+    },
 }
 
 /// What the run tells its reporter (the display), in order.
@@ -187,8 +199,14 @@ pub fn run(
                 timed(&mut stats.store_seconds, || store.record(&batch))?;
                 batch.clear();
                 match done {
-                    WorkerEvent::Finished { key, summary } => {
-                        timed(&mut stats.store_seconds, || store.finish(&key, &summary))?;
+                    WorkerEvent::Finished {
+                        key,
+                        summary,
+                        policy,
+                    } => {
+                        timed(&mut stats.store_seconds, || {
+                            store.finish(&key, &summary, &policy)
+                        })?;
                         running.remove(&key);
                         stats.finished += 1;
                         tracing::info!(job = %key, episodes = summary.episodes, env_steps = summary.env_steps,
@@ -272,6 +290,7 @@ fn run_job(claim: Claim, sender: Sender<WorkerEvent>, stop: Arc<AtomicBool>) {
                 outcome.eval_steps,
                 started.elapsed().as_secs_f64(),
             ),
+            policy: outcome.policy.to_blob(),
             key,
         },
         Ok(Err(error)) => WorkerEvent::Failed {

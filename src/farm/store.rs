@@ -409,11 +409,18 @@ impl Store {
             .map_err(|e| self.sql(e))
     }
 
-    /// Marks a job done with its summary.
-    pub fn finish(&self, key: &str, summary: &Summary) -> Result<(), StoreError> {
+    /// Marks a job done with its summary and its final policy
+    /// ([`crate::algo::Policy::to_blob`]).
+    pub fn finish(&self, key: &str, summary: &Summary, policy: &[u8]) -> Result<(), StoreError> {
         self.runtime
             .block_on(async {
                 let mut tx = self.pool.begin().await?;
+                sqlx::query("INSERT INTO policies (job, format, policy) VALUES (?, ?, ?)")
+                    .bind(key)
+                    .bind(crate::algo::policy::POLICY_BLOB_FORMAT as i64)
+                    .bind(policy)
+                    .execute(&mut *tx)
+                    .await?;
                 sqlx::query(
                     "INSERT INTO summaries (job, last100_mean, last100_var, success_rate, collision_rate,
                          episodes, env_steps, eval_steps, wall_seconds) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -441,6 +448,35 @@ impl Store {
                 .await?;
                 tx.commit().await
             })
+            .map_err(|e| self.sql(e))
+    }
+
+    /// The final policy blob of a finished job, if it has one (jobs finished before
+    /// schema version 3 have none).
+    pub fn policy(&self, key: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        self.runtime
+            .block_on(
+                sqlx::query_scalar::<_, Vec<u8>>("SELECT policy FROM policies WHERE job = ?")
+                    .bind(key)
+                    .fetch_optional(&self.pool),
+            )
+            .map_err(|e| self.sql(e))
+    }
+
+    /// The (key, resolved config) of every job whose key starts with `prefix` (hex
+    /// digits, as `farm plan` and `farm status` print them), in key order.
+    pub fn jobs_by_key_prefix(&self, prefix: &str) -> Result<Vec<(String, String)>, StoreError> {
+        if !prefix.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Ok(Vec::new());
+        }
+        self.runtime
+            .block_on(
+                sqlx::query_as::<_, (String, String)>(
+                    "SELECT key, config FROM jobs WHERE substr(key, 1, length(?1)) = lower(?1) ORDER BY key",
+                )
+                .bind(prefix)
+                .fetch_all(&self.pool),
+            )
             .map_err(|e| self.sql(e))
     }
 
@@ -768,12 +804,13 @@ pub struct MergeStats {
 }
 
 /// The tables holding a job's results, keyed by `job`.
-const RESULT_TABLES: [&str; 5] = [
+const RESULT_TABLES: [&str; 6] = [
     "episodes",
     "evaluations",
     "bandit_pulls",
     "trajectories",
     "summaries",
+    "policies",
 ];
 
 impl Store {
@@ -962,6 +999,7 @@ async fn discard_partial(tx: &mut Transaction<'_, Sqlite>, key: &str) -> Result<
         "DELETE FROM bandit_pulls WHERE job = ?",
         "DELETE FROM summaries WHERE job = ?",
         "DELETE FROM trajectories WHERE job = ?",
+        "DELETE FROM policies WHERE job = ?",
     ] {
         sqlx::query(statement).bind(key).execute(&mut **tx).await?;
     }

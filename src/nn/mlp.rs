@@ -154,6 +154,14 @@ impl Mlp {
         self.params.len()
     }
 
+    /// The parameter count its layer sizes call for (W and b of every layer), saturating:
+    /// what a deserialised MLP's `params` must hold.
+    pub fn expected_params(&self) -> usize {
+        self.sizes.windows(2).fold(0usize, |total, pair| {
+            total.saturating_add(pair[0].saturating_mul(pair[1]).saturating_add(pair[1]))
+        })
+    }
+
     /// Multiply-adds of one forward pass per row (for FLOP counts).
     pub fn macs_per_row(&self) -> usize {
         self.sizes.windows(2).map(|w| w[0] * w[1]).sum()

@@ -164,7 +164,17 @@ fn statistics(out: &mut String, statistics: &Statistics) {
     );
     table(
         out,
-        ["group", "tasks", "runs", "mean", "median", "IQM"],
+        [
+            "group",
+            "tasks",
+            "runs",
+            "mean",
+            "median",
+            "IQM",
+            "success",
+            "success IQM",
+            "lowest success",
+        ],
         statistics.groups.iter().map(|g| {
             vec![
                 g.label.clone(),
@@ -173,6 +183,9 @@ fn statistics(out: &mut String, statistics: &Statistics) {
                 interval(&g.mean),
                 interval(&g.median),
                 interval(&g.iqm),
+                interval(&g.success_mean),
+                interval(&g.success_iqm),
+                format!("{:.2}", g.success_min),
             ]
         }),
     );

@@ -135,6 +135,12 @@ pub struct GroupStatistics {
     pub median: stats::Interval,
     /// Interquartile mean with its interval.
     pub iqm: stats::Interval,
+    /// Mean of the runs' last-100 success rates (0–1) with its interval.
+    pub success_mean: stats::Interval,
+    /// Interquartile mean of the success rates with its interval.
+    pub success_iqm: stats::Interval,
+    /// The lowest success rate of any run: "every seed reaches X" is a claim about it.
+    pub success_min: f64,
 }
 
 /// P(X > Y) for one ordered pair of groups, over the tasks both ran.
@@ -163,8 +169,12 @@ pub struct Statistics {
     pub improvements: Vec<Improvement>,
 }
 
-/// A group's scores by task: (task key, one score per finished run), in manifest order.
-type TaskScores = Vec<(String, Vec<f64>)>;
+/// One task of a group: its key, and per finished run the final score and success rate.
+struct TaskScores {
+    task: String,
+    returns: Vec<f64>,
+    successes: Vec<f64>,
+}
 
 /// Statistics of the finished jobs' last-100 means, grouped by `dims`. Every other
 /// non-seed dimension (variant, algorithm, grid axes) is a task: runs are resampled
@@ -175,20 +185,29 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
         .filter(|d| !dims.contains(d))
         .collect();
     // Per group: task key -> scores, tasks in manifest order.
-    let scored: Vec<(Group<'_>, TaskScores)> = group(jobs, dims)
+    let scored: Vec<(Group<'_>, Vec<TaskScores>)> = group(jobs, dims)
         .into_iter()
         .map(|g| {
-            let mut tasks: Vec<(String, Vec<f64>)> = Vec::new();
+            let mut tasks: Vec<TaskScores> = Vec::new();
             for job in &g.jobs {
                 let Some(summary) = &job.summary else {
                     continue;
                 };
                 let task: Vec<Value> = task_dimensions.iter().map(|d| dimension(job, d)).collect();
                 let task = serde_json::to_string(&task).expect("serialises");
-                match tasks.iter_mut().find(|(t, _)| *t == task) {
-                    Some((_, scores)) => scores.push(summary.last100_mean),
-                    None => tasks.push((task, vec![summary.last100_mean])),
-                }
+                let index = match tasks.iter().position(|t| t.task == task) {
+                    Some(index) => index,
+                    None => {
+                        tasks.push(TaskScores {
+                            task,
+                            returns: Vec::new(),
+                            successes: Vec::new(),
+                        });
+                        tasks.len() - 1
+                    }
+                };
+                tasks[index].returns.push(summary.last100_mean);
+                tasks[index].successes.push(summary.success_rate);
             }
             (g, tasks)
         })
@@ -197,7 +216,8 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
     let groups = scored
         .iter()
         .map(|(g, tasks)| {
-            let scores: Vec<Vec<f64>> = tasks.iter().map(|(_, s)| s.clone()).collect();
+            let scores: Vec<Vec<f64>> = tasks.iter().map(|t| t.returns.clone()).collect();
+            let successes: Vec<Vec<f64>> = tasks.iter().map(|t| t.successes.clone()).collect();
             GroupStatistics {
                 label: g.label.clone(),
                 values: g.values.clone(),
@@ -206,6 +226,13 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
                 mean: stats::aggregate_interval(&scores, stats::mean, bootstrap),
                 median: stats::aggregate_interval(&scores, stats::median, bootstrap),
                 iqm: stats::aggregate_interval(&scores, stats::iqm, bootstrap),
+                success_mean: stats::aggregate_interval(&successes, stats::mean, bootstrap),
+                success_iqm: stats::aggregate_interval(&successes, stats::iqm, bootstrap),
+                success_min: successes
+                    .iter()
+                    .flatten()
+                    .copied()
+                    .fold(f64::INFINITY, f64::min),
             }
         })
         .collect();
@@ -217,9 +244,9 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
             }
             let (x, y): (Vec<Vec<f64>>, Vec<Vec<f64>>) = x_tasks
                 .iter()
-                .filter_map(|(task, xs)| {
-                    let (_, ys) = y_tasks.iter().find(|(t, _)| t == task)?;
-                    Some((xs.clone(), ys.clone()))
+                .filter_map(|x_task| {
+                    let y_task = y_tasks.iter().find(|t| t.task == x_task.task)?;
+                    Some((x_task.returns.clone(), y_task.returns.clone()))
                 })
                 .unzip();
             if x.is_empty() {
