@@ -98,6 +98,34 @@ fn job_keys_are_stable() {
 }
 
 #[test]
+fn keys_ignore_the_sections_an_algorithm_does_not_read() {
+    use farm::algo::{Algorithm, RunConfig};
+    use farm::env::EnvKind;
+    let sac = RunConfig::defaults(Algorithm::Sac, EnvKind::Auv);
+    let mut other = sac.clone();
+    other.ppo.anneal_lr = !other.ppo.anneal_lr;
+    other.appo.eval_episodes += 1;
+    assert_eq!(job_key(&sac), job_key(&other));
+    other.sac.batch_size += 1;
+    assert_ne!(job_key(&sac), job_key(&other));
+
+    let ppo = RunConfig::defaults(Algorithm::Ppo, EnvKind::Auv);
+    let mut other = ppo.clone();
+    other.sac.batch_size += 1;
+    other.appo.eval_episodes += 1;
+    assert_eq!(job_key(&ppo), job_key(&other));
+    other.ppo.anneal_lr = !other.ppo.anneal_lr;
+    assert_ne!(job_key(&ppo), job_key(&other));
+
+    let appo = RunConfig::defaults(Algorithm::Appo, EnvKind::Auv);
+    let mut other = appo.clone();
+    other.sac.batch_size += 1;
+    assert_eq!(job_key(&appo), job_key(&other));
+    other.appo.eval_episodes += 1;
+    assert_ne!(job_key(&appo), job_key(&other));
+}
+
+#[test]
 fn bad_manifests_name_the_path_and_what_is_allowed() {
     let cases = [
         (

@@ -16,7 +16,7 @@
 //! the variant sets). Every combination is resolved into a full `RunConfig` and validated
 //! before anything runs; all errors name the JSON path they are about.
 
-use crate::algo::RunConfig;
+use crate::algo::{Algorithm, RunConfig};
 use crate::config::ConfigError;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -258,13 +258,22 @@ pub fn set_path(config: &mut Value, path: &str, value: Value) {
 
 /// The job key: FNV-1a-128 over the canonical JSON of the resolved config — every object's
 /// keys sorted, at every depth — so it depends on the config alone, never on how it was
-/// written or which crate features order serde_json's maps.
+/// written or which crate features order serde_json's maps. Only the sections the
+/// algorithm reads count: a SAC job keeps its key (and its stored results) when PPO's or
+/// the bandit's defaults change, and a PPO job when SAC's do.
 pub fn job_key(config: &RunConfig) -> String {
+    let mut value = serde_json::to_value(config).expect("configs serialise");
+    let unused: &[&str] = match config.algorithm {
+        Algorithm::Ppo => &["appo", "sac"],
+        Algorithm::Appo => &["sac"],
+        Algorithm::Sac => &["ppo", "appo"],
+    };
+    let sections = value.as_object_mut().expect("a run config is an object");
+    for section in unused {
+        sections.remove(*section);
+    }
     let mut canonical = String::new();
-    write_canonical(
-        &serde_json::to_value(config).expect("configs serialise"),
-        &mut canonical,
-    );
+    write_canonical(&value, &mut canonical);
     const OFFSET: u128 = 0x6c62272e07bb014262b821756295c58d;
     const PRIME: u128 = 0x0000000001000000000000000000013B;
     let mut hash = canonical
