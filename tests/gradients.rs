@@ -219,27 +219,6 @@ fn sac_actor_loss_gradient_through_the_squashed_gaussian() {
     }
 }
 
-#[test]
-fn sac_critic_and_alpha_loss_gradients() {
-    // Critic: L = mean((Q − y)²) has ∂L/∂Qᵢ = 2(Qᵢ − yᵢ)/B, the rule sac.rs applies.
-    let mut q = random_vec(8, 3.0, 13);
-    let y = random_vec(8, 3.0, 14);
-    let mse = |q: &[f32]| {
-        q.iter()
-            .zip(&y)
-            .map(|(a, b)| ((a - b) as f64).powi(2))
-            .sum::<f64>()
-            / 8.0
-    };
-    for i in 0..8 {
-        let n = numeric(&mut q, i, &mut |q| mse(q));
-        assert_close((2.0 * (q[i] - y[i]) / 8.0) as f64, n, "critic");
-    }
-    // α: L(log α) = −log α·(mean log π + H̄) has gradient −(mean log π + H̄).
-    let (mean_log_prob, target) = (-0.4f32, -1.0f32);
-    let mut log_alpha = vec![0.1f32];
-    let n = numeric(&mut log_alpha, 0, &mut |la| {
-        (-la[0] * (mean_log_prob + target)) as f64
-    });
-    assert_close(-(mean_log_prob + target) as f64, n, "alpha");
-}
+// The composed updates — PPO's minibatch loss, SAC's actor, critic and α steps — are
+// checked on the learners' own code paths in the unit tests of src/algo/ppo.rs and
+// src/algo/sac.rs, which can reach their private buffers.

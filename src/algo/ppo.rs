@@ -658,14 +658,18 @@ impl Ppo {
             opt.lr = lr;
         }
 
-        let mb_size = config.minibatch_size;
+        let (mb_size, epochs, norm_adv) =
+            (config.minibatch_size, config.update_epochs, config.norm_adv);
+        let (max_grad_norm, target_kl) = (config.max_grad_norm, config.target_kl);
         let (mut pg_sum, mut v_sum, mut ent_sum, mut approx_kl, mut minibatches) =
             (0.0, 0.0, 0.0, 0.0f32, 0);
-        let indices = &mut self.indices[..len];
+        // Taken out while the minibatch steps borrow the learner; put back below.
+        let mut all_indices = std::mem::take(&mut self.indices);
+        let indices = &mut all_indices[..len];
         for (i, slot) in indices.iter_mut().enumerate() {
             *slot = i as u32;
         }
-        'epochs: for _ in 0..config.update_epochs {
+        'epochs: for _ in 0..epochs {
             shuffle(indices, &mut self.minibatch_rng);
             for chunk in indices.chunks(mb_size) {
                 let m = chunk.len();
@@ -680,7 +684,7 @@ impl Ppo {
                     self.mb_returns[j] = self.returns[idx];
                     self.mb_values[j] = self.values[idx];
                 }
-                if config.norm_adv && m > 1 {
+                if norm_adv && m > 1 {
                     let adv = &mut self.mb_advantages[..m];
                     let mean = adv.iter().sum::<f32>() / m as f32;
                     // torch.std is the unbiased estimate.
@@ -690,67 +694,9 @@ impl Ppo {
                     adv.iter_mut().for_each(|x| *x = (*x - mean) / (std + 1e-8));
                 }
 
-                // Policy loss: the clipped surrogate, minus the entropy bonus.
-                let means = self
-                    .actor
-                    .forward(&self.mb_obs[..m * d], m, &mut self.actor_scratch);
-                for j in 0..m {
-                    let mean = &means[j * a..(j + 1) * a];
-                    self.new_log_probs[j] = gaussian::log_prob(
-                        mean,
-                        &self.log_std,
-                        &self.mb_actions[j * a..(j + 1) * a],
-                    );
-                }
-                let surrogate = clipped_surrogate(
-                    &self.new_log_probs[..m],
-                    &self.mb_log_probs[..m],
-                    &self.mb_advantages[..m],
-                    clip,
-                    &mut self.d_log_probs[..m],
-                );
-                let entropy = gaussian::entropy(&self.log_std);
-                self.d_means[..m * a].fill(0.0);
-                self.log_std_grads.fill(-config.ent_coef);
-                for j in 0..m {
-                    gaussian::add_log_prob_grad(
-                        &means[j * a..(j + 1) * a],
-                        &self.log_std,
-                        &self.mb_actions[j * a..(j + 1) * a],
-                        self.d_log_probs[j],
-                        &mut self.d_means[j * a..(j + 1) * a],
-                        &mut self.log_std_grads,
-                    );
-                }
-                self.actor.backward(
-                    &mut self.actor_scratch,
-                    &self.d_means[..m * a],
-                    Some(&mut self.actor_grads),
-                    None,
-                );
-
-                // Value loss, weighted by vf_coef.
-                let new_values =
-                    self.critic
-                        .forward(&self.mb_obs[..m * d], m, &mut self.critic_scratch);
-                let v_loss = value_loss(
-                    new_values,
-                    &self.mb_returns[..m],
-                    &self.mb_values[..m],
-                    config.clip_vloss.then_some(clip),
-                    &mut self.d_values[..m],
-                );
-                self.d_values[..m]
-                    .iter_mut()
-                    .for_each(|g| *g *= config.vf_coef);
-                self.critic.backward(
-                    &mut self.critic_scratch,
-                    &self.d_values[..m],
-                    Some(&mut self.critic_grads),
-                    None,
-                );
-
+                let (surrogate, v_loss, entropy) = self.minibatch_gradients(m, clip);
                 if !(surrogate.loss.is_finite() && v_loss.is_finite()) {
+                    self.indices = all_indices;
                     return Err(TrainError::NonFinite {
                         what: "PPO loss",
                         update: self.updates,
@@ -763,7 +709,7 @@ impl Ppo {
                         &mut self.log_std_grads,
                         &mut self.critic_grads,
                     ],
-                    config.max_grad_norm,
+                    max_grad_norm,
                 );
                 self.actor_opt
                     .step(&mut self.actor.params, &self.actor_grads);
@@ -778,10 +724,11 @@ impl Ppo {
                 approx_kl = surrogate.approx_kl;
                 minibatches += 1;
             }
-            if config.target_kl.is_some_and(|target| approx_kl > target) {
+            if target_kl.is_some_and(|target| approx_kl > target) {
                 break 'epochs;
             }
         }
+        self.indices = all_indices;
         let record = UpdateRecord {
             update: self.updates,
             env_steps: self.env_steps,
@@ -792,6 +739,71 @@ impl Ppo {
         };
         self.updates += 1;
         Ok(record)
+    }
+
+    /// The minibatch step's loss and gradients on the first `m` rows of the `mb_*`
+    /// buffers: L = −clipped surrogate(ε = `clip`) − ent_coef·H + vf_coef·value loss, its
+    /// gradient written into `actor_grads`, `log_std_grads` and `critic_grads` (before
+    /// the joint norm clip). Returns the surrogate's statistics, the value loss and H.
+    fn minibatch_gradients(&mut self, m: usize, clip: f32) -> (SurrogateStats, f32, f32) {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        // Policy loss: the clipped surrogate, minus the entropy bonus.
+        let means = self
+            .actor
+            .forward(&self.mb_obs[..m * d], m, &mut self.actor_scratch);
+        for j in 0..m {
+            let mean = &means[j * a..(j + 1) * a];
+            self.new_log_probs[j] =
+                gaussian::log_prob(mean, &self.log_std, &self.mb_actions[j * a..(j + 1) * a]);
+        }
+        let surrogate = clipped_surrogate(
+            &self.new_log_probs[..m],
+            &self.mb_log_probs[..m],
+            &self.mb_advantages[..m],
+            clip,
+            &mut self.d_log_probs[..m],
+        );
+        let entropy = gaussian::entropy(&self.log_std);
+        self.d_means[..m * a].fill(0.0);
+        self.log_std_grads.fill(-self.config.ent_coef);
+        for j in 0..m {
+            gaussian::add_log_prob_grad(
+                &means[j * a..(j + 1) * a],
+                &self.log_std,
+                &self.mb_actions[j * a..(j + 1) * a],
+                self.d_log_probs[j],
+                &mut self.d_means[j * a..(j + 1) * a],
+                &mut self.log_std_grads,
+            );
+        }
+        self.actor.backward(
+            &mut self.actor_scratch,
+            &self.d_means[..m * a],
+            Some(&mut self.actor_grads),
+            None,
+        );
+
+        // Value loss, weighted by vf_coef.
+        let new_values = self
+            .critic
+            .forward(&self.mb_obs[..m * d], m, &mut self.critic_scratch);
+        let v_loss = value_loss(
+            new_values,
+            &self.mb_returns[..m],
+            &self.mb_values[..m],
+            self.config.clip_vloss.then_some(clip),
+            &mut self.d_values[..m],
+        );
+        self.d_values[..m]
+            .iter_mut()
+            .for_each(|g| *g *= self.config.vf_coef);
+        self.critic.backward(
+            &mut self.critic_scratch,
+            &self.d_values[..m],
+            Some(&mut self.critic_grads),
+            None,
+        );
+        (surrogate, v_loss, entropy)
     }
 
     /// The outcome so far.
@@ -906,6 +918,177 @@ mod tests {
             .count();
         let share = stopped as f64 / ppo.collected() as f64;
         assert!(share < 0.3, "{share} of speed samples clip to v_min");
+    }
+
+    /// A minibatch of `m` synthetic rows: observations, actions, advantages, returns and
+    /// old values at random, old log-probabilities within `spread` of the current ones.
+    fn synthetic_minibatch(ppo: &mut Ppo, m: usize, spread: f32) {
+        let mut rng = rng::stream(11, Purpose::Minibatch);
+        let mut normal = |scale: f32| scale * standard_normal(&mut rng) as f32;
+        let (d, a) = (ppo.obs_dim, ppo.act_dim);
+        for x in &mut ppo.mb_obs[..m * d] {
+            *x = normal(1.0);
+        }
+        for x in &mut ppo.mb_actions[..m * a] {
+            *x = normal(1.0);
+        }
+        for j in 0..m {
+            ppo.mb_advantages[j] = normal(1.0);
+            ppo.mb_returns[j] = normal(3.0);
+            ppo.mb_values[j] = normal(3.0);
+        }
+        let means = ppo
+            .actor
+            .forward(&ppo.mb_obs[..m * d], m, &mut ppo.actor_scratch);
+        for j in 0..m {
+            let current = gaussian::log_prob(
+                &means[j * a..(j + 1) * a],
+                &ppo.log_std,
+                &ppo.mb_actions[j * a..(j + 1) * a],
+            );
+            ppo.mb_log_probs[j] = current + normal(spread);
+        }
+    }
+
+    /// L = −surrogate − ent_coef·H + vf_coef·value loss, as `minibatch_gradients` defines it.
+    fn minibatch_loss(ppo: &mut Ppo, m: usize, clip: f32) -> f64 {
+        let (surrogate, v_loss, entropy) = ppo.minibatch_gradients(m, clip);
+        surrogate.loss as f64 - ppo.config.ent_coef as f64 * entropy as f64
+            + ppo.config.vf_coef as f64 * v_loss as f64
+    }
+
+    /// Which parameter vector of the learner a check perturbs.
+    #[derive(Debug, Clone, Copy)]
+    enum Params {
+        Actor,
+        LogStd,
+        Critic,
+    }
+
+    fn params(ppo: &mut Ppo, which: Params) -> &mut Vec<f32> {
+        match which {
+            Params::Actor => &mut ppo.actor.params,
+            Params::LogStd => &mut ppo.log_std,
+            Params::Critic => &mut ppo.critic.params,
+        }
+    }
+
+    /// Central differences of the real minibatch loss against `minibatch_gradients`, for
+    /// every `stride`-th parameter of each vector. Differences that straddle a kink of the
+    /// clipped objective (left and right slopes disagree) test nothing and are skipped;
+    /// returns (checked, skipped).
+    fn check_against_differences(
+        ppo: &mut Ppo,
+        m: usize,
+        clip: f32,
+        stride: usize,
+    ) -> (usize, usize) {
+        const STEP: f32 = 1e-2;
+        minibatch_loss(ppo, m, clip);
+        let analytic = [
+            (Params::Actor, ppo.actor_grads.clone()),
+            (Params::LogStd, ppo.log_std_grads.clone()),
+            (Params::Critic, ppo.critic_grads.clone()),
+        ];
+        let (mut checked, mut skipped) = (0, 0);
+        for (which, grads) in analytic {
+            let step = if matches!(which, Params::LogStd) {
+                1
+            } else {
+                stride
+            };
+            for i in (0..grads.len()).step_by(step) {
+                let saved = params(ppo, which)[i];
+                let centre = minibatch_loss(ppo, m, clip);
+                params(ppo, which)[i] = saved + STEP;
+                let right = (minibatch_loss(ppo, m, clip) - centre) / STEP as f64;
+                params(ppo, which)[i] = saved - STEP;
+                let left = (centre - minibatch_loss(ppo, m, clip)) / STEP as f64;
+                params(ppo, which)[i] = saved;
+                if (right - left).abs() > 0.02 * (right.abs() + left.abs()) + 1e-4 {
+                    skipped += 1;
+                    continue;
+                }
+                let numeric = 0.5 * (left + right);
+                let g = grads[i] as f64;
+                assert!(
+                    (g - numeric).abs() <= 1e-3 * (1.0 + g.abs()) + 1e-3,
+                    "{which:?}[{i}] (clip {clip}): analytic {g}, numeric {numeric}"
+                );
+                checked += 1;
+            }
+        }
+        (checked, skipped)
+    }
+
+    /// The composed PPO step — surrogate through the Gaussian into the actor and the
+    /// log-std, the entropy bonus, the value loss weighted by vf_coef — is the gradient of
+    /// its loss, checked on the learner's own code path, clipped and unclipped.
+    #[test]
+    fn the_minibatch_gradient_is_the_gradient_of_the_minibatch_loss() {
+        let mut run = RunConfig::defaults(Algorithm::Ppo, EnvKind::Pendulum);
+        run.ppo.hidden = vec![8, 8];
+        run.ppo.ent_coef = 0.05;
+        run.ppo.vf_coef = 0.7;
+        run.ppo.log_std_init = -0.4;
+        let m = 16;
+        for (clip, spread, clip_vloss) in [(10.0, 0.05, false), (0.1, 0.3, true)] {
+            run.ppo.clip_vloss = clip_vloss;
+            let mut ppo = Ppo::new(&run).unwrap();
+            synthetic_minibatch(&mut ppo, m, spread);
+            let (checked, skipped) = check_against_differences(&mut ppo, m, clip, 5);
+            assert!(
+                checked >= 4 * (checked + skipped) / 5,
+                "clip {clip}: {checked} checked, {skipped} skipped at kinks"
+            );
+        }
+    }
+
+    /// The norm clip scales the actor, log-std and critic gradients by one factor, so the
+    /// joint norm is max_grad_norm and the direction is kept.
+    #[test]
+    fn the_gradient_norm_is_clipped_jointly() {
+        let mut run = RunConfig::defaults(Algorithm::Ppo, EnvKind::Pendulum);
+        run.ppo.hidden = vec![8, 8];
+        let mut ppo = Ppo::new(&run).unwrap();
+        synthetic_minibatch(&mut ppo, 16, 0.05);
+        ppo.minibatch_gradients(16, 0.2);
+        let before: Vec<f32> = [&ppo.actor_grads, &ppo.log_std_grads, &ppo.critic_grads]
+            .into_iter()
+            .flatten()
+            .copied()
+            .collect();
+        let norm = before
+            .iter()
+            .map(|g| (*g as f64).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let max_norm = (norm / 4.0) as f32;
+        clip_grad_norm(
+            &mut [
+                &mut ppo.actor_grads,
+                &mut ppo.log_std_grads,
+                &mut ppo.critic_grads,
+            ],
+            max_norm,
+        );
+        let after: Vec<f32> = [&ppo.actor_grads, &ppo.log_std_grads, &ppo.critic_grads]
+            .into_iter()
+            .flatten()
+            .copied()
+            .collect();
+        let clipped = after
+            .iter()
+            .map(|g| (*g as f64).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(
+            (clipped - max_norm as f64).abs() < 1e-4 * norm,
+            "{clipped} vs {max_norm}"
+        );
+        for (b, a) in before.iter().zip(&after) {
+            assert!((*a as f64 - *b as f64 * max_norm as f64 / norm).abs() < 1e-5 * norm);
+        }
     }
 
     /// With several envs, `easy` must still be one site: every env gets the run's layout.

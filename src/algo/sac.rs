@@ -254,6 +254,14 @@ struct LossSums {
     steps: u64,
 }
 
+/// SB3's entropy-coefficient loss −log α · (mean log π + H̄) and its gradient with
+/// respect to log α, −(mean log π + H̄): α grows while the policy's entropy is below the
+/// target H̄ and shrinks while it is above.
+pub fn alpha_loss(log_alpha: f32, mean_log_prob: f32, target_entropy: f32) -> (f32, f32) {
+    let gap = mean_log_prob + target_entropy;
+    (-log_alpha * gap, -gap)
+}
+
 impl Sac {
     fn new(run: &RunConfig) -> Result<Self, ConfigError> {
         let config = run.sac.clone();
@@ -337,9 +345,16 @@ impl Sac {
         self.log_alpha[0].exp()
     }
 
-    /// Samples `rows` reparameterised actions for the observations `obs` with the actor,
-    /// into `sampled_actions`, `log_probs` and `cache` (the actor's scratch keeps the
-    /// forward pass for a backward).
+    /// Draws the standard-normal noise of `rows` reparameterised samples.
+    fn draw_noise(&mut self, rows: usize) {
+        for eps in &mut self.noise[..rows * self.act_dim] {
+            *eps = standard_normal(&mut self.action_rng) as f32;
+        }
+    }
+
+    /// The reparameterised actions of the drawn noise for the observations `obs` with the
+    /// actor, into `sampled_actions`, `log_probs` and `cache` (the actor's scratch keeps
+    /// the forward pass for a backward).
     fn sample_actions(&mut self, obs_are_next: bool, rows: usize) {
         let a = self.act_dim;
         let obs = if obs_are_next {
@@ -350,9 +365,6 @@ impl Sac {
         let out = self
             .actor
             .forward(&obs[..rows * self.obs_dim], rows, &mut self.actor_scratch);
-        for eps in &mut self.noise[..rows * a] {
-            *eps = standard_normal(&mut self.action_rng) as f32;
-        }
         for j in 0..rows {
             self.log_probs[j] = squashed::sample(
                 &out[j * 2 * a..(j + 1) * 2 * a],
@@ -407,6 +419,7 @@ impl Sac {
         self.sample_batch();
 
         // Critic target: y = r + (1 − terminated)·γ·(min Q'(s', a') − α log π(a'|s')).
+        self.draw_noise(b);
         self.sample_actions(true, b);
         self.fill_q_input(true, true, b);
         let alpha = self.alpha();
@@ -423,32 +436,9 @@ impl Sac {
                 self.batch.rewards[j] + (1.0 - self.batch.terminated[j]) * gamma * min_q;
         }
 
-        // Critic loss: mse(Q1(s, a), y) + mse(Q2(s, a), y); ∂/∂Qᵢ = 2(Qᵢ − y)/B.
-        self.fill_q_input(false, false, b);
-        let mut q_loss = 0.0f64;
-        for (q, opt, grads, scratch) in [
-            (
-                &mut self.qf1,
-                &mut self.qf1_opt,
-                &mut self.q1_grads,
-                &mut self.q1_scratch,
-            ),
-            (
-                &mut self.qf2,
-                &mut self.qf2_opt,
-                &mut self.q2_grads,
-                &mut self.q2_scratch,
-            ),
-        ] {
-            let values = q.forward(&self.q_input, b, scratch);
-            for j in 0..b {
-                let error = values[j] - self.targets[j];
-                q_loss += (error * error) as f64 / b as f64;
-                self.d_q[j] = 2.0 * error / b as f32;
-            }
-            q.backward(scratch, &self.d_q, Some(grads), None);
-            opt.step(&mut q.params, grads);
-        }
+        let q_loss = self.critic_gradients();
+        self.qf1_opt.step(&mut self.qf1.params, &self.q1_grads);
+        self.qf2_opt.step(&mut self.qf2.params, &self.q2_grads);
         if !q_loss.is_finite() {
             return Err(TrainError::NonFinite {
                 what: "SAC critic loss",
@@ -480,8 +470,54 @@ impl Sac {
         Ok(())
     }
 
-    /// Actor loss mean(α log π(ã|s) − min Q(s, ã)) with ã reparameterised, then α.
+    /// The critic loss mse(Q1(s, a), y) + mse(Q2(s, a), y) of the batch against the
+    /// targets y, its gradients in `q1_grads` and `q2_grads`; ∂/∂Qᵢ = 2(Qᵢ − y)/B.
+    fn critic_gradients(&mut self) -> f64 {
+        let b = self.config.batch_size;
+        self.fill_q_input(false, false, b);
+        let mut q_loss = 0.0f64;
+        for (q, grads, scratch) in [
+            (&self.qf1, &mut self.q1_grads, &mut self.q1_scratch),
+            (&self.qf2, &mut self.q2_grads, &mut self.q2_scratch),
+        ] {
+            let values = q.forward(&self.q_input, b, scratch);
+            for j in 0..b {
+                let error = values[j] - self.targets[j];
+                q_loss += (error * error) as f64 / b as f64;
+                self.d_q[j] = 2.0 * error / b as f32;
+            }
+            q.backward(scratch, &self.d_q, Some(grads), None);
+        }
+        q_loss
+    }
+
+    /// One actor step on fresh noise, then α.
     fn actor_step(&mut self, sums: &mut LossSums) -> Result<(), TrainError> {
+        self.draw_noise(self.config.batch_size);
+        let (actor_loss, mean_log_prob) = self.actor_gradients();
+        self.actor_opt
+            .step(&mut self.actor.params, &self.actor_grads);
+        if !actor_loss.is_finite() {
+            return Err(TrainError::NonFinite {
+                what: "SAC actor loss",
+                update: sums.steps,
+                env_steps: sums.steps,
+            });
+        }
+        sums.actor += actor_loss;
+        sums.entropy += -mean_log_prob;
+        sums.actor_steps += 1;
+        if self.config.autotune {
+            let (_, grad) =
+                alpha_loss(self.log_alpha[0], mean_log_prob as f32, self.target_entropy);
+            self.alpha_opt.step(&mut self.log_alpha, &[grad]);
+        }
+        Ok(())
+    }
+
+    /// The actor loss mean(α log π(ã|s) − min Q(s, ã)) on the drawn noise, ã
+    /// reparameterised, its gradient in `actor_grads`; returns it and mean log π.
+    fn actor_gradients(&mut self) -> (f64, f64) {
         let (d, a, b) = (self.obs_dim, self.act_dim, self.config.batch_size);
         let alpha = self.alpha();
         self.sample_actions(false, b);
@@ -528,26 +564,8 @@ impl Sac {
             Some(&mut self.actor_grads),
             None,
         );
-        self.actor_opt
-            .step(&mut self.actor.params, &self.actor_grads);
-        if !actor_loss.is_finite() {
-            return Err(TrainError::NonFinite {
-                what: "SAC actor loss",
-                update: sums.steps,
-                env_steps: sums.steps,
-            });
-        }
         let mean_log_prob = self.log_probs[..b].iter().map(|&l| l as f64).sum::<f64>() / b as f64;
-        sums.actor += actor_loss;
-        sums.entropy += -mean_log_prob;
-        sums.actor_steps += 1;
-
-        // α: minimise −log α · (log π + target entropy), as SB3 (gradient −mean(log π + H̄)).
-        if self.config.autotune {
-            let grad = [-(mean_log_prob as f32 + self.target_entropy)];
-            self.alpha_opt.step(&mut self.log_alpha, &grad);
-        }
-        Ok(())
+        (actor_loss, mean_log_prob)
     }
 
     fn policy(&self) -> Policy {
@@ -656,6 +674,156 @@ pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, 
                 eval_steps: 0,
                 stopped: false,
             });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::Algorithm;
+    use crate::env::EnvKind;
+
+    const STEP: f32 = 1e-2;
+
+    /// A SAC learner with small ReLU networks and a synthetic batch: random observations,
+    /// actions and targets, noise drawn.
+    fn learner_with_a_batch() -> Sac {
+        let mut run = RunConfig::defaults(Algorithm::Sac, EnvKind::Auv);
+        run.sac.hidden = vec![8, 8];
+        run.sac.batch_size = 16;
+        let mut sac = Sac::new(&run).unwrap();
+        let mut rng = rng::stream(5, Purpose::Minibatch);
+        let mut normal = || standard_normal(&mut rng) as f32;
+        for x in sac.batch.obs.iter_mut().chain(&mut sac.batch.actions) {
+            *x = normal();
+        }
+        for y in &mut sac.targets {
+            *y = 3.0 * normal();
+        }
+        sac.log_alpha[0] = 0.3f32.ln();
+        sac.draw_noise(16);
+        sac
+    }
+
+    /// Central differences of `loss` with respect to every `stride`-th entry of the
+    /// parameter vector `params` picks, against `analytic`; differences across a ReLU or
+    /// min kink (left and right slopes disagree) are skipped. Returns (checked, skipped).
+    fn check(
+        sac: &mut Sac,
+        analytic: &[f32],
+        params: fn(&mut Sac) -> &mut Vec<f32>,
+        loss: fn(&mut Sac) -> f64,
+        stride: usize,
+        what: &str,
+    ) -> (usize, usize) {
+        let (mut checked, mut skipped) = (0, 0);
+        for i in (0..analytic.len()).step_by(stride) {
+            let saved = params(sac)[i];
+            let centre = loss(sac);
+            params(sac)[i] = saved + STEP;
+            let right = (loss(sac) - centre) / STEP as f64;
+            params(sac)[i] = saved - STEP;
+            let left = (centre - loss(sac)) / STEP as f64;
+            params(sac)[i] = saved;
+            if (right - left).abs() > 0.02 * (right.abs() + left.abs()) + 1e-4 {
+                skipped += 1;
+                continue;
+            }
+            let (g, numeric) = (analytic[i] as f64, 0.5 * (left + right));
+            assert!(
+                (g - numeric).abs() <= 1e-3 * (1.0 + g.abs()) + 1e-3,
+                "{what}[{i}]: analytic {g}, numeric {numeric}"
+            );
+            checked += 1;
+        }
+        (checked, skipped)
+    }
+
+    fn assert_mostly_checked((checked, skipped): (usize, usize), what: &str) {
+        assert!(
+            checked >= 3 * (checked + skipped) / 4,
+            "{what}: {checked} checked, {skipped} skipped at kinks"
+        );
+    }
+
+    /// The actor step of sac.rs — through the squashed Gaussian, the smaller of the twin
+    /// Q networks and the action columns of their input — is the gradient of its loss.
+    #[test]
+    fn the_actor_gradient_is_the_gradient_of_the_actor_loss() {
+        let mut sac = learner_with_a_batch();
+        // A small α and steep critics (output layers ×50), so the Q path, not α log π,
+        // dominates ∂L/∂actor: a wrong route through the twins or the action columns of
+        // their input then fails the check.
+        sac.log_alpha[0] = 0.05f32.ln();
+        for q in [&mut sac.qf1, &mut sac.qf2] {
+            let n = q.params.len();
+            q.params[n - 9..].iter_mut().for_each(|w| *w *= 50.0);
+        }
+        // Shift Q2 so that each twin is the smaller on about half the rows: both routes
+        // of the min get checked.
+        sac.actor_gradients();
+        let b = 16;
+        let q2 = sac.qf2.forward(&sac.q_input, b, &mut sac.q2_scratch);
+        let mut gaps: Vec<f32> = (0..b).map(|j| q2[j] - sac.q1_values[j]).collect();
+        gaps.sort_by(f32::total_cmp);
+        *sac.qf2.params.last_mut().expect("an output bias") -= 0.5 * (gaps[7] + gaps[8]);
+        sac.actor_gradients();
+        let q1_smaller = (0..b).filter(|&j| sac.d_q[j] != 0.0).count();
+        assert!(
+            (4..=12).contains(&q1_smaller),
+            "Q1 smaller in {q1_smaller} of {b}"
+        );
+
+        let analytic = sac.actor_grads.clone();
+        let result = check(
+            &mut sac,
+            &analytic,
+            |s| &mut s.actor.params,
+            |s| s.actor_gradients().0,
+            3,
+            "actor",
+        );
+        assert_mostly_checked(result, "actor");
+    }
+
+    /// The critic step of sac.rs is the gradient of the twin mean-squared errors.
+    #[test]
+    fn the_critic_gradients_are_the_gradients_of_the_critic_loss() {
+        let mut sac = learner_with_a_batch();
+        sac.critic_gradients();
+        let (q1, q2) = (sac.q1_grads.clone(), sac.q2_grads.clone());
+        let result = check(
+            &mut sac,
+            &q1,
+            |s| &mut s.qf1.params,
+            |s| s.critic_gradients(),
+            3,
+            "Q1",
+        );
+        assert_mostly_checked(result, "Q1");
+        let result = check(
+            &mut sac,
+            &q2,
+            |s| &mut s.qf2.params,
+            |s| s.critic_gradients(),
+            3,
+            "Q2",
+        );
+        assert_mostly_checked(result, "Q2");
+    }
+
+    /// The α step of sac.rs is the gradient of its loss in log α.
+    #[test]
+    fn the_alpha_gradient_is_the_gradient_of_the_alpha_loss() {
+        for (log_alpha, mean_log_prob, target) in [(0.1, -0.4, -2.0), (-1.5, 1.3, -2.0)] {
+            let (_, analytic) = alpha_loss(log_alpha, mean_log_prob, target);
+            let loss = |la: f32| alpha_loss(la, mean_log_prob, target).0 as f64;
+            let numeric = (loss(log_alpha + STEP) - loss(log_alpha - STEP)) / (2.0 * STEP as f64);
+            assert!(
+                (analytic as f64 - numeric).abs() < 1e-4,
+                "{analytic} vs {numeric}"
+            );
         }
     }
 }
