@@ -1,0 +1,40 @@
+//! A regression test that learning on the AUV task works at all: PPO with the defaults, a
+//! CI-sized budget (200 episodes, about 10 s), seed 0, on the easy site.
+//!
+//! It guards the defects of the learners issue: with the done flag χ fed to the critic
+//! (every time-limit bootstrap was noise) and PPO's Gaussian centred on v = v_min (half of
+//! all exploratory speed commands clipped to standing still), this run succeeded in 49 %
+//! of episodes 100–199; with both fixed, 80 %. The threshold sits between the two, so
+//! either defect coming back fails it. (A run is a function of its config on one machine
+//! type; a different CPU may pick another GEMM kernel and land elsewhere in that gap.)
+
+use farm::algo::{Algorithm, RunConfig, TrainEvent, train};
+use farm::env::{EnvKind, Outcome};
+use std::ops::ControlFlow;
+
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "trains for 200 episodes: run with --release"
+)]
+fn ppo_learns_to_reach_the_target_on_the_easy_site() {
+    let mut config = RunConfig::defaults(Algorithm::Ppo, EnvKind::Auv);
+    config.budget.episodes = Some(200);
+    let mut outcomes = Vec::new();
+    train(&config, &mut |event| {
+        if let TrainEvent::EpisodeFinished(e) = event {
+            outcomes.push(e.outcome);
+        }
+        ControlFlow::Continue(())
+    })
+    .unwrap();
+    assert_eq!(outcomes.len(), 200);
+    let late = &outcomes[100..];
+    let success = late.iter().filter(|&&o| o == Outcome::Goal).count();
+    let timeouts = late.iter().filter(|&&o| o == Outcome::Timeout).count();
+    assert!(
+        success >= 65,
+        "PPO reached the target in {success} of episodes 100-199 (needs 65; 49 before the fixes)"
+    );
+    assert!(timeouts <= 5, "{timeouts} timeouts in episodes 100-199");
+}
