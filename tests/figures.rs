@@ -183,6 +183,29 @@ fn report_stats_agree_with_the_stored_summaries() {
             .map(|j| j.summary.as_ref().unwrap().last100_mean)
             .collect();
         assert_eq!(scores.len(), 3, "{label}");
+        // The success rate gets the same treatment: mean over seeds, and the lowest seed.
+        let successes: Vec<f64> = jobs
+            .iter()
+            .filter(|j| j.algorithm == algorithm && j.difficulty.as_deref() == Some(difficulty))
+            .map(|j| j.summary.as_ref().unwrap().success_rate)
+            .collect();
+        let success_mean = successes.iter().sum::<f64>() / 3.0;
+        assert!(
+            (g["success"].as_f64().unwrap() - success_mean).abs() < 1e-9,
+            "{label}"
+        );
+        assert_eq!(
+            g["success_min"].as_f64().unwrap(),
+            successes.iter().copied().fold(f64::INFINITY, f64::min)
+        );
+        let (low, high) = (
+            g["success_low"].as_f64().unwrap(),
+            g["success_high"].as_f64().unwrap(),
+        );
+        assert!(
+            low <= success_mean + 1e-12 && success_mean <= high + 1e-12,
+            "{label}"
+        );
         assert_eq!(g["runs"], 3);
         assert_eq!(g["tasks"], 1);
         let mean = scores.iter().sum::<f64>() / 3.0;
