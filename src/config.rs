@@ -93,11 +93,111 @@ pub fn from_value<T: DeserializeOwned>(value: serde_json::Value) -> Result<T, Co
     })
 }
 
-/// Deserialises `T` from JSON text, naming the path of the first bad field.
+/// Deserialises `T` from JSON text, naming the path of the first bad field. A key given
+/// twice in one object is refused with its path (a JSON map would keep the last one
+/// silently), and so is a leading byte-order mark.
 pub fn from_str<T: DeserializeOwned>(text: &str) -> Result<T, ConfigError> {
+    if text.starts_with('\u{feff}') {
+        return Err(ConfigError::new(
+            "",
+            "the file starts with a UTF-8 byte-order mark (BOM): save it as UTF-8 without a BOM",
+        ));
+    }
     let value: serde_json::Value = serde_json::from_str(text)
         .map_err(|err| ConfigError::new("", format!("not valid JSON: {err}")))?;
+    check_unique_keys(text)?;
     from_value(value)
+}
+
+/// Walks valid JSON `text` and refuses the first object that has a key twice.
+fn check_unique_keys(text: &str) -> Result<(), ConfigError> {
+    use serde::de::{DeserializeSeed, Deserializer, Error, MapAccess, SeqAccess, Visitor};
+    use std::cell::RefCell;
+    use std::fmt;
+
+    /// Visits a value at `path`; the first duplicate's path lands in `found`.
+    struct Unique<'a> {
+        path: String,
+        found: &'a RefCell<Option<String>>,
+    }
+    impl<'de> DeserializeSeed<'de> for Unique<'_> {
+        type Value = ();
+        fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<(), D::Error> {
+            deserializer.deserialize_any(self)
+        }
+    }
+    impl<'de> Visitor<'de> for Unique<'_> {
+        type Value = ();
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("any JSON value")
+        }
+        fn visit_bool<E>(self, _: bool) -> Result<(), E> {
+            Ok(())
+        }
+        fn visit_i64<E>(self, _: i64) -> Result<(), E> {
+            Ok(())
+        }
+        fn visit_u64<E>(self, _: u64) -> Result<(), E> {
+            Ok(())
+        }
+        fn visit_f64<E>(self, _: f64) -> Result<(), E> {
+            Ok(())
+        }
+        fn visit_str<E>(self, _: &str) -> Result<(), E> {
+            Ok(())
+        }
+        fn visit_unit<E>(self) -> Result<(), E> {
+            Ok(())
+        }
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+            let mut index = 0;
+            loop {
+                let element = Unique {
+                    path: format!("{}[{index}]", self.path),
+                    found: self.found,
+                };
+                if seq.next_element_seed(element)?.is_none() {
+                    return Ok(());
+                }
+                index += 1;
+            }
+        }
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+            let mut keys = std::collections::HashSet::new();
+            while let Some(key) = map.next_key::<String>()? {
+                let path = if self.path.is_empty() {
+                    key.clone()
+                } else {
+                    format!("{}.{key}", self.path)
+                };
+                if !keys.insert(key) {
+                    *self.found.borrow_mut() = Some(path);
+                    return Err(A::Error::custom("duplicate key"));
+                }
+                map.next_value_seed(Unique {
+                    path,
+                    found: self.found,
+                })?;
+            }
+            Ok(())
+        }
+    }
+
+    let found = RefCell::new(None);
+    let mut deserializer = serde_json::Deserializer::from_str(text);
+    let walked = Unique {
+        path: String::new(),
+        found: &found,
+    }
+    .deserialize(&mut deserializer);
+    match (walked, found.into_inner()) {
+        (Err(_), Some(path)) => Err(ConfigError::new(
+            path,
+            "given twice in one object: keep one (JSON would silently use the last)",
+        )),
+        // The text already parsed as a `Value`, so nothing else can go wrong here.
+        _ => Ok(()),
+    }
 }
 
 #[cfg(test)]
@@ -130,6 +230,22 @@ mod tests {
     fn wrong_type_is_named() {
         let err = from_str::<Outer>(r#"{"sonar": {"beams": "many"}}"#).unwrap_err();
         assert_eq!(err.path, "sonar.beams");
+    }
+
+    #[test]
+    fn duplicate_keys_and_a_bom_are_refused_with_the_path() {
+        let err = from_str::<Outer>(r#"{"sonar": {"beams": 3, "beams": 4}}"#).unwrap_err();
+        assert_eq!(err.path, "sonar.beams");
+        assert!(err.message.contains("twice"), "{err}");
+        let err =
+            from_str::<serde_json::Value>(r#"{"grid": {}, "v": [{"a": 1, "a": 2}]}"#).unwrap_err();
+        assert_eq!(err.path, "v[0].a");
+        let err = from_str::<serde_json::Value>(r#"{"grid": {}, "grid": {}}"#).unwrap_err();
+        assert_eq!(err.path, "grid");
+        let err = from_str::<Outer>("\u{feff}{}").unwrap_err();
+        assert!(err.message.contains("byte-order mark"), "{err}");
+        // The same key in two objects is fine.
+        from_str::<serde_json::Value>(r#"{"a": {"k": 1}, "b": {"k": 2}}"#).unwrap();
     }
 
     #[test]

@@ -42,7 +42,7 @@ fn keys_do_not_depend_on_key_order_or_on_which_axis_made_the_job() {
     let reordered = r#"{
       "grid": {"seed": {"range": [0, 3]}, "appo.arms": ["arms12", "arms6"]},
       "base": {"budget": {"episodes": 10}, "env": {"kind": "auv"}, "algorithm": "appo"},
-      "name": "renamed too"
+      "name": "renamed_too"
     }"#;
     assert_eq!(keys(ABLATION), keys(reordered));
     // The same job written as a variant instead of a grid point has the same key.

@@ -243,6 +243,35 @@ fn every_class_of_bad_manifest_exits_2_with_its_message_and_leaves_the_store_alo
             "budget.env_steps: must be positive",
         ),
         ("{not json", "not valid JSON"),
+        (
+            r#"{"name": "x", "grid": {"seed": {"range": [-9223372036854775808, 9223372036854775807]}}}"#,
+            "a range may hold at most 100000 values",
+        ),
+        (
+            r#"{"name": "x", "grid": {"seed": {"range": [0, 100000]}, "ppo.learning_rate": {"range": [1, 100001]}}}"#,
+            "the sweep expands to 10000000000 jobs, more than max_jobs = 1000000",
+        ),
+        (
+            r#"{"name": "x", "base": {"ppo": {"rollout": {"steps": 4294967295}}}}"#,
+            "rollout.steps × num_envs must be at most 1000000",
+        ),
+        (
+            r#"{"name": "x", "base": {"algorithm": "sac", "sac": {"buffer_size": 100000000000}}}"#,
+            "sac.buffer_size: buffer_size must be at most 10000000",
+        ),
+        (
+            r#"{"name": "x", "grid": {"seed": [0]}, "grid": {"seed": [1]}}"#,
+            "grid: given twice in one object",
+        ),
+        ("\u{feff}{\"name\": \"x\"}", "byte-order mark"),
+        (
+            r#"{"name": "../escaped"}"#,
+            "name: `../escaped` may use only letters",
+        ),
+        (
+            r#"{"name": "x", "variants": [{"name": "a/b", "set": {"seed": 1}}]}"#,
+            "variants[0].name:",
+        ),
     ] {
         let path = dir.join("bad.json");
         std::fs::write(&path, text).unwrap();
@@ -259,6 +288,25 @@ fn every_class_of_bad_manifest_exits_2_with_its_message_and_leaves_the_store_alo
             !dir.join("never.sqlite").exists(),
             "{text}: a store was created"
         );
+    }
+    // Files that are not manifests, and bad flags, are bad input too; no store appears.
+    let not_utf8 = dir.join("latin1.json");
+    std::fs::write(&not_utf8, b"{\"name\": \"caf\xe9\"}").unwrap();
+    for (manifest, jobs, expected) in [
+        (dir.join("missing.json"), "1", "no such file"),
+        (dir.clone(), "1", "is a directory"),
+        (not_utf8, "1", "is not UTF-8 text"),
+        (good.clone(), "0", "--jobs must be at least 1"),
+    ] {
+        let store = dir.join("never.sqlite");
+        let output = run(&manifest, &store, jobs);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{manifest:?}: {stderr}");
+        assert!(
+            stderr.contains(expected),
+            "expected {expected:?} in {stderr}"
+        );
+        assert!(!store.exists(), "{manifest:?}: a store was created");
     }
     assert_eq!(contents(&good, &db), before);
 }

@@ -222,3 +222,21 @@ fn re_registering_an_edited_manifest_keeps_results_and_follows_the_new_job_list(
         "the done job's rows are kept"
     );
 }
+
+#[test]
+fn a_store_error_names_its_cause_once() {
+    let dir = std::env::temp_dir().join(format!("farm-store-{}-notdb", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("not-a-store.sqlite");
+    std::fs::write(&path, b"these bytes are no SQLite database, not even a header").unwrap();
+    let Err(error) = Store::open(&path) else {
+        panic!("a non-database opened as a store")
+    };
+    // As `farm` prints it: the whole chain.
+    let printed = format!("{:#}", anyhow::Error::from(error));
+    assert_eq!(
+        printed.matches("file is not a database").count(),
+        1,
+        "{printed}"
+    );
+}

@@ -141,6 +141,16 @@ impl PpoConfig {
         }
         match self.rollout {
             Rollout::Steps(0) => return Err(ConfigError::new("rollout.steps", "must be positive")),
+            // The rollout storage is allocated up front: rollout × envs transitions.
+            Rollout::Steps(steps) if steps.saturating_mul(self.num_envs) > MAX_ROLLOUT => {
+                return Err(ConfigError::new(
+                    "rollout.steps",
+                    format!(
+                        "rollout.steps × num_envs must be at most {MAX_ROLLOUT} transitions, got {steps} × {}",
+                        self.num_envs
+                    ),
+                ));
+            }
             Rollout::Episode if self.num_envs != 1 => {
                 return Err(ConfigError::new(
                     "rollout",
@@ -151,6 +161,14 @@ impl PpoConfig {
         }
         check_range("gamma", self.gamma, 0.0, 1.0)?;
         check_range("gae_lambda", self.gae_lambda, 0.0, 1.0)?;
+        if self.minibatch_size > MAX_ROLLOUT || self.update_epochs > 10_000 {
+            return Err(ConfigError::new(
+                "minibatch_size",
+                format!(
+                    "minibatch_size must be at most {MAX_ROLLOUT} and update_epochs at most 10000"
+                ),
+            ));
+        }
         if self.minibatch_size == 0 || self.update_epochs == 0 {
             return Err(ConfigError::new(
                 "minibatch_size",
@@ -169,6 +187,9 @@ impl PpoConfig {
         Ok(())
     }
 }
+
+/// The most transitions one rollout may hold (its storage is allocated before training).
+pub const MAX_ROLLOUT: usize = 1_000_000;
 
 /// Loss and diagnostics of the clipped surrogate on one minibatch.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -98,6 +98,13 @@ impl SacConfig {
     /// Rejects out-of-range values, naming the field.
     pub fn validate(&self) -> Result<(), ConfigError> {
         check_hidden("hidden", &self.hidden)?;
+        // Both are allocated before training.
+        if self.buffer_size > 10_000_000 || self.batch_size > 65_536 {
+            return Err(ConfigError::new(
+                "buffer_size",
+                "buffer_size must be at most 10000000 and batch_size at most 65536",
+            ));
+        }
         if self.buffer_size == 0 || self.batch_size == 0 {
             return Err(ConfigError::new(
                 "batch_size",

@@ -106,7 +106,7 @@ fn absolute(path: &Path) -> Result<PathBuf> {
 }
 
 pub fn slurm(args: &SlurmArgs) -> Result<()> {
-    let (manifest, jobs) = super::plan_cmd::load(&args.manifest)?;
+    let (manifest, jobs, _) = super::plan_cmd::load(&args.manifest)?;
     if args.shards == 0 {
         bail!(UsageError("--shards must be at least 1".into()));
     }

@@ -2,7 +2,7 @@
 
 use super::UsageError;
 use crate::algo::policy::PolicyScratch;
-use crate::config::{self, ConfigError};
+use crate::config;
 use crate::env::auv::world::Difficulty;
 use crate::env::auv::{AuvConfig, AuvEnv};
 use crate::env::pendulum::PendulumConfig;
@@ -14,7 +14,7 @@ use clap::{Args, Subcommand, ValueEnum};
 use rand::RngExt;
 use serde_json::{Map, Value, json};
 use std::io::{BufRead, BufReader, BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 #[derive(Debug, Subcommand)]
 pub enum EnvCommand {
@@ -115,22 +115,13 @@ pub fn run(command: EnvCommand) -> Result<()> {
 /// The config of the selected environment, resolved from defaults, file and flags.
 fn resolve(selection: &EnvSelection) -> Result<EnvConfig> {
     let overrides = match &selection.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("failed to read config {}", path.display()))?;
-            Some((path, text))
-        }
+        Some(path) => Some((path, super::read_json(path, "config")?)),
         None => None,
-    };
-    let parse = |text: &str, path: &Path| -> Result<Value> {
-        serde_json::from_str(text)
-            .map_err(|e| ConfigError::new("", format!("not valid JSON: {e}")))
-            .with_context(|| format!("in config {}", path.display()))
     };
     match selection.env {
         EnvKind::Auv => {
             let mut config: AuvConfig = match &overrides {
-                Some((path, text)) => config::from_value(parse(text, path)?)
+                Some((path, value)) => config::from_value(value.clone())
                     .with_context(|| format!("in config {}", path.display()))?,
                 None => AuvConfig::default(),
             };
@@ -145,7 +136,7 @@ fn resolve(selection: &EnvSelection) -> Result<EnvConfig> {
                 bail!(UsageError("--difficulty applies to --env auv only".into()));
             }
             let config: PendulumConfig = match &overrides {
-                Some((path, text)) => config::from_value(parse(text, path)?)
+                Some((path, value)) => config::from_value(value.clone())
                     .with_context(|| format!("in config {}", path.display()))?,
                 None => PendulumConfig::default(),
             };

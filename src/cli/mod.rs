@@ -56,6 +56,33 @@ enum Command {
 #[error("{0}")]
 pub struct UsageError(pub String);
 
+/// Reads the text file the user named as `what` ("manifest", "config"): a missing file,
+/// a directory or text that is not UTF-8 is the user's to fix (exit 2).
+pub(crate) fn read_input(path: &std::path::Path, what: &str) -> anyhow::Result<String> {
+    use std::io::ErrorKind;
+    std::fs::read_to_string(path).map_err(|e| {
+        let reason = match e.kind() {
+            ErrorKind::NotFound => "no such file".to_string(),
+            ErrorKind::IsADirectory => "is a directory, not a file".to_string(),
+            ErrorKind::InvalidData => "is not UTF-8 text".to_string(),
+            _ if path.is_dir() => "is a directory, not a file".to_string(),
+            _ => {
+                return anyhow::Error::new(e)
+                    .context(format!("failed to read {what} {}", path.display()));
+            }
+        };
+        UsageError(format!("{what} {}: {reason}", path.display())).into()
+    })
+}
+
+/// Reads a JSON file the user named (see [`read_input`]): duplicate keys and a BOM are
+/// refused with their path, like any other bad input.
+pub(crate) fn read_json(path: &std::path::Path, what: &str) -> anyhow::Result<serde_json::Value> {
+    let text = read_input(path, what)?;
+    crate::config::from_str(&text)
+        .map_err(|e| UsageError(format!("{what} {}: {e}", path.display())).into())
+}
+
 /// Runs the command line and returns the process exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();

@@ -3,12 +3,12 @@
 use super::UsageError;
 use crate::farm::manifest::{Job, Manifest};
 use crate::farm::store::Store;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, Args)]
 pub struct PlanArgs {
@@ -23,19 +23,19 @@ pub struct PlanArgs {
 }
 
 /// Reads, validates and expands a manifest; errors name the file and the JSON path.
-pub fn load(path: &PathBuf) -> Result<(Manifest, Vec<Job>)> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("failed to read manifest {}", path.display()))?;
+/// Returns the text too, which the store keeps as given.
+pub fn load(path: &Path) -> Result<(Manifest, Vec<Job>, String)> {
+    let text = super::read_input(path, "manifest")?;
     let manifest =
         Manifest::parse(&text).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
     let jobs = manifest
         .expand()
         .map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
-    Ok((manifest, jobs))
+    Ok((manifest, jobs, text))
 }
 
 pub fn run(args: &PlanArgs) -> Result<()> {
-    let (manifest, jobs) = load(&args.manifest)?;
+    let (manifest, jobs, _) = load(&args.manifest)?;
     // Each job's status in the store, or "new".
     let mut known: BTreeMap<String, String> = BTreeMap::new();
     if args.db.exists() {

@@ -41,6 +41,14 @@ pub fn run(args: &PlotArgs) -> Result<()> {
             bootstrap,
         };
         let (figures, skipped) = plot::sweep_figures(&store, &sweep, &jobs, &options)?;
+        // The name comes from the store, which any program may have written: check it
+        // before it becomes a path.
+        crate::farm::manifest::check_name(&sweep).map_err(|e| {
+            super::UsageError(format!(
+                "sweep name in {}: {e}; refusing to build a path from it",
+                args.db.display()
+            ))
+        })?;
         let dir = args.out.join(&sweep);
         std::fs::create_dir_all(&dir)
             .with_context(|| format!("failed to create {}", dir.display()))?;

@@ -52,8 +52,10 @@ fn install_interrupt(stop: Arc<AtomicBool>) {
 }
 
 pub fn run(args: &RunArgs) -> Result<()> {
-    let (manifest, jobs) = super::plan_cmd::load(&args.manifest)?;
-    let text = std::fs::read_to_string(&args.manifest)?;
+    if args.jobs == Some(0) {
+        bail!(super::UsageError("--jobs must be at least 1".into()));
+    }
+    let (manifest, jobs, text) = super::plan_cmd::load(&args.manifest)?;
     let store = Store::open(&args.db)
         .with_context(|| format!("failed to open the store {}", args.db.display()))?;
     init_logging(&args.db)?;
@@ -81,9 +83,6 @@ pub fn run(args: &RunArgs) -> Result<()> {
         ..RunOptions::default()
     };
     if let Some(jobs) = args.jobs {
-        if jobs == 0 {
-            bail!(super::UsageError("--jobs must be at least 1".into()));
-        }
         options.jobs = jobs;
     }
     let stop = Arc::new(AtomicBool::new(false));

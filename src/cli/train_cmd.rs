@@ -9,7 +9,7 @@ use crate::farm::store::Summary;
 use crate::rng::{self, Purpose};
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use serde_json::{Value, json};
+use serde_json::json;
 use std::io::Write;
 use std::ops::ControlFlow;
 use std::path::PathBuf;
@@ -51,12 +51,7 @@ pub struct TrainArgs {
 
 pub fn run(args: &TrainArgs) -> Result<()> {
     let mut overrides = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("failed to read {}", path.display()))?;
-            serde_json::from_str::<Value>(&text)
-                .map_err(|e| UsageError(format!("{}: not valid JSON: {e}", path.display())))?
-        }
+        Some(path) => super::read_json(path, "config")?,
         None => json!({}),
     };
     if !overrides.is_object() {

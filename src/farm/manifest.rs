@@ -34,7 +34,8 @@ impl<'de> Deserialize<'de> for Axis {
             Value::Object(map) if map.len() == 1 && map.contains_key("range") => {
                 let range: [i64; 2] = serde_json::from_value(map["range"].clone())
                     .map_err(|_| D::Error::custom("`range` must be [start, end] with integers"))?;
-                if range[1] - range[0] > 100_000 {
+                // In i128: the width of [i64::MIN, i64::MAX] overflows an i64.
+                if range[1] as i128 - range[0] as i128 > 100_000 {
                     return Err(D::Error::custom("a range may hold at most 100000 values"));
                 }
                 Ok(Axis((range[0]..range[1]).map(Value::from).collect()))
@@ -81,6 +82,32 @@ pub struct Manifest {
     /// Whether the base itself (crossed with the grid) is a group.
     #[serde(default = "yes")]
     pub include_base: bool,
+    /// The most jobs the sweep may expand to ([`DEFAULT_MAX_JOBS`] unless raised here): a
+    /// grid's product is checked before anything is allocated for it.
+    #[serde(default = "default_max_jobs")]
+    pub max_jobs: u64,
+}
+
+/// How many jobs a manifest may expand to unless its `max_jobs` says otherwise.
+pub const DEFAULT_MAX_JOBS: u64 = 1_000_000;
+
+fn default_max_jobs() -> u64 {
+    DEFAULT_MAX_JOBS
+}
+
+/// Refuses a sweep or variant name that could not safely name a file (figures go to
+/// `<out>/<sweep>/`): 1–100 of `A–Z a–z 0–9 . _ -`, not starting with `.` or `-`.
+pub fn check_name(name: &str) -> Result<(), String> {
+    let allowed = |c: char| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-');
+    if name.is_empty() || name.len() > 100 {
+        return Err("must be 1 to 100 characters".into());
+    }
+    if !name.chars().all(allowed) || name.starts_with(['.', '-']) {
+        return Err(format!(
+            "`{name}` may use only letters, digits, `.`, `_` and `-`, and not start with `.` or `-`"
+        ));
+    }
+    Ok(())
 }
 
 fn empty_object() -> Value {
@@ -108,8 +135,10 @@ impl Manifest {
     /// Parses and checks a manifest's JSON text, naming the path of the first problem.
     pub fn parse(text: &str) -> Result<Manifest, ConfigError> {
         let manifest: Manifest = crate::config::from_str(text)?;
-        if manifest.name.trim().is_empty() {
-            return Err(ConfigError::new("name", "must not be empty"));
+        check_name(&manifest.name).map_err(|e| ConfigError::new("name", e))?;
+        for (i, variant) in manifest.variants.iter().enumerate() {
+            check_name(&variant.name)
+                .map_err(|e| ConfigError::new(format!("variants[{i}].name"), e))?;
         }
         if !manifest.base.is_object() {
             return Err(ConfigError::new(
@@ -151,7 +180,32 @@ impl Manifest {
             }
         }
 
-        let mut jobs: Vec<Job> = Vec::new();
+        // Count before expanding: two 100,000-value axes must not allocate 10^10 jobs.
+        let mut total: u64 = 0;
+        for (_, _, grid) in &groups {
+            let product = grid
+                .values()
+                .try_fold(1u64, |n, axis| n.checked_mul(axis.0.len() as u64));
+            total = product
+                .and_then(|p| total.checked_add(p))
+                .unwrap_or(u64::MAX);
+        }
+        if total > self.max_jobs {
+            return Err(ConfigError::new(
+                "grid",
+                format!(
+                    "the sweep expands to {} jobs, more than max_jobs = {}: shrink the grid, or raise `max_jobs` if you mean it",
+                    if total == u64::MAX {
+                        "over 2^64".to_string()
+                    } else {
+                        total.to_string()
+                    },
+                    self.max_jobs
+                ),
+            ));
+        }
+
+        let mut jobs: Vec<Job> = Vec::with_capacity(total as usize);
         let mut seen: BTreeMap<String, usize> = BTreeMap::new();
         for (variant, grid_path, grid) in groups {
             let mut base = self.base.clone();

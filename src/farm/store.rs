@@ -28,23 +28,23 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 /// A store operation that failed.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    /// SQLite or sqlx said no.
-    #[error("store {path}: {source}")]
+    /// SQLite or sqlx said no. The cause is in the message and deliberately not a
+    /// `source`: sqlx's errors already print their own sources, so an error chain
+    /// printed them two more times.
+    #[error("store {path}: {cause}")]
     Sql {
         /// The database file.
         path: PathBuf,
         /// What went wrong.
-        #[source]
-        source: sqlx::Error,
+        cause: sqlx::Error,
     },
     /// The schema migration failed.
-    #[error("store {path}: migrating the schema failed: {source}")]
+    #[error("store {path}: migrating the schema failed: {cause}")]
     Migrate {
         /// The database file.
         path: PathBuf,
         /// What went wrong.
-        #[source]
-        source: sqlx::migrate::MigrateError,
+        cause: sqlx::migrate::MigrateError,
     },
     /// Anything else (IO, a corrupt row).
     #[error("store {path}: {message}")]
@@ -167,9 +167,9 @@ fn owner_is_gone(owner: &str) -> bool {
 impl Store {
     /// Opens (creating if needed) the store at `path`: WAL, a busy timeout, migrations.
     pub fn open(path: &Path) -> Result<Store, StoreError> {
-        let err = |source| StoreError::Sql {
+        let err = |cause| StoreError::Sql {
             path: path.to_path_buf(),
-            source,
+            cause,
         };
         if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(parent).map_err(|e| StoreError::Other {
@@ -202,9 +202,9 @@ impl Store {
             .map_err(err)?;
         runtime
             .block_on(sqlx::migrate!("./migrations").run(&pool))
-            .map_err(|source| StoreError::Migrate {
+            .map_err(|cause| StoreError::Migrate {
                 path: path.to_path_buf(),
-                source,
+                cause,
             })?;
         let owner = format!(
             "{}:{}:{}",
@@ -228,10 +228,10 @@ impl Store {
         &self.owner
     }
 
-    fn sql(&self, source: sqlx::Error) -> StoreError {
+    fn sql(&self, cause: sqlx::Error) -> StoreError {
         StoreError::Sql {
             path: self.path.clone(),
-            source,
+            cause,
         }
     }
 
