@@ -201,6 +201,32 @@ fn a_job_that_goes_non_finite_fails_with_its_reason_and_the_others_finish() {
             assert_eq!(status, "done");
         }
     }
+    drop(store);
+    // The failed group's wall time is 0, not "-0.00" (an empty f64 sum is −0).
+    let report = farm()
+        .args(["report", "--db", db.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&report.stdout);
+    assert!(report.status.success(), "{table}");
+    assert!(table.contains("nan") && !table.contains("-0.00"), "{table}");
+}
+
+/// A store with no sweeps says so: `status` in a line, `report` and `plot` with exit 2.
+#[test]
+fn an_empty_store_says_so() {
+    let dir = scratch("empty");
+    let db = dir.join("empty.sqlite");
+    drop(Store::open(&db).unwrap());
+    let db = db.to_str().unwrap();
+    let status = farm().args(["status", "--db", db]).output().unwrap();
+    assert!(status.status.success());
+    assert!(String::from_utf8_lossy(&status.stdout).contains("no sweeps yet"));
+    for command in ["report", "plot"] {
+        let output = farm().args([command, "--db", db]).output().unwrap();
+        assert_eq!(output.status.code(), Some(2), "{command}");
+        assert!(String::from_utf8_lossy(&output.stderr).contains("holds no sweeps yet"));
+    }
 }
 
 #[test]
@@ -558,4 +584,112 @@ fn finished_jobs_keep_their_final_policy_for_eval_and_render() {
         .unwrap();
     assert_eq!(missing.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&missing.stderr).contains("no job with key"));
+}
+
+/// After `farm run` exits, the `.sqlite` file alone holds everything: the WAL has been
+/// folded in, so the file can be copied or committed as it is.
+#[test]
+fn a_clean_exit_leaves_no_wal_behind() {
+    let dir = scratch("wal");
+    let manifest = manifest(&dir, 1024);
+    let db = dir.join("store.sqlite");
+    assert!(run(&manifest, &db, "2").status.success());
+    let wal = dir.join("store.sqlite-wal");
+    assert!(
+        !wal.exists() || std::fs::metadata(&wal).unwrap().len() == 0,
+        "the WAL was left behind"
+    );
+    let alone = dir.join("copy").join("store.sqlite");
+    std::fs::create_dir_all(alone.parent().unwrap()).unwrap();
+    std::fs::copy(&db, &alone).unwrap();
+    assert_eq!(contents(&manifest, &alone), contents(&manifest, &db));
+}
+
+/// `status`, `report`, `plot` and `plan --db` open the store read-only: a file that is not
+/// a farm store is refused (exit 2) and keeps every byte, and a farm store is left as it
+/// was, with no WAL switched on or created.
+#[test]
+fn readers_never_write() {
+    let dir = scratch("readers");
+    let foreign = dir.join("foreign.sqlite");
+    {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .build()
+            .unwrap();
+        runtime.block_on(async {
+            use sqlx::ConnectOptions;
+            let mut conn = sqlx::sqlite::SqliteConnectOptions::new()
+                .filename(&foreign)
+                .create_if_missing(true)
+                .journal_mode(sqlx::sqlite::SqliteJournalMode::Delete)
+                .connect()
+                .await
+                .unwrap();
+            sqlx::query("CREATE TABLE someone_elses (x)")
+                .execute(&mut conn)
+                .await
+                .unwrap();
+            sqlx::Connection::close(conn).await.unwrap();
+        });
+    }
+    let empty = dir.join("empty.sqlite");
+    std::fs::write(&empty, b"").unwrap();
+    let text = dir.join("notes.sqlite");
+    std::fs::write(&text, b"just some notes, not a database at all").unwrap();
+    let manifest = manifest(&dir, 1024);
+    let farm_store = dir.join("farm.sqlite");
+    assert!(run(&manifest, &farm_store, "2").status.success());
+    let manifest = manifest.to_str().unwrap().to_string();
+    let figures = dir.join("figures");
+
+    let readers = |db: &Path| -> Vec<Vec<String>> {
+        let db = db.to_str().unwrap().to_string();
+        let figures = figures.to_str().unwrap().to_string();
+        [
+            vec!["status", "--db", &db],
+            vec!["report", "--db", &db],
+            vec!["plot", "--db", &db, "--out", &figures],
+            vec!["plan", &manifest, "--db", &db],
+        ]
+        .into_iter()
+        .map(|args| args.into_iter().map(String::from).collect())
+        .collect()
+    };
+    let side_files = |db: &Path| {
+        ["-wal", "-shm", "-journal"]
+            .map(|suffix| PathBuf::from(format!("{}{suffix}", db.display())).exists())
+    };
+    for (db, expected) in [
+        (&foreign, "not a farm store"),
+        (&empty, "not a farm store"),
+        (&text, "not an SQLite database"),
+    ] {
+        let before = std::fs::read(db).unwrap();
+        for args in readers(db) {
+            let output = farm().args(&args).output().unwrap();
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+            assert!(stderr.contains(expected), "{args:?}: {stderr}");
+            assert_eq!(
+                std::fs::read(db).unwrap(),
+                before,
+                "{args:?} changed {db:?}"
+            );
+            assert_eq!(side_files(db), [false; 3], "{args:?} made side files");
+        }
+    }
+    let before = std::fs::read(&farm_store).unwrap();
+    for args in readers(&farm_store) {
+        let output = farm().args(&args).output().unwrap();
+        assert!(
+            output.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        assert_eq!(
+            std::fs::read(&farm_store).unwrap(),
+            before,
+            "{args:?} changed the store"
+        );
+    }
 }

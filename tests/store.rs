@@ -228,7 +228,11 @@ fn a_store_error_names_its_cause_once() {
     let dir = std::env::temp_dir().join(format!("farm-store-{}-notdb", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("not-a-store.sqlite");
-    std::fs::write(&path, b"these bytes are no SQLite database, not even a header").unwrap();
+    std::fs::write(
+        &path,
+        b"these bytes are no SQLite database, not even a header",
+    )
+    .unwrap();
     let Err(error) = Store::open(&path) else {
         panic!("a non-database opened as a store")
     };

@@ -2,7 +2,6 @@
 
 use super::UsageError;
 use crate::farm::manifest::{Job, Manifest};
-use crate::farm::store::Store;
 use anyhow::Result;
 use clap::Args;
 use serde_json::json;
@@ -39,7 +38,7 @@ pub fn run(args: &PlanArgs) -> Result<()> {
     // Each job's status in the store, or "new".
     let mut known: BTreeMap<String, String> = BTreeMap::new();
     if args.db.exists() {
-        let store = Store::open(&args.db)?;
+        let store = super::report_cmd::open_existing(&args.db)?;
         for job in &jobs {
             if let Some((status, _, _)) = store.job_status(&job.key)? {
                 known.insert(job.key.clone(), status);

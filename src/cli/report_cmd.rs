@@ -1,7 +1,7 @@
 //! `farm status` and `farm report`: what ran, and the table behind the paper's Fig. 5.
 
 use super::UsageError;
-use crate::farm::store::{JobRow, Store};
+use crate::farm::store::{JobRow, Store, StoreError};
 use crate::plot::{self, FigureOptions};
 use crate::report::stats::{Bootstrap, Interval};
 use crate::report::{self, Statistics, html};
@@ -91,6 +91,8 @@ impl BootstrapArgs {
     }
 }
 
+/// Opens the store at `db` for reading only; a missing file, or one that is not a farm
+/// store (or of a newer schema), is the user's to fix (exit 2).
 pub(crate) fn open_existing(db: &Path) -> Result<Store> {
     if !db.exists() {
         bail!(UsageError(format!(
@@ -99,7 +101,10 @@ pub(crate) fn open_existing(db: &Path) -> Result<Store> {
             db.display()
         )));
     }
-    Ok(Store::open(db)?)
+    Store::open_read_only(db).map_err(|e| match e {
+        StoreError::NotAStore { .. } => UsageError(e.to_string()).into(),
+        e => e.into(),
+    })
 }
 
 pub fn status(args: &StatusArgs) -> Result<()> {
@@ -108,7 +113,16 @@ pub fn status(args: &StatusArgs) -> Result<()> {
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64());
-    for sweep in store.sweeps()? {
+    let sweeps = store.sweeps()?;
+    if sweeps.is_empty() {
+        writeln!(
+            out,
+            "{}: no sweeps yet; `farm run MANIFEST --db {}` adds one",
+            args.db.display(),
+            args.db.display()
+        )?;
+    }
+    for sweep in sweeps {
         let jobs = store.jobs(&sweep)?;
         let count = |s: &str| jobs.iter().filter(|j| j.status == s).count();
         let steps: i64 = jobs.iter().map(|j| j.env_steps).sum();
@@ -188,6 +202,13 @@ pub(crate) fn chosen_sweeps(
     sweep: &Option<String>,
 ) -> Result<Vec<String>> {
     let all = store.sweeps()?;
+    if all.is_empty() {
+        bail!(UsageError(format!(
+            "{} holds no sweeps yet: `farm run MANIFEST --db {}` adds one",
+            db.display(),
+            db.display()
+        )));
+    }
     match sweep {
         Some(name) if !all.contains(name) => bail!(UsageError(format!(
             "no sweep `{name}` in {}; it has: {}",
@@ -232,7 +253,8 @@ pub(crate) fn table_rows(sweep: &str, jobs: &[JobRow], dims: &[String]) -> Vec<V
             );
             row.insert(
                 "wall_seconds".into(),
-                json!(done.iter().map(|s| s.wall_seconds).sum::<f64>()),
+                // A fold from +0: an empty f64 sum is −0, which printed as "-0.00".
+                json!(done.iter().fold(0.0, |total, s| total + s.wall_seconds)),
             );
             Value::Object(row)
         })

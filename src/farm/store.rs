@@ -46,6 +46,14 @@ pub enum StoreError {
         /// What went wrong.
         cause: sqlx::migrate::MigrateError,
     },
+    /// The file is not a farm store, or one of a newer schema than this farm reads.
+    #[error("{path}: {reason}")]
+    NotAStore {
+        /// The file.
+        path: PathBuf,
+        /// Why, and what to do.
+        reason: String,
+    },
     /// Anything else (IO, a corrupt row).
     #[error("store {path}: {message}")]
     Other {
@@ -137,6 +145,28 @@ pub struct Store {
     pool: SqlitePool,
     path: PathBuf,
     owner: String,
+    /// The schema version of the file (a reader may open an older one as it is).
+    schema: i64,
+}
+
+impl Drop for Store {
+    /// Closes the connection properly: the last connection to a WAL database checkpoints
+    /// the WAL into the main file and removes it, so after a clean exit the `.sqlite`
+    /// file alone holds everything (and can be copied or committed as it is). Dropping
+    /// the pool without closing left the WAL behind.
+    fn drop(&mut self) {
+        self.runtime.block_on(self.pool.close());
+    }
+}
+
+/// The schema version this farm writes: the newest embedded migration.
+fn latest_schema() -> i64 {
+    sqlx::migrate!("./migrations")
+        .migrations
+        .iter()
+        .map(|m| m.version)
+        .max()
+        .unwrap_or(0)
 }
 
 fn now() -> f64 {
@@ -220,6 +250,78 @@ impl Store {
             pool,
             path: path.to_path_buf(),
             owner,
+            schema: latest_schema(),
+        })
+    }
+
+    /// Opens an existing store for reading only (`farm status`, `report`, `plot`,
+    /// `eval`, `plan --db`): nothing is created, migrated or switched to WAL, and every
+    /// byte of the file stays as it was. A file that is not a farm store, or is of a
+    /// newer schema than this farm's, is refused with [`StoreError::NotAStore`]; an
+    /// older farm store is read as it is (what it lacks reads as empty).
+    pub fn open_read_only(path: &Path) -> Result<Store, StoreError> {
+        let refuse = |reason: String| StoreError::NotAStore {
+            path: path.to_path_buf(),
+            reason,
+        };
+        if !path.is_file() {
+            return Err(refuse(
+                "no such file: run `farm run MANIFEST --db PATH` to make a store".into(),
+            ));
+        }
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_time()
+            .build()
+            .map_err(|e| StoreError::Other {
+                path: path.to_path_buf(),
+                message: format!("failed to start the store's runtime: {e}"),
+            })?;
+        let options = SqliteConnectOptions::new()
+            .filename(path)
+            .read_only(true)
+            .create_if_missing(false)
+            .busy_timeout(Duration::from_secs(60));
+        let pool = runtime
+            .block_on(
+                SqlitePoolOptions::new()
+                    .max_connections(1)
+                    .connect_with(options),
+            )
+            .map_err(|e| refuse(format!("cannot be opened as an SQLite database ({e})")))?;
+        let farm_tables: i64 = runtime
+            .block_on(
+                sqlx::query_scalar(
+                    "SELECT COUNT(*) FROM sqlite_master WHERE type = 'table'
+                     AND name IN ('_sqlx_migrations', 'sweeps', 'jobs', 'sweep_jobs', 'episodes', 'summaries')",
+                )
+                .fetch_one(&pool),
+            )
+            .map_err(|e| refuse(format!("not an SQLite database ({e})")))?;
+        if farm_tables < 6 {
+            return Err(refuse(
+                "not a farm store (it lacks farm's tables); `farm run MANIFEST --db PATH` makes one".into(),
+            ));
+        }
+        let schema: i64 = runtime
+            .block_on(
+                sqlx::query_scalar(
+                    "SELECT COALESCE(MAX(version), 0) FROM _sqlx_migrations WHERE success",
+                )
+                .fetch_one(&pool),
+            )
+            .map_err(|e| refuse(format!("its schema history is unreadable ({e})")))?;
+        if schema > latest_schema() {
+            return Err(refuse(format!(
+                "a farm store of schema {schema}, newer than this farm's {}: read it with a newer farm",
+                latest_schema()
+            )));
+        }
+        Ok(Store {
+            runtime,
+            pool,
+            path: path.to_path_buf(),
+            owner: String::new(),
+            schema,
         })
     }
 
@@ -454,6 +556,9 @@ impl Store {
     /// The final policy blob of a finished job, if it has one (jobs finished before
     /// schema version 3 have none).
     pub fn policy(&self, key: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        if self.schema < 3 {
+            return Ok(None);
+        }
         self.runtime
             .block_on(
                 sqlx::query_scalar::<_, Vec<u8>>("SELECT policy FROM policies WHERE job = ?")
@@ -596,6 +701,9 @@ impl Store {
 
     /// The stored trajectories of a job, by layout.
     pub fn trajectories(&self, key: &str) -> Result<Vec<TrajectoryRecord>, StoreError> {
+        if self.schema < 2 {
+            return Ok(Vec::new());
+        }
         let rows = self
             .runtime
             .block_on(
