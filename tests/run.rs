@@ -150,8 +150,6 @@ fn two_concurrent_runs_on_one_store_run_every_job_exactly_once() {
     let dir = scratch("concurrent");
     let manifest = manifest(&dir, 20_000);
     let db = dir.join("shared.sqlite");
-    // Create the store first so the two runs do not race to create the schema.
-    Store::open(&db).unwrap();
     let spawn = || {
         run_command(&manifest, &db, "1")
             .stderr(Stdio::piped())
@@ -173,6 +171,39 @@ fn two_concurrent_runs_on_one_store_run_every_job_exactly_once() {
         6,
         "each job finished by exactly one of the runs"
     );
+}
+
+/// Many `farm run`s started together on a store that does not exist yet: creating the
+/// schema is serialised, every process exits 0 and every job runs exactly once.
+#[test]
+fn racing_runs_on_a_new_store_all_succeed() {
+    let dir = scratch("race");
+    let manifest = manifest(&dir, 256);
+    for round in 0..3 {
+        let db = dir.join(format!("new-{round}.sqlite"));
+        let children: Vec<_> = (0..8)
+            .map(|_| {
+                run_command(&manifest, &db, "1")
+                    .stderr(Stdio::piped())
+                    .spawn()
+                    .unwrap()
+            })
+            .collect();
+        for child in children {
+            let output = child.wait_with_output().unwrap();
+            assert!(
+                output.status.success(),
+                "round {round}: {}",
+                String::from_utf8_lossy(&output.stderr)
+            );
+        }
+        let got = contents(&manifest, &db);
+        assert!(
+            got.iter()
+                .all(|(_, status, attempts, _)| status == "done" && *attempts == 1),
+            "{got:?}"
+        );
+    }
 }
 
 #[test]

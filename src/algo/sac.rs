@@ -457,12 +457,12 @@ impl Sac {
         sums.steps += 1;
 
         // Delayed policy updates, compensated by doing `policy_frequency` of them.
-        if global_step % self.config.policy_frequency == 0 {
+        if global_step.is_multiple_of(self.config.policy_frequency) {
             for _ in 0..self.config.policy_frequency {
                 self.actor_step(sums)?;
             }
         }
-        if global_step % self.config.target_network_frequency == 0 {
+        if global_step.is_multiple_of(self.config.target_network_frequency) {
             polyak(
                 &mut self.qf1_target.params,
                 &self.qf1.params,

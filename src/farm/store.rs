@@ -214,6 +214,21 @@ impl Store {
                 path: path.to_path_buf(),
                 message: format!("failed to start the store's runtime: {e}"),
             })?;
+        // Creating the schema is serialised across processes: two `farm run`s started
+        // together on a new store both saw no tables and both created them ("table
+        // sweeps already exists"). An advisory lock on the file itself (flock, which
+        // SQLite's own fcntl locks do not see) is held until the migrations are done.
+        let schema_lock = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)
+            .and_then(|file| file.lock().map(|()| file))
+            .map_err(|e| StoreError::Other {
+                path: path.to_path_buf(),
+                message: format!("failed to open and lock the store file: {e}"),
+            })?;
         let options = SqliteConnectOptions::new()
             .filename(path)
             .create_if_missing(true)
@@ -236,6 +251,7 @@ impl Store {
                 path: path.to_path_buf(),
                 cause,
             })?;
+        drop(schema_lock);
         let owner = format!(
             "{}:{}:{}",
             host(),
