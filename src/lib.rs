@@ -10,7 +10,9 @@
 //! * **learn** — [`nn`] (MLPs with hand-written backprop, Adam, policy distributions,
 //!   normalisers) and [`algo`] (PPO, APPO, SAC behind [`algo::train`]). No IO.
 //! * **farm** — [`farm`]: manifests expanded into jobs with stable keys.
-//! * **face** — [`plot`] (pictures, returned as strings) and [`cli`] (the `farm` command).
+//! * **face** — [`report`] (groups and statistics), [`plot`] (pictures, returned as
+//!   strings, drawing on `report`), [`page`] (the HTML report of both, a string) and
+//!   [`cli`] (the `farm` command, the only part that writes files).
 //!
 //! [`rng`] and [`config`] are shared utilities of every layer.
 //!
@@ -22,6 +24,7 @@ pub mod config;
 pub mod env;
 pub mod farm;
 pub mod nn;
+pub mod page;
 pub mod plot;
 pub mod report;
 pub mod rng;

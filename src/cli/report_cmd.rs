@@ -2,9 +2,10 @@
 
 use super::UsageError;
 use crate::farm::store::{JobRow, Store, StoreError};
+use crate::page;
 use crate::plot::{self, FigureOptions};
 use crate::report::stats::{Bootstrap, Interval};
-use crate::report::{self, Statistics, html};
+use crate::report::{self, Statistics};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use serde_json::{Value, json};
@@ -330,7 +331,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                 bootstrap,
             };
             let (figures, skipped) = plot::sweep_figures(&store, &sweep, &jobs, &options)?;
-            sections.push(html::Section {
+            sections.push(page::Section {
                 manifest: store.manifest(&sweep)?.unwrap_or_default(),
                 table_columns: table_columns(&sweep_rows, &args.group_by),
                 table: sweep_rows.clone(),
@@ -399,7 +400,11 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         }
     }
     if let Some(path) = &args.html {
-        html::write(path, &sections)
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent)
+                .with_context(|| format!("failed to create {}", parent.display()))?;
+        }
+        std::fs::write(path, page::render(&sections))
             .with_context(|| format!("failed to write the report {}", path.display()))?;
         writeln!(out, "wrote {}", path.display())?;
     }

@@ -1,9 +1,8 @@
-//! What a sweep's results say: jobs grouped for comparison, statistics across seeds, and
-//! the self-contained HTML report.
+//! What a sweep's results say: jobs grouped for comparison and statistics across seeds
+//! (the HTML page that shows them with the figures is [`crate::page`], a layer above).
 //!
 //! Everything here reads the store and never writes it.
 
-pub mod html;
 pub mod stats;
 
 use crate::farm::store::JobRow;

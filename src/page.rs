@@ -6,12 +6,11 @@
 //! script error happened) and record the verdict on `<body data-rendered>`, which the
 //! headless-browser test reads.
 
-use super::{Statistics, cell_text, stats::Interval};
 use crate::plot::Figure;
 use crate::plot::svg::escape;
+use crate::report::{Statistics, cell_text, stats::Interval};
 use serde_json::Value;
 use std::fmt::Write as _;
-use std::path::Path;
 
 /// Everything the page shows of one sweep.
 #[derive(Debug, Clone)]
@@ -105,14 +104,6 @@ pub fn render(sections: &[Section]) -> String {
     }
     out.push_str("</body>\n</html>\n");
     page
-}
-
-/// Writes the page to `path`, creating its directory.
-pub fn write(path: &Path, sections: &[Section]) -> std::io::Result<()> {
-    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent)?;
-    }
-    std::fs::write(path, render(sections))
 }
 
 /// A table of `header` and text `rows`, every cell escaped.
