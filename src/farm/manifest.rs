@@ -96,15 +96,15 @@ fn default_max_jobs() -> u64 {
 }
 
 /// Refuses a sweep or variant name that could not safely name a file (figures go to
-/// `<out>/<sweep>/`): 1–100 of `A–Z a–z 0–9 . _ -`, not starting with `.` or `-`.
+/// `<out>/<sweep>/`): 1–100 of `A–Z a–z 0–9 . _ - +`, not starting with `.` or `-`.
 pub fn check_name(name: &str) -> Result<(), String> {
-    let allowed = |c: char| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-');
+    let allowed = |c: char| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-' | '+');
     if name.is_empty() || name.len() > 100 {
         return Err("must be 1 to 100 characters".into());
     }
     if !name.chars().all(allowed) || name.starts_with(['.', '-']) {
         return Err(format!(
-            "`{name}` may use only letters, digits, `.`, `_` and `-`, and not start with `.` or `-`"
+            "`{name}` may use only letters, digits, `.`, `_`, `-` and `+`, and not start with `.` or `-`"
         ));
     }
     Ok(())
