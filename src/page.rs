@@ -165,6 +165,7 @@ fn statistics(out: &mut String, statistics: &Statistics) {
             "success",
             "success IQM",
             "lowest success",
+            "largest drop from best 100",
         ],
         statistics.groups.iter().map(|g| {
             vec![
@@ -177,6 +178,7 @@ fn statistics(out: &mut String, statistics: &Statistics) {
                 interval(&g.success_mean),
                 interval(&g.success_iqm),
                 format!("{:.2}", g.success_min),
+                format!("{:.2}", g.success_drop_max),
             ]
         }),
     );

@@ -198,6 +198,32 @@ fn report_stats_agree_with_the_stored_summaries() {
             g["success_min"].as_f64().unwrap(),
             successes.iter().copied().fold(f64::INFINITY, f64::min)
         );
+        // The largest fall from a run's best 100-episode window to its last 100 episodes,
+        // recomputed from the stored episodes.
+        let drop_of = |key: &str| {
+            let goals: Vec<f64> = store
+                .episodes(key)
+                .unwrap()
+                .iter()
+                .map(|e| (e.outcome == farm::env::Outcome::Goal) as u8 as f64)
+                .collect();
+            let window = goals.len().min(100);
+            let best = goals
+                .windows(window)
+                .map(|w| w.iter().sum::<f64>())
+                .fold(0.0, f64::max);
+            let last: f64 = goals[goals.len() - window..].iter().sum();
+            (best - last) / window as f64
+        };
+        let drop_max = jobs
+            .iter()
+            .filter(|j| j.algorithm == algorithm && j.difficulty.as_deref() == Some(difficulty))
+            .map(|j| drop_of(&j.key))
+            .fold(0.0, f64::max);
+        assert!(
+            (g["success_drop_max"].as_f64().unwrap() - drop_max).abs() < 1e-12,
+            "{label}"
+        );
         let (low, high) = (
             g["success_low"].as_f64().unwrap(),
             g["success_high"].as_f64().unwrap(),

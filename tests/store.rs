@@ -244,3 +244,55 @@ fn a_store_error_names_its_cause_once() {
         "{printed}"
     );
 }
+
+#[test]
+fn the_best_100_episode_success_window_is_found_per_job() {
+    let (store, _) = fresh_store("window");
+    let with = |index: u64, outcome: Outcome| match episode(index) {
+        TrainEvent::EpisodeFinished(mut e) => {
+            e.outcome = outcome;
+            TrainEvent::EpisodeFinished(e)
+        }
+        _ => unreachable!(),
+    };
+    // Job A: 30 collisions, 90 goals, 80 collisions: best window 90 %, last 100 20 %.
+    let a = store
+        .claim("tiny", None, STALE, false)
+        .unwrap()
+        .unwrap()
+        .key;
+    let outcomes = (0..200u64).map(|i| match i {
+        30..120 => Outcome::Goal,
+        _ => Outcome::Collision,
+    });
+    let events: Vec<_> = outcomes
+        .enumerate()
+        .map(|(i, o)| (a.clone(), with(i as u64, o)))
+        .collect();
+    store.record(&events).unwrap();
+    // Job B: 40 episodes, one goal in four: fewer than a window, so the best is all of them.
+    let b = store
+        .claim("tiny", None, STALE, false)
+        .unwrap()
+        .unwrap()
+        .key;
+    let events: Vec<_> = (0..40u64)
+        .map(|i| {
+            let o = if i % 4 == 0 {
+                Outcome::Goal
+            } else {
+                Outcome::Timeout
+            };
+            (b.clone(), with(i, o))
+        })
+        .collect();
+    store.record(&events).unwrap();
+    let jobs = store.jobs("tiny").unwrap();
+    let best = |key: &str| jobs.iter().find(|j| j.key == key).unwrap().best100_success;
+    assert_eq!(best(&a), Some(0.9));
+    assert_eq!(best(&b), Some(0.25));
+    assert_eq!(
+        jobs.iter().filter(|j| j.best100_success.is_none()).count(),
+        2
+    );
+}

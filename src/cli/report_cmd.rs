@@ -284,6 +284,7 @@ pub(crate) fn statistics_rows(sweep: &str, statistics: &Statistics) -> (Vec<Valu
             interval(&mut row, "success", &g.success_mean);
             interval(&mut row, "success_iqm", &g.success_iqm);
             row.insert("success_min".into(), json!(g.success_min));
+            row.insert("success_drop_max".into(), json!(g.success_drop_max));
             Value::Object(row)
         })
         .collect();
@@ -377,7 +378,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                                 &["sweep", "group", "tasks", "runs"],
                                 &["mean", "median", "iqm", "success", "success_iqm"],
                             ),
-                            vec!["success_min".into()],
+                            vec!["success_min".into(), "success_drop_max".into()],
                         ]
                         .concat(),
                     ),

@@ -844,7 +844,13 @@ pub struct JobRow {
     pub started_at: Option<f64>,
     /// When it finished (unix s).
     pub finished_at: Option<f64>,
+    /// The best success rate over any window of 100 consecutive episodes stored (of all
+    /// of them if fewer): with the last-100 rate it says whether a run collapsed.
+    pub best100_success: Option<f64>,
 }
+
+/// Episodes per window of [`JobRow::best100_success`] (the summaries' last-100 window).
+pub const SUCCESS_WINDOW: i64 = 100;
 
 impl Store {
     /// Names of the sweeps in the store, oldest first.
@@ -877,10 +883,32 @@ impl Store {
                 .fetch_all(&self.pool),
             )
             .map_err(|e| self.sql(e))?;
+        // One pass over the sweep's episodes: a sliding count of goals per job (SQLite has
+        // no lateral joins, so not a subquery per job).
+        let best: std::collections::HashMap<String, f64> = self
+            .runtime
+            .block_on(
+                sqlx::query_as::<_, (String, f64)>(
+                    "SELECT job, MAX(goals) * 1.0 / MIN(?2, MAX(n)) FROM (
+                         SELECT e.job, e.episode,
+                                SUM(e.outcome = 'goal') OVER (PARTITION BY e.job ORDER BY e.episode
+                                    ROWS BETWEEN ?2 - 1 PRECEDING AND CURRENT ROW) AS goals,
+                                COUNT(*) OVER (PARTITION BY e.job) AS n
+                         FROM episodes e JOIN sweep_jobs s ON s.key = e.job WHERE s.sweep = ?1)
+                     WHERE episode >= MIN(?2, n) - 1 GROUP BY job",
+                )
+                .bind(sweep)
+                .bind(SUCCESS_WINDOW)
+                .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.sql(e))?
+            .into_iter()
+            .collect();
         Ok(rows
             .iter()
             .map(|r| {
                 let axes: String = r.get(2);
+                let key: String = r.get(0);
                 let summary = r.get::<Option<f64>, _>(15).map(|last100_mean| Summary {
                     last100_mean,
                     last100_var: r.get(16),
@@ -892,7 +920,8 @@ impl Store {
                     wall_seconds: r.get(22),
                 });
                 JobRow {
-                    key: r.get(0),
+                    best100_success: best.get(&key).copied(),
+                    key,
                     variant: r.get(1),
                     axes: serde_json::from_str(&axes).unwrap_or_default(),
                     algorithm: r.get(3),

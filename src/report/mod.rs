@@ -140,6 +140,9 @@ pub struct GroupStatistics {
     pub success_iqm: stats::Interval,
     /// The lowest success rate of any run: "every seed reaches X" is a claim about it.
     pub success_min: f64,
+    /// The largest fall of any run from its best 100-episode success rate to its last-100
+    /// one (0–1): a run "collapsed" when this is large.
+    pub success_drop_max: f64,
 }
 
 /// P(X > Y) for one ordered pair of groups, over the tasks both ran.
@@ -173,6 +176,8 @@ struct TaskScores {
     task: String,
     returns: Vec<f64>,
     successes: Vec<f64>,
+    /// Best 100-episode success minus last-100 success, per run.
+    drops: Vec<f64>,
 }
 
 /// Statistics of the finished jobs' last-100 means, grouped by `dims`. Every other
@@ -201,12 +206,17 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
                             task,
                             returns: Vec::new(),
                             successes: Vec::new(),
+                            drops: Vec::new(),
                         });
                         tasks.len() - 1
                     }
                 };
                 tasks[index].returns.push(summary.last100_mean);
                 tasks[index].successes.push(summary.success_rate);
+                let best = job.best100_success.unwrap_or(summary.success_rate);
+                tasks[index]
+                    .drops
+                    .push((best - summary.success_rate).max(0.0));
             }
             (g, tasks)
         })
@@ -232,6 +242,11 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
                     .flatten()
                     .copied()
                     .fold(f64::INFINITY, f64::min),
+                success_drop_max: tasks
+                    .iter()
+                    .flat_map(|t| &t.drops)
+                    .copied()
+                    .fold(0.0, f64::max),
             }
         })
         .collect();
