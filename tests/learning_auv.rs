@@ -4,8 +4,9 @@
 //! It guards the defects of the learners issue: with the done flag χ fed to the critic
 //! (every time-limit bootstrap was noise) and PPO's Gaussian centred on v = v_min (half of
 //! all exploratory speed commands clipped to standing still), this run succeeded in 49 %
-//! of episodes 100–199; with both fixed, 80 %. The threshold sits between the two, so
-//! either defect coming back fails it. (A run is a function of its config on one machine
+//! of episodes 100–199; with both fixed and today's defaults, 79 %. The threshold sits
+//! between the two, so either defect coming back fails it (checked: the code before the
+//! fixes fails it with 49). (A run is a function of its config on one machine
 //! type; a different CPU may pick another GEMM kernel and land elsewhere in that gap.)
 
 use farm::algo::{Algorithm, RunConfig, TrainEvent, train};

@@ -117,9 +117,18 @@ impl PpoConfig {
     ///   unreliable across seeds (seeds 0–4: mean −404 without, −172 with);
     /// * 256 steps per env per rollout instead of 1024: as good for PPO (seeds 0–3: −173)
     ///   and four times the updates, hence bandit pulls, for APPO (arms6: −170 against −270).
+    ///
+    /// The AUV keeps CleanRL/SB3's values but stops an update's epochs once the
+    /// approximate KL passes 0.02 (`experiments/ppo_auv_hypotheses.json`, five seeds,
+    /// docs/LEARNERS.md): without it runs lost their exploration (σ ≈ 0.03–0.1) and fell
+    /// 17–71 points below their best 100-episode success; with it every seed ended at
+    /// 82–85 % success (mean 83 %, against 68 %) and none fell more than 9 points.
     pub fn for_env(env: EnvKind) -> Self {
         match env {
-            EnvKind::Auv => PpoConfig::default(),
+            EnvKind::Auv => PpoConfig {
+                target_kl: Some(0.02),
+                ..PpoConfig::default()
+            },
             EnvKind::Pendulum => PpoConfig {
                 hidden: vec![64, 64],
                 learning_rate: 1e-3,
