@@ -159,6 +159,17 @@ impl Drop for Store {
     }
 }
 
+/// The current-thread runtime a store drives sqlx with.
+fn store_runtime(path: &Path) -> Result<tokio::runtime::Runtime, StoreError> {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()
+        .map_err(|e| StoreError::Other {
+            path: path.to_path_buf(),
+            message: format!("failed to start the store's runtime: {e}"),
+        })
+}
+
 /// The schema version this farm writes: the newest embedded migration.
 fn latest_schema() -> i64 {
     sqlx::migrate!("./migrations")
@@ -207,13 +218,7 @@ impl Store {
                 message: format!("failed to create {}: {e}", parent.display()),
             })?;
         }
-        let runtime = tokio::runtime::Builder::new_current_thread()
-            .enable_time()
-            .build()
-            .map_err(|e| StoreError::Other {
-                path: path.to_path_buf(),
-                message: format!("failed to start the store's runtime: {e}"),
-            })?;
+        let runtime = store_runtime(path)?;
         // Creating the schema is serialised across processes: two `farm run`s started
         // together on a new store both saw no tables and both created them ("table
         // sweeps already exists"). An advisory lock on the file itself (flock, which
@@ -285,13 +290,7 @@ impl Store {
                 "no such file: run `farm run MANIFEST --db PATH` to make a store".into(),
             ));
         }
-        let runtime = tokio::runtime::Builder::new_current_thread()
-            .enable_time()
-            .build()
-            .map_err(|e| StoreError::Other {
-                path: path.to_path_buf(),
-                message: format!("failed to start the store's runtime: {e}"),
-            })?;
+        let runtime = store_runtime(path)?;
         let options = SqliteConnectOptions::new()
             .filename(path)
             .read_only(true)
