@@ -30,7 +30,13 @@ pub fn dimension(job: &JobRow, name: &str) -> Value {
         "difficulty" => json!(job.difficulty),
         "arms" => json!(job.arms),
         "seed" => json!(job.seed),
-        axis => job.axes.get(axis).cloned().unwrap_or(Value::Null),
+        // A job outside the grid that sets an axis (a variant's base, another variant's
+        // grid) still has a value for it where the store keeps it in a column.
+        axis => job.axes.get(axis).cloned().unwrap_or_else(|| match axis {
+            "env.difficulty" => json!(job.difficulty),
+            "appo.arms" => json!(job.arms),
+            _ => Value::Null,
+        }),
     }
 }
 
@@ -279,5 +285,50 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
         task_dimensions,
         groups,
         improvements,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn job(key: &str, variant: Option<&str>, difficulty: &str, axis: Option<&str>) -> JobRow {
+        let mut axes = serde_json::Map::new();
+        if let Some(d) = axis {
+            axes.insert("env.difficulty".into(), json!(d));
+        }
+        JobRow {
+            key: key.into(),
+            variant: variant.map(String::from),
+            axes,
+            algorithm: "appo".into(),
+            env: "auv".into(),
+            difficulty: Some(difficulty.into()),
+            arms: Some("arms9".into()),
+            seed: 0,
+            status: "done".into(),
+            attempts: 1,
+            error: None,
+            env_steps: 0,
+            episodes: 0,
+            summary: None,
+            started_at: None,
+            finished_at: None,
+            best100_success: None,
+        }
+    }
+
+    /// A base group that does not sweep the difficulty still shows the one it ran on,
+    /// beside a variant that sweeps it (it read "appo · -").
+    #[test]
+    fn an_axis_a_job_does_not_sweep_reads_from_its_stored_column() {
+        let jobs = [
+            job("a", None, "easy", None),
+            job("b", Some("generalization"), "medium", Some("medium")),
+            job("c", Some("generalization"), "hard", Some("hard")),
+        ];
+        let dims = default_dimensions(&jobs);
+        let labels: Vec<String> = group(&jobs, &dims).into_iter().map(|g| g.label).collect();
+        assert_eq!(labels, ["easy", "medium", "hard"]);
     }
 }
