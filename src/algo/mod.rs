@@ -14,6 +14,8 @@
 pub mod appo;
 pub mod bandit;
 pub mod eval;
+#[cfg(test)]
+mod gradient_check;
 pub mod policy;
 pub mod ppo;
 pub mod sac;

@@ -886,6 +886,7 @@ pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, 
 mod tests {
     use super::*;
     use crate::algo::Algorithm;
+    use crate::algo::gradient_check::{assert_mostly_checked, check_gradient};
     use crate::env::{EnvConfig, EnvKind};
     use std::ops::ControlFlow;
 
@@ -1004,49 +1005,30 @@ mod tests {
     }
 
     /// Central differences of the real minibatch loss against `minibatch_gradients`, for
-    /// every `stride`-th parameter of each vector. Differences that straddle a kink of the
-    /// clipped objective (left and right slopes disagree) test nothing and are skipped;
-    /// returns (checked, skipped).
+    /// every `stride`-th parameter of the actor and critic and every log-std.
     fn check_against_differences(
         ppo: &mut Ppo,
         m: usize,
         clip: f32,
         stride: usize,
     ) -> (usize, usize) {
-        const STEP: f32 = 1e-2;
         minibatch_loss(ppo, m, clip);
         let analytic = [
-            (Params::Actor, ppo.actor_grads.clone()),
-            (Params::LogStd, ppo.log_std_grads.clone()),
-            (Params::Critic, ppo.critic_grads.clone()),
+            (Params::Actor, ppo.actor_grads.clone(), stride),
+            (Params::LogStd, ppo.log_std_grads.clone(), 1),
+            (Params::Critic, ppo.critic_grads.clone(), stride),
         ];
         let (mut checked, mut skipped) = (0, 0);
-        for (which, grads) in analytic {
-            let step = if matches!(which, Params::LogStd) {
-                1
-            } else {
-                stride
-            };
-            for i in (0..grads.len()).step_by(step) {
+        for (which, grads, stride) in analytic {
+            let what = format!("{which:?} (clip {clip})");
+            let (c, s) = check_gradient(&grads, stride, &what, |i, shift| {
                 let saved = params(ppo, which)[i];
-                let centre = minibatch_loss(ppo, m, clip);
-                params(ppo, which)[i] = saved + STEP;
-                let right = (minibatch_loss(ppo, m, clip) - centre) / STEP as f64;
-                params(ppo, which)[i] = saved - STEP;
-                let left = (centre - minibatch_loss(ppo, m, clip)) / STEP as f64;
+                params(ppo, which)[i] = saved + shift;
+                let loss = minibatch_loss(ppo, m, clip);
                 params(ppo, which)[i] = saved;
-                if (right - left).abs() > 0.02 * (right.abs() + left.abs()) + 1e-4 {
-                    skipped += 1;
-                    continue;
-                }
-                let numeric = 0.5 * (left + right);
-                let g = grads[i] as f64;
-                assert!(
-                    (g - numeric).abs() <= 1e-3 * (1.0 + g.abs()) + 1e-3,
-                    "{which:?}[{i}] (clip {clip}): analytic {g}, numeric {numeric}"
-                );
-                checked += 1;
-            }
+                loss
+            });
+            (checked, skipped) = (checked + c, skipped + s);
         }
         (checked, skipped)
     }
@@ -1066,11 +1048,8 @@ mod tests {
             run.ppo.clip_vloss = clip_vloss;
             let mut ppo = Ppo::new(&run).unwrap();
             synthetic_minibatch(&mut ppo, m, spread);
-            let (checked, skipped) = check_against_differences(&mut ppo, m, clip, 5);
-            assert!(
-                checked >= 4 * (checked + skipped) / 5,
-                "clip {clip}: {checked} checked, {skipped} skipped at kinks"
-            );
+            let tally = check_against_differences(&mut ppo, m, clip, 5);
+            assert_mostly_checked(tally, [4, 5], &format!("clip {clip}"));
         }
     }
 
@@ -1083,16 +1062,16 @@ mod tests {
         let mut ppo = Ppo::new(&run).unwrap();
         synthetic_minibatch(&mut ppo, 16, 0.05);
         ppo.minibatch_gradients(16, 0.2);
-        let before: Vec<f32> = [&ppo.actor_grads, &ppo.log_std_grads, &ppo.critic_grads]
-            .into_iter()
-            .flatten()
-            .copied()
-            .collect();
-        let norm = before
-            .iter()
-            .map(|g| (*g as f64).powi(2))
-            .sum::<f64>()
-            .sqrt();
+        let joint = |ppo: &Ppo| -> Vec<f32> {
+            [&ppo.actor_grads, &ppo.log_std_grads, &ppo.critic_grads]
+                .into_iter()
+                .flatten()
+                .copied()
+                .collect()
+        };
+        let norm_of = |g: &[f32]| g.iter().map(|g| (*g as f64).powi(2)).sum::<f64>().sqrt();
+        let before = joint(&ppo);
+        let norm = norm_of(&before);
         let max_norm = (norm / 4.0) as f32;
         clip_grad_norm(
             &mut [
@@ -1102,16 +1081,8 @@ mod tests {
             ],
             max_norm,
         );
-        let after: Vec<f32> = [&ppo.actor_grads, &ppo.log_std_grads, &ppo.critic_grads]
-            .into_iter()
-            .flatten()
-            .copied()
-            .collect();
-        let clipped = after
-            .iter()
-            .map(|g| (*g as f64).powi(2))
-            .sum::<f64>()
-            .sqrt();
+        let after = joint(&ppo);
+        let clipped = norm_of(&after);
         assert!(
             (clipped - max_norm as f64).abs() < 1e-4 * norm,
             "{clipped} vs {max_norm}"

@@ -689,9 +689,8 @@ pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, 
 mod tests {
     use super::*;
     use crate::algo::Algorithm;
+    use crate::algo::gradient_check::{STEP, assert_mostly_checked, check_gradient};
     use crate::env::EnvKind;
-
-    const STEP: f32 = 1e-2;
 
     /// A SAC learner with small ReLU networks and a synthetic batch: random observations,
     /// actions and targets, noise drawn.
@@ -713,45 +712,25 @@ mod tests {
         sac
     }
 
-    /// Central differences of `loss` with respect to every `stride`-th entry of the
-    /// parameter vector `params` picks, against `analytic`; differences across a ReLU or
-    /// min kink (left and right slopes disagree) are skipped. Returns (checked, skipped).
+    /// Picks one parameter vector of the learner.
+    type ParamsOf = fn(&mut Sac) -> &mut Vec<f32>;
+
+    /// `check_gradient` of `loss` against `analytic` for every `stride`-th entry of the
+    /// parameter vector `params` picks.
     fn check(
         sac: &mut Sac,
         analytic: &[f32],
-        params: fn(&mut Sac) -> &mut Vec<f32>,
+        params: ParamsOf,
         loss: fn(&mut Sac) -> f64,
-        stride: usize,
         what: &str,
     ) -> (usize, usize) {
-        let (mut checked, mut skipped) = (0, 0);
-        for i in (0..analytic.len()).step_by(stride) {
+        check_gradient(analytic, 3, what, |i, shift| {
             let saved = params(sac)[i];
-            let centre = loss(sac);
-            params(sac)[i] = saved + STEP;
-            let right = (loss(sac) - centre) / STEP as f64;
-            params(sac)[i] = saved - STEP;
-            let left = (centre - loss(sac)) / STEP as f64;
+            params(sac)[i] = saved + shift;
+            let value = loss(sac);
             params(sac)[i] = saved;
-            if (right - left).abs() > 0.02 * (right.abs() + left.abs()) + 1e-4 {
-                skipped += 1;
-                continue;
-            }
-            let (g, numeric) = (analytic[i] as f64, 0.5 * (left + right));
-            assert!(
-                (g - numeric).abs() <= 1e-3 * (1.0 + g.abs()) + 1e-3,
-                "{what}[{i}]: analytic {g}, numeric {numeric}"
-            );
-            checked += 1;
-        }
-        (checked, skipped)
-    }
-
-    fn assert_mostly_checked((checked, skipped): (usize, usize), what: &str) {
-        assert!(
-            checked >= 3 * (checked + skipped) / 4,
-            "{what}: {checked} checked, {skipped} skipped at kinks"
-        );
+            value
+        })
     }
 
     /// The actor step of sac.rs — through the squashed Gaussian, the smaller of the twin
@@ -783,15 +762,14 @@ mod tests {
         );
 
         let analytic = sac.actor_grads.clone();
-        let result = check(
+        let tally = check(
             &mut sac,
             &analytic,
             |s| &mut s.actor.params,
             |s| s.actor_gradients().0,
-            3,
             "actor",
         );
-        assert_mostly_checked(result, "actor");
+        assert_mostly_checked(tally, [3, 4], "actor");
     }
 
     /// The critic step of sac.rs is the gradient of the twin mean-squared errors.
@@ -800,24 +778,14 @@ mod tests {
         let mut sac = learner_with_a_batch();
         sac.critic_gradients();
         let (q1, q2) = (sac.q1_grads.clone(), sac.q2_grads.clone());
-        let result = check(
-            &mut sac,
-            &q1,
-            |s| &mut s.qf1.params,
-            |s| s.critic_gradients(),
-            3,
-            "Q1",
-        );
-        assert_mostly_checked(result, "Q1");
-        let result = check(
-            &mut sac,
-            &q2,
-            |s| &mut s.qf2.params,
-            |s| s.critic_gradients(),
-            3,
-            "Q2",
-        );
-        assert_mostly_checked(result, "Q2");
+        let twins: [(&[f32], ParamsOf, &str); 2] = [
+            (&q1, |s| &mut s.qf1.params, "Q1"),
+            (&q2, |s| &mut s.qf2.params, "Q2"),
+        ];
+        for (analytic, params, what) in twins {
+            let tally = check(&mut sac, analytic, params, |s| s.critic_gradients(), what);
+            assert_mostly_checked(tally, [3, 4], what);
+        }
     }
 
     /// The α step of sac.rs is the gradient of its loss in log α.
