@@ -51,6 +51,27 @@ fn hard_changes_exactly_every_k_prime_episodes() {
 }
 
 #[test]
+fn an_env_set_to_a_schedule_position_sees_the_layout_training_is_on() {
+    // An evaluator follows a training env by jumping to its episode, forwards (medium:
+    // several layouts skipped at once) and back again; it must see exactly the layout the
+    // training env had in that episode.
+    let walked = layouts(config(Difficulty::Hard), 4, 75);
+    let mut follower = AuvEnv::new(config(Difficulty::Hard), 4).unwrap();
+    let mut rng = stream(99, Purpose::Evaluation);
+    let mut obs = vec![0.0f32; follower.spec().observation_dim()];
+    for episode in [0u64, 3, 47, 48, 74, 12, 12, 31] {
+        follower.set_schedule_position(episode);
+        follower.reset(&mut rng, &mut obs);
+        assert_eq!(follower.schedule_position(), episode);
+        assert_eq!(
+            follower.obstacles(),
+            &walked[episode as usize][..],
+            "episode {episode}"
+        );
+    }
+}
+
+#[test]
 fn schedules_follow_the_configured_periods() {
     let mut medium = config(Difficulty::Medium);
     medium.world.redraw_every = RedrawEvery { medium: 7, hard: 3 };

@@ -189,6 +189,19 @@ pub trait Env: Send {
     /// Replaces the physical state of the current episode (for tests and for comparing
     /// against other simulators) and writes the matching observation.
     fn set_state(&mut self, state: &[f64], observation: &mut [f32]) -> Result<(), EnvError>;
+
+    /// The index, on the env's own schedule of layouts, of the episode in progress (0
+    /// before the first reset). Envs without a schedule return 0.
+    fn schedule_position(&self) -> u64 {
+        0
+    }
+
+    /// Makes the next reset start episode `episode` of the schedule, so another env (an
+    /// evaluator's) can be put on the layout a training env is on. Envs without a schedule
+    /// ignore it.
+    fn set_schedule_position(&mut self, episode: u64) {
+        let _ = episode;
+    }
 }
 
 /// Which environment to build.

@@ -137,6 +137,7 @@ pub struct AuvEnv {
     detection_range: f64,
     /// (cos, sin) of each beam's angle relative to the heading.
     beam_directions: Vec<[f64; 2]>,
+    layout_seed: u64,
     layout_rng: ChaCha8Rng,
     layout_epoch: u64,
     episodes_started: u64,
@@ -189,6 +190,7 @@ impl AuvEnv {
             controller: VelocityController::new(config.controller),
             detection_range: config.sonar.detection_range(),
             beam_directions,
+            layout_seed,
             layout_rng: rng::stream(layout_seed, Purpose::EnvLayout),
             layout_epoch: 0,
             episodes_started: 0,
@@ -276,6 +278,31 @@ impl AuvEnv {
         self.episode.clone_from(episode);
         self.episodes_started += 1;
         self.begin_episode(observation);
+    }
+
+    /// Moves to layout `epoch` of the schedule. Layouts are the successive draws of the
+    /// layout stream, so an env that jumps (an evaluator following training) draws the
+    /// ones it skipped, rewinding the stream to go back; the free-space grid is rebuilt
+    /// for the last only.
+    fn advance_layout(&mut self, epoch: u64) {
+        if epoch < self.layout_epoch {
+            self.layout_rng = rng::stream(self.layout_seed, Purpose::EnvLayout);
+            self.layout_epoch = 0;
+            world::draw_obstacles(
+                &mut self.layout_rng,
+                &self.config.world,
+                &mut self.obstacles,
+            );
+        }
+        while self.layout_epoch < epoch {
+            world::draw_obstacles(
+                &mut self.layout_rng,
+                &self.config.world,
+                &mut self.obstacles,
+            );
+            self.layout_epoch += 1;
+        }
+        self.rebuild_free_space();
     }
 
     fn redraw_obstacles(&mut self) {
@@ -377,8 +404,7 @@ impl Env for AuvEnv {
             self.episodes_started,
         );
         if epoch != self.layout_epoch {
-            self.layout_epoch = epoch;
-            self.redraw_obstacles();
+            self.advance_layout(epoch);
         }
         world::draw_episode(
             rng,
@@ -496,5 +522,13 @@ impl Env for AuvEnv {
         self.sense();
         self.observe(observation, false);
         Ok(())
+    }
+
+    fn schedule_position(&self) -> u64 {
+        self.episodes_started.saturating_sub(1)
+    }
+
+    fn set_schedule_position(&mut self, episode: u64) {
+        self.episodes_started = episode;
     }
 }
