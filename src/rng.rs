@@ -26,6 +26,8 @@ pub enum Purpose {
     Evaluation = 6,
     /// Start poses and targets of the final policy's recorded trajectories.
     Trajectory = 7,
+    /// The bandit's own draws: its first-round order and the random-clip control's choices.
+    Bandit = 8,
 }
 
 /// The stream for `purpose` under `seed`.

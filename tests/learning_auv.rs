@@ -39,3 +39,49 @@ fn ppo_learns_to_reach_the_target_on_the_easy_site() {
     );
     assert!(timeouts <= 5, "{timeouts} timeouts in episodes 100-199");
 }
+
+/// APPO's evaluations, which pay the bandit, are part of the cost: with the defaults they
+/// never take more env steps than the rollout they follow, and the arm is paid the
+/// change the update made (the paper's level-paid reward is the evaluation mean itself).
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "trains for 60 episodes: run with --release"
+)]
+fn appo_evaluation_costs_at_most_the_training_it_follows() {
+    for reward in [
+        farm::algo::appo::BanditReward::Improvement,
+        farm::algo::appo::BanditReward::Level,
+    ] {
+        let mut config = RunConfig::defaults(Algorithm::Appo, EnvKind::Auv);
+        config.budget.episodes = Some(60);
+        config.appo.reward = reward;
+        let (mut previous_steps, mut updates) = (0, 0);
+        let mut last_evaluation = f64::NAN;
+        let outcome = train(&config, &mut |event| {
+            match event {
+                TrainEvent::Evaluation(e) => {
+                    let rollout = e.env_steps - previous_steps;
+                    previous_steps = e.env_steps;
+                    assert!(
+                        e.eval_steps <= rollout,
+                        "{reward:?}: update {} evaluated {} steps after a {rollout}-step rollout",
+                        e.update,
+                        e.eval_steps
+                    );
+                    last_evaluation = e.mean_return;
+                    updates += 1;
+                }
+                TrainEvent::BanditPull(p) if reward == farm::algo::appo::BanditReward::Level => {
+                    assert_eq!(p.reward, last_evaluation);
+                }
+                _ => {}
+            }
+            ControlFlow::Continue(())
+        })
+        .unwrap();
+        assert!(updates >= 3, "{reward:?}: {updates} updates");
+        assert!(outcome.eval_steps <= outcome.env_steps);
+        assert!(outcome.eval_steps > 0);
+    }
+}

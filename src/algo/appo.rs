@@ -1,10 +1,19 @@
 //! Adaptive PPO (the paper's Algorithm 1): PPO whose clip bound for each update is chosen
-//! by a UCB bandit, paid with the evaluation return of the updated policy.
+//! by a UCB bandit, paid from deterministic evaluations of the policy.
 //!
-//! Per update: collect a rollout as PPO does → ε* = bandit.select() (Eq. 24) → update with
-//! ε* → evaluate the new policy for `eval_episodes` deterministic episodes, stepped in
-//! lockstep, on envs with their own reset stream (their steps are never training steps)
-//! → the mean return is the arm's reward.
+//! Per update: collect a rollout as PPO does → ε* = bandit.select() (Eq. 24) → [evaluate
+//! the policy before the update] → update with ε* → evaluate the updated policy → pay the
+//! arm. An evaluation runs `eval_episodes` deterministic episodes in lockstep on envs of
+//! its own (their steps are never training steps), on the layout the first training env
+//! is on, from starts drawn once per update: the before and after evaluations of one
+//! update start from the same poses and targets, so their difference is the update's
+//! effect and not the luck of the starts.
+//!
+//! The arm's reward is `appo.reward`: `improvement` (default), the mean return after the
+//! update minus before; or `level`, the mean return after (the paper's). Evaluation is
+//! paid for in env steps: with `eval_cost` c, each evaluation episode is cut after
+//! ⌊c · rollout steps / (evaluations per update · eval_episodes)⌋ steps, so evaluation never
+//! costs more than c times the training steps.
 
 use super::bandit::{BanditConfig, UcbBandit};
 use super::eval::{Evaluator, mean_std};
@@ -81,14 +90,29 @@ impl Arms {
     }
 }
 
+/// What pays the arm that made an update.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BanditReward {
+    /// The mean evaluation return after the update (paper §4.3).
+    Level,
+    /// The mean evaluation return after the update minus before it, from the same starts.
+    Improvement,
+}
+
 /// APPO's own settings; the rest is `ppo`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AppoConfig {
     /// Candidate clip bounds (default `arms9`, the paper's headline setting).
     pub arms: Arms,
-    /// Evaluation episodes after each update; their mean return pays the arm.
+    /// What pays an arm.
+    pub reward: BanditReward,
+    /// Episodes per evaluation.
     pub eval_episodes: usize,
+    /// Evaluation env steps per update at most this fraction of the update's training
+    /// steps, by cutting evaluation episodes short; `null`: whole episodes.
+    pub eval_cost: Option<f64>,
     /// The bandit.
     pub bandit: BanditConfig,
 }
@@ -97,9 +121,42 @@ impl Default for AppoConfig {
     fn default() -> Self {
         AppoConfig {
             arms: Arms::Named(ArmSet::Arms9),
-            eval_episodes: 5,
+            reward: BanditReward::Improvement,
+            eval_episodes: 3,
+            eval_cost: Some(1.0),
             bandit: BanditConfig::default(),
         }
+    }
+}
+
+impl AppoConfig {
+    /// APPO as the paper writes it: arms paid the evaluation return after the update
+    /// (5 whole episodes; the paper gives no count), Eq. (21)–(24) as written.
+    pub fn as_written() -> Self {
+        AppoConfig {
+            arms: Arms::Named(ArmSet::Arms9),
+            reward: BanditReward::Level,
+            eval_episodes: 5,
+            eval_cost: None,
+            bandit: BanditConfig::as_written(),
+        }
+    }
+
+    /// Evaluations per update: one after, and one before if the arm is paid the change.
+    fn evaluations_per_update(&self) -> usize {
+        match self.reward {
+            BanditReward::Level => 1,
+            BanditReward::Improvement => 2,
+        }
+    }
+
+    /// The step limit of an evaluation episode after a rollout of `rollout_steps`.
+    fn eval_horizon(&self, rollout_steps: usize) -> Option<u32> {
+        self.eval_cost.map(|cost| {
+            let share = cost * rollout_steps as f64
+                / (self.evaluations_per_update() * self.eval_episodes) as f64;
+            (share.floor() as u32).max(1)
+        })
     }
 }
 
@@ -122,6 +179,9 @@ impl AppoConfig {
         if !(1..=1000).contains(&self.eval_episodes) {
             return Err(ConfigError::new("eval_episodes", "must be in [1, 1000]"));
         }
+        if let Some(cost) = self.eval_cost {
+            crate::config::check_range("eval_cost", cost, 1e-3, 1e3)?;
+        }
         self.bandit.validate().map_err(|e| e.within("bandit"))
     }
 }
@@ -129,11 +189,12 @@ impl AppoConfig {
 /// APPO: PPO with a bandit over `appo.arms` choosing the clip bound of every update.
 pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, TrainError> {
     let mut ppo = Ppo::new(run)?;
-    let mut bandit = UcbBandit::new(run.appo.arms.values(), run.appo.bandit.clone());
+    let appo = &run.appo;
+    let mut bandit = UcbBandit::new(appo.arms.values(), appo.bandit.clone(), run.seed);
     let mut evaluator = Evaluator::new(
         &run.env,
         run.seed,
-        run.appo.eval_episodes,
+        appo.eval_episodes,
         rng::stream(run.seed, Purpose::Evaluation),
     )?;
     let mut eval_steps = 0;
@@ -147,18 +208,34 @@ pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, 
             let update = ppo.updates;
             let arm = bandit.select();
             let clip = bandit.arms()[arm];
+            let starts = evaluator.next_starts();
+            let position = ppo.schedule_position();
+            let horizon = appo.eval_horizon(ppo.collected());
+            let mut steps = 0;
+            let before = match appo.reward {
+                BanditReward::Level => 0.0,
+                BanditReward::Improvement => {
+                    let (returns, before_steps) =
+                        evaluator.run_from(ppo.policy(), &starts, position, horizon);
+                    steps += before_steps;
+                    mean_std(returns).0
+                }
+            };
             let record = ppo.update(clip as f32, &run.budget)?;
-            let (returns, steps) = evaluator.run(ppo.policy());
+            let (returns, after_steps) =
+                evaluator.run_from(ppo.policy(), &starts, position, horizon);
+            steps += after_steps;
             eval_steps += steps;
             let (mean_return, std_return) = mean_std(returns);
-            if !mean_return.is_finite() {
+            let reward = mean_return - before;
+            if !reward.is_finite() {
                 return Err(TrainError::NonFinite {
                     what: "evaluation return",
                     update,
                     env_steps: ppo.env_steps,
                 });
             }
-            bandit.update(arm, mean_return);
+            bandit.update(arm, reward);
             let events = [
                 TrainEvent::Update(record),
                 TrainEvent::Evaluation(EvaluationRecord {
@@ -166,14 +243,14 @@ pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, 
                     env_steps: ppo.env_steps,
                     mean_return,
                     std_return,
-                    episodes: run.appo.eval_episodes as u32,
+                    episodes: appo.eval_episodes as u32,
                     eval_steps: steps,
                 }),
                 TrainEvent::BanditPull(BanditPullRecord {
                     update,
                     arm,
                     clip,
-                    reward: mean_return,
+                    reward,
                     values: bandit.values(),
                     counts: bandit.counts().to_vec(),
                 }),

@@ -5,6 +5,7 @@ use super::policy::{PolicyRef, PolicyScratch};
 use crate::config::ConfigError;
 use crate::env::{Env, EnvConfig, Outcome};
 use crate::rng::ChaCha8Rng;
+use rand::{Rng, SeedableRng};
 
 /// Evaluation envs with their own reset stream; reused across evaluations.
 pub struct Evaluator {
@@ -47,23 +48,67 @@ impl Evaluator {
         })
     }
 
-    /// Runs one episode per env with `policy`; returns the episode returns and the env
-    /// steps taken.
+    /// Runs one episode per env with `policy`, starts drawn from the evaluator's stream;
+    /// returns the episode returns and the env steps taken.
     pub fn run(&mut self, policy: PolicyRef<'_>) -> (&[f64], u64) {
+        let mut starts = self.rng.clone();
+        let result = self.run_episodes(policy, &mut starts, None, None);
+        self.rng = starts;
+        (&self.returns, result)
+    }
+
+    /// Draws the starts of one comparison: every [`Evaluator::run_from`] given the same
+    /// starts resets its episodes to the same poses and targets (common random numbers).
+    pub fn next_starts(&mut self) -> ChaCha8Rng {
+        ChaCha8Rng::seed_from_u64(self.rng.next_u64())
+    }
+
+    /// Runs one episode per env from `starts` (left untouched), on the layout of
+    /// `schedule_position`'s episode, each cut after `horizon` steps if given (its return
+    /// is then the partial sum); returns the returns and the env steps taken.
+    pub fn run_from(
+        &mut self,
+        policy: PolicyRef<'_>,
+        starts: &ChaCha8Rng,
+        schedule_position: u64,
+        horizon: Option<u32>,
+    ) -> (&[f64], u64) {
+        let mut starts = starts.clone();
+        let steps = self.run_episodes(policy, &mut starts, Some(schedule_position), horizon);
+        (&self.returns, steps)
+    }
+
+    fn run_episodes(
+        &mut self,
+        policy: PolicyRef<'_>,
+        starts: &mut ChaCha8Rng,
+        schedule_position: Option<u64>,
+        horizon: Option<u32>,
+    ) -> u64 {
         let _flush = crate::nn::FlushSubnormals::new();
         let k = self.envs.len();
         let obs_dim = self.envs[0].spec().observation_dim();
         let act_dim = self.envs[0].spec().action_dim();
         for (i, env) in self.envs.iter_mut().enumerate() {
+            if let Some(episode) = schedule_position {
+                env.set_schedule_position(episode);
+            }
             env.reset(
-                &mut self.rng,
+                starts,
                 &mut self.observations[i * obs_dim..(i + 1) * obs_dim],
             );
         }
         self.active.fill(true);
         self.returns.fill(0.0);
+        self.outcomes.fill(Outcome::Running);
+        let horizon = horizon.map_or(u64::MAX, u64::from);
         let mut steps = 0;
+        let mut t = 0;
         while self.active.iter().any(|&a| a) {
+            if t == horizon {
+                break;
+            }
+            t += 1;
             policy.act(&self.observations, k, &mut self.scratch, &mut self.actions);
             for (i, env) in self.envs.iter_mut().enumerate() {
                 if !self.active[i] {
@@ -81,7 +126,7 @@ impl Evaluator {
                 }
             }
         }
-        (&self.returns, steps)
+        steps
     }
 
     /// How each episode of the last [`Evaluator::run`] ended.

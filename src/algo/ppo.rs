@@ -851,6 +851,12 @@ impl Ppo {
     pub(crate) fn collected(&self) -> usize {
         self.steps * self.envs.len()
     }
+
+    /// The episode the first training env is in, on its layout schedule: what an
+    /// evaluation of the current policy should be run on.
+    pub(crate) fn schedule_position(&self) -> u64 {
+        self.envs[0].schedule_position()
+    }
 }
 
 /// Fisher–Yates, from the run's minibatch stream.
