@@ -4,6 +4,7 @@ use super::UsageError;
 use crate::farm::store::{JobRow, Store, StoreError};
 use crate::page;
 use crate::plot::{self, FigureOptions};
+use crate::report::bandit::RunPulls;
 use crate::report::stats::{Bootstrap, Interval};
 use crate::report::{self, Statistics};
 use anyhow::{Context, Result, bail};
@@ -49,6 +50,10 @@ pub struct ReportArgs {
     /// stratified bootstrap intervals, and the probability of improvement between groups.
     #[arg(long)]
     stats: bool,
+    /// Add what APPO's bandit did per group: the concentration of its pulls over the
+    /// second half of each run, and each arm's pulls and mean reward with an interval.
+    #[arg(long)]
+    bandit: bool,
     #[command(flatten)]
     bootstrap: BootstrapArgs,
     /// Also write one self-contained HTML page (manifest, tables, statistics, figures).
@@ -253,6 +258,10 @@ pub(crate) fn table_rows(sweep: &str, jobs: &[JobRow], dims: &[String]) -> Vec<V
                 json!(g.jobs.iter().map(|j| j.env_steps).sum::<i64>()),
             );
             row.insert(
+                "eval_steps".into(),
+                json!(done.iter().map(|s| s.eval_steps).sum::<u64>()),
+            );
+            row.insert(
                 "wall_seconds".into(),
                 // A fold from +0: an empty f64 sum is −0, which printed as "-0.00".
                 json!(done.iter().fold(0.0, |total, s| total + s.wall_seconds)),
@@ -260,6 +269,79 @@ pub(crate) fn table_rows(sweep: &str, jobs: &[JobRow], dims: &[String]) -> Vec<V
             Value::Object(row)
         })
         .collect()
+}
+
+/// What the bandit did in each group of `jobs` that pulled arms: one row per group
+/// (concentration over each run's second half), and one per group and arm.
+pub(crate) fn bandit_rows(
+    store: &Store,
+    sweep: &str,
+    jobs: &[JobRow],
+    dims: &[String],
+    bootstrap: &Bootstrap,
+) -> Result<(Vec<Value>, Vec<Value>)> {
+    let (mut groups, mut arms) = (Vec::new(), Vec::new());
+    for g in report::group(jobs, dims) {
+        let mut runs = Vec::new();
+        for job in g.jobs.iter().filter(|j| j.summary.is_some()) {
+            let pulls = store.bandit_pulls(&job.key)?;
+            if !pulls.is_empty() {
+                runs.push(RunPulls {
+                    clips: pulls.iter().map(|p| p.clip).collect(),
+                    rewards: pulls.iter().map(|p| p.reward).collect(),
+                });
+            }
+        }
+        let concentrations: Vec<_> = runs
+            .iter()
+            .filter_map(|r| report::bandit::concentration(&r.clips))
+            .collect();
+        if concentrations.is_empty() {
+            continue;
+        }
+        let top: Vec<f64> = concentrations.iter().map(|c| c.top_share).collect();
+        let entropy: Vec<f64> = concentrations.iter().map(|c| c.entropy_bits).collect();
+        let mut row = serde_json::Map::new();
+        row.insert("sweep".into(), json!(sweep));
+        row.insert("group".into(), json!(g.label));
+        row.insert("runs".into(), json!(concentrations.len()));
+        row.insert(
+            "pulls_per_run".into(),
+            json!(runs.iter().map(|r| r.clips.len()).sum::<usize>() as f64 / runs.len() as f64),
+        );
+        row.insert("top_share".into(), json!(mean_std(&top).0));
+        row.insert(
+            "top_share_min".into(),
+            json!(top.iter().copied().fold(f64::INFINITY, f64::min)),
+        );
+        row.insert("entropy_bits".into(), json!(mean_std(&entropy).0));
+        row.insert(
+            "top_clips".into(),
+            json!(
+                concentrations
+                    .iter()
+                    .map(|c| c.top_clip.to_string())
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            ),
+        );
+        groups.push(Value::Object(row));
+        for arm in report::bandit::arm_evidence(&runs, bootstrap) {
+            let mut row = serde_json::Map::new();
+            row.insert("sweep".into(), json!(sweep));
+            row.insert("group".into(), json!(g.label));
+            // As text: the tables print numbers to two decimals, and arms6 has 0.005.
+            row.insert("clip".into(), json!(arm.clip.to_string()));
+            row.insert("pulls".into(), json!(arm.pulls));
+            row.insert("share".into(), json!(arm.share));
+            row.insert("share_second_half".into(), json!(arm.share_second_half));
+            row.insert("reward".into(), json!(arm.reward.estimate));
+            row.insert("reward_low".into(), json!(arm.reward.low));
+            row.insert("reward_high".into(), json!(arm.reward.high));
+            arms.push(Value::Object(row));
+        }
+    }
+    Ok((groups, arms))
 }
 
 /// The statistics of one sweep as rows: one per group, then one per ordered pair.
@@ -310,6 +392,8 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     let mut rows: Vec<Value> = Vec::new();
     let mut group_stats: Vec<Value> = Vec::new();
     let mut pair_stats: Vec<Value> = Vec::new();
+    let mut bandit_groups: Vec<Value> = Vec::new();
+    let mut bandit_arms: Vec<Value> = Vec::new();
     let mut sections = Vec::new();
     for sweep in chosen_sweeps(&store, &args.db, &args.sweep)? {
         let jobs = store.jobs(&sweep)?;
@@ -324,6 +408,11 @@ pub fn report(args: &ReportArgs) -> Result<()> {
             let (groups, pairs) = statistics_rows(&sweep, &statistics);
             group_stats.extend(groups);
             pair_stats.extend(pairs);
+        }
+        if args.bandit {
+            let (groups, arms) = bandit_rows(&store, &sweep, &jobs, &dims, &bootstrap)?;
+            bandit_groups.extend(groups);
+            bandit_arms.extend(arms);
         }
         if args.html.is_some() {
             let options = FigureOptions {
@@ -346,15 +435,19 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     }
     let mut out = std::io::stdout().lock();
     match args.format {
-        Format::Json if args.stats => writeln!(
-            out,
-            "{}",
-            serde_json::to_string_pretty(&json!({
-                "groups": rows,
-                "statistics": group_stats,
-                "improvements": pair_stats,
-            }))?
-        )?,
+        Format::Json if args.stats || args.bandit => {
+            let mut object = serde_json::Map::new();
+            object.insert("groups".into(), json!(rows));
+            if args.stats {
+                object.insert("statistics".into(), json!(group_stats));
+                object.insert("improvements".into(), json!(pair_stats));
+            }
+            if args.bandit {
+                object.insert("bandit".into(), json!(bandit_groups));
+                object.insert("bandit_arms".into(), json!(bandit_arms));
+            }
+            writeln!(out, "{}", serde_json::to_string_pretty(&object)?)?
+        }
         Format::Json => writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?,
         Format::Csv | Format::Md => {
             let markdown = args.format == Format::Md;
@@ -364,8 +457,9 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                 &table_columns(&rows, &args.group_by),
                 markdown,
             )?;
+            let mut blocks = Vec::new();
             if args.stats {
-                let blocks = [
+                blocks.extend([
                     (
                         format!(
                             "Final score (last-100 mean return) and last-100 success rate per group, {:.0} % stratified bootstrap intervals ({} resamples):",
@@ -387,16 +481,38 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                         &pair_stats,
                         interval_columns(&["sweep", "x", "y", "tasks"], &["p_x_greater_y"]),
                     ),
-                ];
-                // Markdown captions each table; CSV separates the blocks by a blank line.
-                for (caption, rows, columns) in blocks {
-                    if markdown {
-                        writeln!(out, "\n{caption}\n")?;
-                    } else {
-                        writeln!(out)?;
-                    }
-                    write_table(&mut out, rows, &columns, markdown)?;
+                ]);
+            }
+            if args.bandit {
+                blocks.extend([
+                    (
+                        "Bandit pulls over the second half of each run: the most pulled arm's share (mean and lowest over runs), the entropy of the pull distribution (bits; uniform over 9 arms is 3.17) and each run's most pulled clip bound:".into(),
+                        &bandit_groups,
+                        ["sweep", "group", "runs", "pulls_per_run", "top_share", "top_share_min", "entropy_bits", "top_clips"]
+                            .map(String::from)
+                            .to_vec(),
+                    ),
+                    (
+                        format!(
+                            "Per arm, pooled over the group's runs: share of all pulls and of the second halves', and the mean reward paid with a {:.0} % bootstrap interval over pulls:",
+                            100.0 * bootstrap.confidence
+                        ),
+                        &bandit_arms,
+                        interval_columns(
+                            &["sweep", "group", "clip", "pulls", "share", "share_second_half"],
+                            &["reward"],
+                        ),
+                    ),
+                ]);
+            }
+            // Markdown captions each table; CSV separates the blocks by a blank line.
+            for (caption, rows, columns) in blocks {
+                if markdown {
+                    writeln!(out, "\n{caption}\n")?;
+                } else {
+                    writeln!(out)?;
                 }
+                write_table(&mut out, rows, &columns, markdown)?;
             }
         }
     }
@@ -412,7 +528,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     Ok(())
 }
 
-const TABLE_STATS: [&str; 8] = [
+const TABLE_STATS: [&str; 9] = [
     "seeds_done",
     "jobs",
     "last100_mean",
@@ -420,6 +536,7 @@ const TABLE_STATS: [&str; 8] = [
     "last100_var",
     "success_rate",
     "env_steps",
+    "eval_steps",
     "wall_seconds",
 ];
 

@@ -3,6 +3,7 @@
 //!
 //! Everything here reads the store and never writes it.
 
+pub mod bandit;
 pub mod stats;
 
 use crate::farm::store::JobRow;
