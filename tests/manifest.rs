@@ -179,7 +179,7 @@ fn bad_manifests_name_the_path_and_what_is_allowed() {
 fn the_shipped_experiments_expand_at_paper_settings() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/experiments");
     for (file, count) in [
-        ("paper_comparison.json", 15),
+        ("paper_comparison.json", 25),
         ("ablation_arms.json", 15),
         ("generalization.json", 15),
         ("quickstart.json", 6),
@@ -204,6 +204,36 @@ fn the_shipped_experiments_expand_at_paper_settings() {
             assert_eq!(seeds.len(), 5, "{file}: five seeds");
         }
     }
+}
+
+#[test]
+fn the_shipped_appo_as_written_variants_are_the_papers_equations() {
+    // The reproduction's "APPO as written" is spelled out in the manifests; it must be
+    // exactly `AppoConfig::as_written`, and the controls what they say they are.
+    use farm::algo::appo::AppoConfig;
+    use farm::algo::bandit::Selection;
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/experiments");
+    for (file, variant) in [
+        ("paper_comparison.json", "appo_as_written"),
+        ("bandit_design.json", "as_written"),
+    ] {
+        let jobs = expand(&std::fs::read_to_string(format!("{dir}/{file}")).unwrap());
+        let of = |name: &str| {
+            jobs.iter()
+                .find(|j| j.variant.as_deref() == Some(name))
+                .unwrap_or_else(|| panic!("{file} has a variant {name}"))
+        };
+        assert_eq!(of(variant).config.appo, AppoConfig::as_written(), "{file}");
+        let random = &of("random_clip").config.appo;
+        assert_eq!(random.bandit.selection, Selection::Random, "{file}");
+        assert_eq!(random.reward, AppoConfig::default().reward, "{file}");
+    }
+    let jobs = expand(&std::fs::read_to_string(format!("{dir}/paper_comparison.json")).unwrap());
+    let ppo = jobs
+        .iter()
+        .find(|j| j.variant.as_deref() == Some("ppo"))
+        .unwrap();
+    assert_eq!(ppo.config.ppo.clip_coef, 0.2);
 }
 
 #[test]
