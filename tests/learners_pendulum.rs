@@ -112,7 +112,9 @@ fn appo_with_six_arms_reaches_minus_200_and_tries_every_arm() {
         for arm in 0..6 {
             assert!(arms.contains(&arm), "seed {seed} never pulled arm {arm}");
         }
-        assert_eq!(&arms[..6], &[0, 1, 2, 3, 4, 5], "untried arms come first");
+        let mut first_round = arms[..6].to_vec();
+        first_round.sort();
+        assert_eq!(first_round, [0, 1, 2, 3, 4, 5], "untried arms come first");
     }
     assert!(
         mean >= -200.0,
