@@ -17,11 +17,13 @@
 
 use super::bandit::{BanditConfig, UcbBandit};
 use super::eval::{Evaluator, mean_std};
-use super::ppo::{Collected, Ppo};
+use super::ppo::{Collected, Ppo, PpoState};
 use super::{
-    BanditPullRecord, EvaluationRecord, EventSink, RunConfig, TrainError, TrainEvent, TrainOutcome,
+    BanditPullRecord, Checkpoints, EvaluationRecord, EventSink, LearnerState, RunConfig,
+    TrainError, TrainEvent, TrainOutcome,
 };
 use crate::config::ConfigError;
+use crate::rng::ChaCha8Rng;
 use crate::rng::{self, Purpose};
 use serde::{Deserialize, Serialize};
 
@@ -186,8 +188,25 @@ impl AppoConfig {
     }
 }
 
+/// An APPO run's state between updates: its PPO learner's, the bandit's and the
+/// evaluation stream's (the evaluation envs are reset and put on training's layout before
+/// every evaluation, so they carry nothing over).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AppoState {
+    /// The PPO learner.
+    pub ppo: PpoState,
+    bandit: UcbBandit,
+    evaluation_rng: ChaCha8Rng,
+    eval_steps: u64,
+}
+
 /// APPO: PPO with a bandit over `appo.arms` choosing the clip bound of every update.
-pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, TrainError> {
+pub fn train(
+    run: &RunConfig,
+    resume: Option<AppoState>,
+    sink: &mut EventSink<'_>,
+    checkpoints: &mut dyn Checkpoints,
+) -> Result<TrainOutcome, TrainError> {
     let mut ppo = Ppo::new(run)?;
     let appo = &run.appo;
     let mut bandit = UcbBandit::new(appo.arms.values(), appo.bandit.clone(), run.seed);
@@ -198,8 +217,35 @@ pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, 
         rng::stream(run.seed, Purpose::Evaluation),
     )?;
     let mut eval_steps = 0;
-    ppo.start();
+    match resume {
+        Some(state) => {
+            if state.bandit.arms() != bandit.arms() {
+                return Err(TrainError::Resume(
+                    "the bandit's arms differ from this config's".into(),
+                ));
+            }
+            ppo.restore(state.ppo)?;
+            bandit = state.bandit;
+            *evaluator.rng_mut() = state.evaluation_rng;
+            eval_steps = state.eval_steps;
+        }
+        None => ppo.start(),
+    }
     loop {
+        if checkpoints.due() {
+            let state = AppoState {
+                ppo: ppo.state(),
+                bandit: bandit.clone(),
+                evaluation_rng: evaluator.rng_mut().clone(),
+                eval_steps,
+            };
+            if checkpoints
+                .save(LearnerState::Appo(Box::new(state)))
+                .is_break()
+            {
+                return Ok(ppo.outcome(eval_steps, true));
+            }
+        }
         let collected = ppo.collect(&run.budget, sink);
         if let Collected::Stopped = collected {
             return Ok(ppo.outcome(eval_steps, true));

@@ -154,7 +154,7 @@ impl BanditConfig {
 }
 
 /// A UCB bandit over `arms` (any values; APPO's are clip bounds).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct UcbBandit {
     config: BanditConfig,
     arms: Vec<f64>,

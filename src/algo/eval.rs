@@ -129,6 +129,11 @@ impl Evaluator {
         steps
     }
 
+    /// The stream the evaluator draws its starts from (a checkpoint's part of it).
+    pub fn rng_mut(&mut self) -> &mut ChaCha8Rng {
+        &mut self.rng
+    }
+
     /// How each episode of the last [`Evaluator::run`] ended.
     pub fn outcomes(&self) -> &[Outcome] {
         &self.outcomes

@@ -313,6 +313,64 @@ pub enum TrainError {
         /// Env steps so far.
         env_steps: u64,
     },
+    /// A checkpoint's state does not fit the run it was given to.
+    #[error("cannot resume from this checkpoint: {0}")]
+    Resume(String),
+}
+
+/// A learner's whole state at a point its run can continue from, bit for bit: PPO and
+/// APPO between updates (the rollout storage is empty; envs may be mid-episode), SAC
+/// between episodes. What a checkpoint file holds (`farm::checkpoint`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum LearnerState {
+    /// A PPO run.
+    Ppo(Box<ppo::PpoState>),
+    /// An APPO run: its PPO learner, bandit and evaluation stream.
+    Appo(Box<appo::AppoState>),
+    /// A SAC run.
+    Sac(Box<sac::SacState>),
+}
+
+impl LearnerState {
+    /// Episodes finished at this point: the store's rows of later episodes are redone.
+    pub fn episodes(&self) -> u64 {
+        match self {
+            LearnerState::Ppo(s) => s.episodes,
+            LearnerState::Appo(s) => s.ppo.episodes,
+            LearnerState::Sac(s) => s.episodes,
+        }
+    }
+
+    /// Updates made at this point (events of later updates are redone).
+    pub fn updates(&self) -> u64 {
+        match self {
+            LearnerState::Ppo(s) => s.updates,
+            LearnerState::Appo(s) => s.ppo.updates,
+            LearnerState::Sac(s) => s.updates,
+        }
+    }
+}
+
+/// Where a run offers its checkpoints. At every point it could resume from, the learner
+/// asks [`Checkpoints::due`]; if yes it hands over its state, and stops there (a stopped
+/// outcome) if [`Checkpoints::save`] says so.
+pub trait Checkpoints {
+    /// Whether a checkpoint is wanted now.
+    fn due(&mut self) -> bool;
+    /// Receives the state asked for; `Break` stops the run at this point.
+    fn save(&mut self, state: LearnerState) -> ControlFlow<()>;
+}
+
+/// No checkpoints.
+pub struct NoCheckpoints;
+
+impl Checkpoints for NoCheckpoints {
+    fn due(&mut self) -> bool {
+        false
+    }
+    fn save(&mut self, _: LearnerState) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
 }
 
 /// How a run ended.
@@ -336,12 +394,45 @@ pub type EventSink<'a> = dyn FnMut(TrainEvent) -> ControlFlow<()> + 'a;
 /// Trains `config` to its budget, reporting to `sink`; a run that was not stopped then
 /// reports its final policy's [`trajectory`]s.
 pub fn train(config: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, TrainError> {
+    train_resumable(config, None, sink, &mut NoCheckpoints)
+}
+
+/// [`train`], continuing from `resume` if given (a state this config's run handed to
+/// [`Checkpoints::save`]) and offering `checkpoints` its state along the way. The events
+/// after a resume are exactly those the uninterrupted run sent after that point.
+pub fn train_resumable(
+    config: &RunConfig,
+    resume: Option<LearnerState>,
+    sink: &mut EventSink<'_>,
+    checkpoints: &mut dyn Checkpoints,
+) -> Result<TrainOutcome, TrainError> {
     config.validate()?;
     let _flush = crate::nn::FlushSubnormals::new();
-    let outcome = match config.algorithm {
-        Algorithm::Ppo => ppo::train(config, sink),
-        Algorithm::Appo => appo::train(config, sink),
-        Algorithm::Sac => sac::train(config, sink),
+    let mismatch = |state: &LearnerState| {
+        TrainError::Resume(format!(
+            "it holds a {} run, the config is {}",
+            match state {
+                LearnerState::Ppo(_) => "ppo",
+                LearnerState::Appo(_) => "appo",
+                LearnerState::Sac(_) => "sac",
+            },
+            config.algorithm.as_str()
+        ))
+    };
+    let outcome = match (config.algorithm, resume) {
+        (Algorithm::Ppo, None) => ppo::train(config, None, sink, checkpoints),
+        (Algorithm::Ppo, Some(LearnerState::Ppo(s))) => {
+            ppo::train(config, Some(*s), sink, checkpoints)
+        }
+        (Algorithm::Appo, None) => appo::train(config, None, sink, checkpoints),
+        (Algorithm::Appo, Some(LearnerState::Appo(s))) => {
+            appo::train(config, Some(*s), sink, checkpoints)
+        }
+        (Algorithm::Sac, None) => sac::train(config, None, sink, checkpoints),
+        (Algorithm::Sac, Some(LearnerState::Sac(s))) => {
+            sac::train(config, Some(*s), sink, checkpoints)
+        }
+        (_, Some(state)) => Err(mismatch(&state)),
     }?;
     if !outcome.stopped {
         for path in trajectory::record(config, &outcome.policy)? {

@@ -10,7 +10,8 @@
 
 use super::policy::{Policy, PolicyRef, command_from_unit};
 use super::{
-    Budget, EpisodeRecord, EventSink, RunConfig, TrainError, TrainEvent, TrainOutcome, UpdateRecord,
+    Budget, Checkpoints, EpisodeRecord, EventSink, LearnerState, RunConfig, TrainError, TrainEvent,
+    TrainOutcome, UpdateRecord,
 };
 use crate::config::{ConfigError, check_hidden, check_positive, check_range};
 use crate::env::{Env, EnvKind, MAX_REWARD_TERMS};
@@ -285,6 +286,38 @@ pub fn value_loss(
     (loss / batch as f64) as f32
 }
 
+/// Everything a [`Ppo`] learner's future depends on between two updates. The rollout
+/// storage is empty there (the next rollout overwrites it), so only the networks,
+/// optimisers, normalisers, streams, envs and the episodes in progress are kept.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PpoState {
+    actor: Mlp,
+    log_std: Vec<f32>,
+    critic: Mlp,
+    actor_opt: Adam,
+    log_std_opt: Adam,
+    critic_opt: Adam,
+    obs_rms: RunningMeanStd,
+    reward_scaler: RewardScaler,
+    reset_rngs: Vec<ChaCha8Rng>,
+    action_rng: ChaCha8Rng,
+    minibatch_rng: ChaCha8Rng,
+    /// The minibatch permutation, shuffled in place update after update.
+    indices: Vec<u32>,
+    envs: Vec<serde_json::Value>,
+    raw_obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    episode_return: Vec<f64>,
+    episode_length: Vec<u32>,
+    episode_terms: Vec<[f64; MAX_REWARD_TERMS]>,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Training env steps taken.
+    pub env_steps: u64,
+    /// Updates made.
+    pub updates: u64,
+}
+
 /// What stopped a rollout.
 pub(crate) enum Collected {
     /// The rollout is full.
@@ -468,6 +501,87 @@ impl Ppo {
             critic,
             config,
         })
+    }
+
+    /// The learner's state between updates (see [`PpoState`]).
+    pub(crate) fn state(&self) -> PpoState {
+        PpoState {
+            actor: self.actor.clone(),
+            log_std: self.log_std.clone(),
+            critic: self.critic.clone(),
+            actor_opt: self.actor_opt.clone(),
+            log_std_opt: self.log_std_opt.clone(),
+            critic_opt: self.critic_opt.clone(),
+            obs_rms: self.obs_rms.clone(),
+            reward_scaler: self.reward_scaler.clone(),
+            reset_rngs: self.reset_rngs.clone(),
+            action_rng: self.action_rng.clone(),
+            minibatch_rng: self.minibatch_rng.clone(),
+            indices: self.indices.clone(),
+            envs: self.envs.iter().map(|e| e.snapshot()).collect(),
+            raw_obs: self.raw_obs.clone(),
+            next_obs: self.next_obs.clone(),
+            episode_return: self.episode_return.clone(),
+            episode_length: self.episode_length.clone(),
+            episode_terms: self.episode_terms.clone(),
+            episodes: self.episodes,
+            env_steps: self.env_steps,
+            updates: self.updates,
+        }
+    }
+
+    /// Continues from `state` instead of [`Ppo::start`]; refuses a state whose shapes do
+    /// not fit this learner's config.
+    pub(crate) fn restore(&mut self, state: PpoState) -> Result<(), TrainError> {
+        let fits = state.actor.num_params() == self.actor.num_params()
+            && state.critic.num_params() == self.critic.num_params()
+            && state.log_std.len() == self.log_std.len()
+            && state.indices.len() == self.indices.len()
+            && state.envs.len() == self.envs.len()
+            && state.raw_obs.len() == self.raw_obs.len()
+            && state.next_obs.len() == self.next_obs.len()
+            && state.reset_rngs.len() == self.reset_rngs.len();
+        if !fits {
+            return Err(TrainError::Resume(
+                "the PPO state's sizes differ from this config's networks or envs".into(),
+            ));
+        }
+        for (env, snapshot) in self.envs.iter_mut().zip(&state.envs) {
+            env.restore(snapshot)
+                .map_err(|e| TrainError::Resume(e.to_string()))?;
+        }
+        self.actor = state.actor;
+        self.log_std = state.log_std;
+        self.critic = state.critic;
+        self.actor_opt = state.actor_opt;
+        self.log_std_opt = state.log_std_opt;
+        self.critic_opt = state.critic_opt;
+        self.obs_rms = state.obs_rms;
+        self.reward_scaler = state.reward_scaler;
+        self.reset_rngs = state.reset_rngs;
+        self.action_rng = state.action_rng;
+        self.minibatch_rng = state.minibatch_rng;
+        self.indices = state.indices;
+        self.raw_obs = state.raw_obs;
+        self.next_obs = state.next_obs;
+        self.episode_return = state.episode_return;
+        self.episode_length = state.episode_length;
+        self.episode_terms = state.episode_terms;
+        self.episodes = state.episodes;
+        self.env_steps = state.env_steps;
+        self.updates = state.updates;
+        Ok(())
+    }
+
+    /// Starts the run afresh, or from `resume`.
+    pub(crate) fn begin(&mut self, resume: Option<PpoState>) -> Result<(), TrainError> {
+        match resume {
+            Some(state) => self.restore(state),
+            None => {
+                self.start();
+                Ok(())
+            }
+        }
     }
 
     /// Resets every env and normalises the first observations.
@@ -868,10 +982,22 @@ fn shuffle(indices: &mut [u32], rng: &mut ChaCha8Rng) {
 }
 
 /// PPO with the fixed clip bound `ppo.clip_coef`.
-pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, TrainError> {
+pub fn train(
+    run: &RunConfig,
+    resume: Option<PpoState>,
+    sink: &mut EventSink<'_>,
+    checkpoints: &mut dyn Checkpoints,
+) -> Result<TrainOutcome, TrainError> {
     let mut ppo = Ppo::new(run)?;
-    ppo.start();
+    ppo.begin(resume)?;
     loop {
+        if checkpoints.due()
+            && checkpoints
+                .save(LearnerState::Ppo(Box::new(ppo.state())))
+                .is_break()
+        {
+            return Ok(ppo.outcome(0, true));
+        }
         let collected = ppo.collect(&run.budget, sink);
         if let Collected::Stopped = collected {
             return Ok(ppo.outcome(0, true));

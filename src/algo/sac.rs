@@ -7,7 +7,8 @@
 
 use super::policy::Policy;
 use super::{
-    EpisodeRecord, EventSink, RunConfig, TrainError, TrainEvent, TrainOutcome, UpdateRecord,
+    Checkpoints, EpisodeRecord, EventSink, LearnerState, RunConfig, TrainError, TrainEvent,
+    TrainOutcome, UpdateRecord,
 };
 use crate::config::{ConfigError, check_hidden, check_positive, check_range};
 use crate::env::{Env, EnvKind, MAX_REWARD_TERMS};
@@ -191,6 +192,85 @@ impl ReplayBuffer {
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
+
+    /// The stored transitions only (the ring is allocated at full capacity up front).
+    fn state(&self) -> BufferState {
+        let (n, d, a) = (self.len, self.obs_dim, self.act_dim);
+        BufferState {
+            len: self.len,
+            next: self.next,
+            obs: self.obs[..n * d].to_vec(),
+            next_obs: self.next_obs[..n * d].to_vec(),
+            actions: self.actions[..n * a].to_vec(),
+            rewards: self.rewards[..n].to_vec(),
+            terminated: self.terminated[..n].to_vec(),
+        }
+    }
+
+    fn restore(&mut self, state: &BufferState) -> Result<(), TrainError> {
+        let (n, d, a) = (state.len, self.obs_dim, self.act_dim);
+        let fits = n <= self.capacity
+            && state.next < self.capacity
+            && state.obs.len() == n * d
+            && state.next_obs.len() == n * d
+            && state.actions.len() == n * a
+            && state.rewards.len() == n
+            && state.terminated.len() == n;
+        if !fits {
+            return Err(TrainError::Resume(
+                "the replay buffer's sizes differ from this config's".into(),
+            ));
+        }
+        self.len = n;
+        self.next = state.next;
+        self.obs[..n * d].copy_from_slice(&state.obs);
+        self.next_obs[..n * d].copy_from_slice(&state.next_obs);
+        self.actions[..n * a].copy_from_slice(&state.actions);
+        self.rewards[..n].copy_from_slice(&state.rewards);
+        self.terminated[..n].copy_from_slice(&state.terminated);
+        Ok(())
+    }
+}
+
+/// A [`ReplayBuffer`]'s stored transitions, for a checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct BufferState {
+    len: usize,
+    next: usize,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    actions: Vec<f32>,
+    rewards: Vec<f32>,
+    terminated: Vec<f32>,
+}
+
+/// Everything a SAC run's future depends on at the start of an episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SacState {
+    actor: Mlp,
+    qf1: Mlp,
+    qf2: Mlp,
+    qf1_target: Mlp,
+    qf2_target: Mlp,
+    actor_opt: Adam,
+    qf1_opt: Adam,
+    qf2_opt: Adam,
+    log_alpha: f32,
+    alpha_opt: Adam,
+    buffer: BufferState,
+    reset_rng: ChaCha8Rng,
+    action_rng: ChaCha8Rng,
+    batch_rng: ChaCha8Rng,
+    env: serde_json::Value,
+    obs: Vec<f32>,
+    /// The losses of gradient steps since the last update record.
+    sums: LossSums,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Training env steps taken.
+    pub env_steps: u64,
+    /// Update records sent.
+    pub updates: u64,
 }
 
 /// A sampled minibatch, gathered into contiguous buffers.
@@ -252,7 +332,7 @@ struct Sac {
 }
 
 /// Running sums of losses between two [`UpdateRecord`]s.
-#[derive(Default)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 struct LossSums {
     q: f64,
     actor: f64,
@@ -585,18 +665,89 @@ impl Sac {
 }
 
 /// SAC to the budget.
-pub fn train(run: &RunConfig, sink: &mut EventSink<'_>) -> Result<TrainOutcome, TrainError> {
+pub fn train(
+    run: &RunConfig,
+    resume: Option<SacState>,
+    sink: &mut EventSink<'_>,
+    checkpoints: &mut dyn Checkpoints,
+) -> Result<TrainOutcome, TrainError> {
     let mut sac = Sac::new(run)?;
     let (d, a) = (sac.obs_dim, sac.act_dim);
     let mut obs = vec![0.0f32; d];
     let mut next_obs = vec![0.0f32; d];
     let mut action = vec![0.0f32; a];
-    sac.env.reset(&mut sac.reset_rng, &mut obs);
     let (mut episodes, mut env_steps, mut updates) = (0u64, 0u64, 0u64);
     let (mut episode_return, mut episode_length) = (0.0f64, 0u32);
     let mut episode_terms = [0.0; MAX_REWARD_TERMS];
     let mut sums = LossSums::default();
+    match resume {
+        Some(state) => {
+            let fits = state.actor.num_params() == sac.actor.num_params()
+                && state.qf1.num_params() == sac.qf1.num_params()
+                && state.obs.len() == d;
+            if !fits {
+                return Err(TrainError::Resume(
+                    "the SAC state's sizes differ from this config's networks or env".into(),
+                ));
+            }
+            sac.buffer.restore(&state.buffer)?;
+            sac.env
+                .restore(&state.env)
+                .map_err(|e| TrainError::Resume(e.to_string()))?;
+            sac.actor = state.actor;
+            sac.qf1 = state.qf1;
+            sac.qf2 = state.qf2;
+            sac.qf1_target = state.qf1_target;
+            sac.qf2_target = state.qf2_target;
+            sac.actor_opt = state.actor_opt;
+            sac.qf1_opt = state.qf1_opt;
+            sac.qf2_opt = state.qf2_opt;
+            sac.log_alpha = [state.log_alpha];
+            sac.alpha_opt = state.alpha_opt;
+            sac.reset_rng = state.reset_rng;
+            sac.action_rng = state.action_rng;
+            sac.batch_rng = state.batch_rng;
+            obs.copy_from_slice(&state.obs);
+            sums = state.sums;
+            (episodes, env_steps, updates) = (state.episodes, state.env_steps, state.updates);
+        }
+        None => sac.env.reset(&mut sac.reset_rng, &mut obs),
+    }
     loop {
+        // Between episodes every step's work is done: a point to resume from.
+        if episode_length == 0 && checkpoints.due() {
+            let saved = checkpoints.save(LearnerState::Sac(Box::new(SacState {
+                actor: sac.actor.clone(),
+                qf1: sac.qf1.clone(),
+                qf2: sac.qf2.clone(),
+                qf1_target: sac.qf1_target.clone(),
+                qf2_target: sac.qf2_target.clone(),
+                actor_opt: sac.actor_opt.clone(),
+                qf1_opt: sac.qf1_opt.clone(),
+                qf2_opt: sac.qf2_opt.clone(),
+                log_alpha: sac.log_alpha[0],
+                alpha_opt: sac.alpha_opt.clone(),
+                buffer: sac.buffer.state(),
+                reset_rng: sac.reset_rng.clone(),
+                action_rng: sac.action_rng.clone(),
+                batch_rng: sac.batch_rng.clone(),
+                env: sac.env.snapshot(),
+                obs: obs.clone(),
+                sums: sums.clone(),
+                episodes,
+                env_steps,
+                updates,
+            })));
+            if saved.is_break() {
+                return Ok(TrainOutcome {
+                    policy: sac.policy(),
+                    episodes,
+                    env_steps,
+                    eval_steps: 0,
+                    stopped: true,
+                });
+            }
+        }
         let global_step = env_steps;
         if global_step < sac.config.learning_starts {
             for i in 0..a {

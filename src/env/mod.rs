@@ -161,6 +161,9 @@ pub enum EnvError {
         /// The state's component names, comma-separated.
         names: String,
     },
+    /// A snapshot that does not fit this env.
+    #[error("env snapshot does not fit: {0}")]
+    Snapshot(String),
     /// `set_state` got a value the environment cannot hold.
     #[error("invalid state: {0}")]
     InvalidState(String),
@@ -202,6 +205,14 @@ pub trait Env: Send {
     fn set_schedule_position(&mut self, episode: u64) {
         let _ = episode;
     }
+
+    /// Everything the env's future depends on (physical state, episode, layout, streams),
+    /// for a checkpoint; [`Env::restore`] on an env built from the same config and layout
+    /// seed continues bit for bit.
+    fn snapshot(&self) -> serde_json::Value;
+
+    /// Puts the env back in the state of a [`Env::snapshot`].
+    fn restore(&mut self, snapshot: &serde_json::Value) -> Result<(), EnvError>;
 }
 
 /// Which environment to build.

@@ -202,4 +202,21 @@ impl Env for Pendulum {
         self.observe(observation);
         Ok(())
     }
+
+    fn snapshot(&self) -> serde_json::Value {
+        serde_json::json!({"state": self.state, "steps": self.steps})
+    }
+
+    fn restore(&mut self, snapshot: &serde_json::Value) -> Result<(), EnvError> {
+        #[derive(Deserialize)]
+        struct Snapshot {
+            state: [f64; 2],
+            steps: u32,
+        }
+        let s: Snapshot = serde_json::from_value(snapshot.clone())
+            .map_err(|e| EnvError::Snapshot(e.to_string()))?;
+        self.state = s.state;
+        self.steps = s.steps;
+        Ok(())
+    }
 }

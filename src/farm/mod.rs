@@ -7,6 +7,7 @@
 //! manifest, on which axis or variant produced the job, or on the manifest's name, so
 //! editing a manifest to add seeds leaves the existing jobs' keys unchanged.
 
+pub mod checkpoint;
 pub mod manifest;
 pub mod runner;
 pub mod shard;

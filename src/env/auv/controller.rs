@@ -62,6 +62,16 @@ pub struct VelocityController {
 }
 
 impl VelocityController {
+    /// The integral term's state (a checkpoint's part of the controller).
+    pub fn integral(&self) -> [f64; 3] {
+        [self.integral[0], self.integral[1], self.integral[2]]
+    }
+
+    /// Restores [`VelocityController::integral`].
+    pub fn set_integral(&mut self, integral: [f64; 3]) {
+        self.integral = Vector3::new(integral[0], integral[1], integral[2]);
+    }
+
     /// A controller with zero integral.
     pub fn new(config: ControllerConfig) -> Self {
         VelocityController {

@@ -531,4 +531,66 @@ impl Env for AuvEnv {
     fn set_schedule_position(&mut self, episode: u64) {
         self.episodes_started = episode;
     }
+
+    fn snapshot(&self) -> serde_json::Value {
+        serde_json::to_value(AuvSnapshot {
+            layout_rng: self.layout_rng.clone(),
+            layout_epoch: self.layout_epoch,
+            episodes_started: self.episodes_started,
+            obstacles: self.obstacles.clone(),
+            episode: self.episode.clone(),
+            current_target: self.current_target,
+            state: self.state,
+            controller_integral: self.controller.integral(),
+            steps: self.steps,
+            target_distance: self.target_distance,
+            heading_error: self.heading_error,
+            beams: self.beams.clone(),
+        })
+        .expect("snapshots serialise")
+    }
+
+    fn restore(&mut self, snapshot: &serde_json::Value) -> Result<(), EnvError> {
+        let s: AuvSnapshot = serde_json::from_value(snapshot.clone())
+            .map_err(|e| EnvError::Snapshot(e.to_string()))?;
+        if s.beams.len() != self.beams.len() {
+            return Err(EnvError::Snapshot(format!(
+                "{} sonar beams, the env has {}",
+                s.beams.len(),
+                self.beams.len()
+            )));
+        }
+        self.layout_rng = s.layout_rng;
+        self.layout_epoch = s.layout_epoch;
+        self.episodes_started = s.episodes_started;
+        self.obstacles = s.obstacles;
+        self.rebuild_free_space();
+        self.episode = s.episode;
+        self.current_target = s.current_target;
+        self.state = s.state;
+        self.controller.set_integral(s.controller_integral);
+        self.steps = s.steps;
+        self.target_distance = s.target_distance;
+        self.heading_error = s.heading_error;
+        self.beams = s.beams;
+        Ok(())
+    }
+}
+
+/// [`AuvEnv`]'s state for a checkpoint: what is not fixed by its config and layout seed
+/// (the free-space grid is rebuilt from the obstacles).
+#[derive(Serialize, Deserialize)]
+struct AuvSnapshot {
+    layout_rng: ChaCha8Rng,
+    layout_epoch: u64,
+    episodes_started: u64,
+    obstacles: Vec<Obstacle>,
+    episode: EpisodeLayout,
+    current_target: usize,
+    state: State,
+    controller_integral: [f64; 3],
+    steps: u32,
+    target_distance: f64,
+    heading_error: f64,
+    beams: Vec<f64>,
 }

@@ -1,0 +1,156 @@
+//! Checkpoint files: a running job's [`LearnerState`], so a job stopped mid-training
+//! continues where it stopped, bit-identical to a run never stopped.
+//!
+//! A file is `checkpoints/<job key>.ckpt` beside the store:
+//!
+//! | bytes | content |
+//! |---|---|
+//! | 0–7 | magic `FARMCKP\0` |
+//! | 8–11 | format version, u32 little-endian ([`FORMAT`]) |
+//! | 12–43 | the job key (32 ASCII hex digits) |
+//! | 44–51 | payload length, u64 little-endian |
+//! | 52–55 | CRC-32 (IEEE) of the payload, u32 little-endian |
+//! | 56– | payload: the [`Checkpoint`] as CBOR |
+//!
+//! Files are written to a temporary name, fsynced and renamed, so a reader sees an old
+//! checkpoint or a new one, never a torn one; a file that is short, corrupt, of another
+//! format or of another job is refused with the reason, and the job starts afresh.
+
+use crate::algo::{LearnerState, TrainEvent};
+use serde::{Deserialize, Serialize};
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The file's first eight bytes.
+pub const MAGIC: &[u8; 8] = b"FARMCKP\0";
+/// The format this build writes and reads.
+pub const FORMAT: u32 = 1;
+const HEADER: usize = 56;
+
+/// What a resumed job needs: the learner's state, and every event the run had sent
+/// before it (the store's rows of a job that stopped are discarded when it is claimed
+/// again, and rewritten from these before the run continues).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// The learner at a point it can continue from.
+    pub state: LearnerState,
+    /// The events sent before that point, in order.
+    pub events: Vec<TrainEvent>,
+    /// Training wall time before that point (s), for the job's summary.
+    pub wall_seconds: f64,
+}
+
+/// Why a checkpoint was refused.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum CheckpointError {
+    /// Not a checkpoint at all.
+    #[error("not a farm checkpoint (no FARMCKP magic)")]
+    NotACheckpoint,
+    /// Shorter than its header says.
+    #[error("truncated: {0}")]
+    Truncated(String),
+    /// Written by a farm with another checkpoint format.
+    #[error("checkpoint format {found}, this farm reads format {FORMAT}")]
+    Format {
+        /// The file's format.
+        found: u32,
+    },
+    /// Another job's checkpoint.
+    #[error("it belongs to job {found}")]
+    OtherJob {
+        /// The key in the file.
+        found: String,
+    },
+    /// The payload does not match its checksum or does not decode.
+    #[error("corrupt: {0}")]
+    Corrupt(String),
+}
+
+/// Job `key`'s `checkpoint` as bytes.
+pub fn encode(key: &str, checkpoint: &Checkpoint) -> Vec<u8> {
+    assert_eq!(key.len(), 32, "job keys are 32 hex digits");
+    let mut payload = Vec::new();
+    ciborium::into_writer(checkpoint, &mut payload).expect("checkpoints serialise");
+    let mut bytes = Vec::with_capacity(HEADER + payload.len());
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&FORMAT.to_le_bytes());
+    bytes.extend_from_slice(key.as_bytes());
+    bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+    bytes.extend_from_slice(&payload);
+    bytes
+}
+
+/// The checkpoint in `bytes`, if they are a whole, intact checkpoint of job `key`.
+pub fn decode(bytes: &[u8], key: &str) -> Result<Checkpoint, CheckpointError> {
+    if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
+        return Err(CheckpointError::NotACheckpoint);
+    }
+    if bytes.len() < HEADER {
+        return Err(CheckpointError::Truncated(format!(
+            "{} bytes, the header alone is {HEADER}",
+            bytes.len()
+        )));
+    }
+    let u32_at = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap());
+    let format = u32_at(8);
+    if format != FORMAT {
+        return Err(CheckpointError::Format { found: format });
+    }
+    let found = String::from_utf8_lossy(&bytes[12..44]).into_owned();
+    if found != key {
+        return Err(CheckpointError::OtherJob { found });
+    }
+    let length = u64::from_le_bytes(bytes[44..52].try_into().unwrap());
+    let payload = &bytes[HEADER..];
+    if payload.len() as u64 != length {
+        return Err(CheckpointError::Truncated(format!(
+            "{} payload bytes of {length}",
+            payload.len()
+        )));
+    }
+    if crc32fast::hash(payload) != u32_at(52) {
+        return Err(CheckpointError::Corrupt("checksum mismatch".into()));
+    }
+    ciborium::from_reader(payload).map_err(|e| CheckpointError::Corrupt(e.to_string()))
+}
+
+/// Where job `key`'s checkpoint lives under `dir`.
+pub fn path(dir: &Path, key: &str) -> PathBuf {
+    dir.join(format!("{key}.ckpt"))
+}
+
+/// Writes job `key`'s checkpoint into `dir` atomically: a temporary file, fsynced, then
+/// renamed over the old one (and the directory fsynced, so the rename survives a crash).
+pub fn write(dir: &Path, key: &str, checkpoint: &Checkpoint) -> std::io::Result<PathBuf> {
+    fs::create_dir_all(dir)?;
+    let target = path(dir, key);
+    let temporary = dir.join(format!("{key}.ckpt.tmp"));
+    {
+        let mut file = fs::File::create(&temporary)?;
+        file.write_all(&encode(key, checkpoint))?;
+        file.sync_all()?;
+    }
+    fs::rename(&temporary, &target)?;
+    fs::File::open(dir)?.sync_all()?;
+    Ok(target)
+}
+
+/// Job `key`'s checkpoint in `dir`: `Ok(None)` if there is none, `Err` with the reason
+/// if there is one that cannot be used.
+pub fn read(dir: &Path, key: &str) -> Result<Option<Checkpoint>, CheckpointError> {
+    match fs::read(path(dir, key)) {
+        Ok(bytes) => decode(&bytes, key).map(Some),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(CheckpointError::Corrupt(format!("unreadable: {e}"))),
+    }
+}
+
+/// Removes job `key`'s checkpoint (a finished job needs none); a missing one is fine.
+pub fn remove(dir: &Path, key: &str) -> std::io::Result<()> {
+    match fs::remove_file(path(dir, key)) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
+        _ => Ok(()),
+    }
+}
