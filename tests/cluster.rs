@@ -268,6 +268,8 @@ fn slurm_writes_an_array_script_with_the_options_asked_for() {
         "#SBATCH --partition=gpu",
         "#SBATCH --time=01:30:00",
         "#SBATCH --cpus-per-task=4",
+        "#SBATCH --signal=B:TERM@120",
+        "#SBATCH --requeue",
         "--shard \"${SLURM_ARRAY_TASK_ID}/5\"",
     ] {
         assert!(script.contains(line), "script lacks {line}:\n{script}");

@@ -724,3 +724,203 @@ fn readers_never_write() {
         );
     }
 }
+
+/// One PPO, one APPO and one SAC job on Pendulum, each a couple of seconds long.
+fn long_jobs_manifest(dir: &Path) -> PathBuf {
+    let text = r#"{"name": "long", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+        "budget": {"env_steps": 300000}, "ppo": {"hidden": [32, 32]},
+        "sac": {"hidden": [32, 32], "batch_size": 64, "learning_starts": 500},
+        "appo": {"arms": [0.1, 0.2]}},
+        "grid": {"seed": {"range": [0, 1]}},
+        "variants": [{"name": "appo", "set": {"algorithm": "appo"}},
+                     {"name": "sac", "set": {"algorithm": "sac", "budget": {"env_steps": 5000}}}]}"#;
+    let path = dir.join("long.json");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Everything a job stores but its timing: episodes, bandit pulls, final policy bits.
+type JobRows = (
+    String,
+    Vec<farm::algo::EpisodeRecord>,
+    Vec<farm::algo::BanditPullRecord>,
+    Option<Vec<u8>>,
+);
+
+fn all_rows(manifest: &Path, db: &Path) -> Vec<JobRows> {
+    let jobs = Manifest::parse(&std::fs::read_to_string(manifest).unwrap())
+        .unwrap()
+        .expand()
+        .unwrap();
+    let store = Store::open(db).unwrap();
+    jobs.iter()
+        .map(|job| {
+            let (status, _, _) = store.job_status(&job.key).unwrap().unwrap();
+            assert_eq!(status, "done", "{}", job.key);
+            (
+                job.key.clone(),
+                store.episodes(&job.key).unwrap(),
+                store.bandit_pulls(&job.key).unwrap(),
+                store.policy(&job.key).unwrap(),
+            )
+        })
+        .collect()
+}
+
+fn checkpoint_files(db: &Path) -> usize {
+    std::fs::read_dir(db.with_file_name("checkpoints"))
+        .map(|d| {
+            d.filter(|e| {
+                e.as_ref()
+                    .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "ckpt"))
+            })
+            .count()
+        })
+        .unwrap_or(0)
+}
+
+#[test]
+fn a_job_killed_mid_training_continues_from_its_checkpoint_bit_for_bit() {
+    let dir = scratch("checkpoint-kill");
+    let manifest = long_jobs_manifest(&dir);
+    let reference = dir.join("reference.sqlite");
+    let started = std::time::Instant::now();
+    let output = run_command(&manifest, &reference, "2")
+        .args(["--checkpoint-every", "off"])
+        .output()
+        .unwrap();
+    let sweep_ms = started.elapsed().as_millis() as u64;
+    assert!(output.status.success());
+    let expected = all_rows(&manifest, &reference);
+
+    // Kills a third and two thirds of the way through the sweep.
+    for (i, delay_ms) in [sweep_ms / 3, 2 * sweep_ms / 3].into_iter().enumerate() {
+        let db = dir
+            .join(format!("killed-{i}").as_str())
+            .join("store.sqlite");
+        std::fs::create_dir_all(db.parent().unwrap()).unwrap();
+        let mut child = run_command(&manifest, &db, "2")
+            .args(["--checkpoint-every", "100ms"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        child.kill().unwrap(); // SIGKILL: no chance to write anything more
+        child.wait().unwrap();
+        let interrupted = Store::open(&db).unwrap().counts("long", None).unwrap();
+        assert!(interrupted.done < 3, "the kill came after the sweep ended");
+        assert!(
+            checkpoint_files(&db) > 0,
+            "killed after {delay_ms} ms before any job wrote a checkpoint"
+        );
+        let resumed = run_command(&manifest, &db, "2")
+            .args(["--checkpoint-every", "100ms"])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&resumed.stderr);
+        assert!(resumed.status.success(), "{stderr}");
+        assert!(
+            stderr.contains("continues from its checkpoint"),
+            "no job resumed: {stderr}"
+        );
+        assert!(
+            all_rows(&manifest, &db) == expected,
+            "killed after {delay_ms} ms: the resumed sweep differs from the uninterrupted one"
+        );
+        assert_eq!(
+            checkpoint_files(&db),
+            0,
+            "finished jobs leave no checkpoint"
+        );
+    }
+}
+
+#[test]
+fn sigterm_checkpoints_and_releases_then_a_corrupt_checkpoint_restarts_with_a_warning() {
+    let dir = scratch("checkpoint-term");
+    let manifest = long_jobs_manifest(&dir);
+    let reference = dir.join("reference.sqlite");
+    assert!(
+        run_command(&manifest, &reference, "2")
+            .args(["--checkpoint-every", "off"])
+            .output()
+            .unwrap()
+            .status
+            .success()
+    );
+    let expected = all_rows(&manifest, &reference);
+
+    let db = dir.join("store.sqlite");
+    let child = run_command(&manifest, &db, "3")
+        .args(["--checkpoint-every", "1h"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Signal once every job has stored episodes (they are all running then).
+    let started = std::time::Instant::now();
+    loop {
+        std::thread::sleep(Duration::from_millis(50));
+        assert!(started.elapsed() < Duration::from_secs(60), "no progress");
+        let Ok(store) = Store::open_read_only(&db) else {
+            continue;
+        };
+        let Ok(jobs) = store.jobs("long") else {
+            continue;
+        };
+        if jobs.len() == 3 && jobs.iter().all(|j| j.status == "running" && j.episodes > 0) {
+            break;
+        }
+        assert!(
+            jobs.iter().all(|j| j.status != "done"),
+            "a job finished before all had started: make the jobs longer"
+        );
+    }
+    let sent = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let output = child.wait_with_output().unwrap();
+    assert_eq!(
+        output.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    // The hour-long interval never came: these checkpoints are the SIGTERM's.
+    assert_eq!(
+        checkpoint_files(&db),
+        3,
+        "SIGTERM checkpoints every running job"
+    );
+    let counts = Store::open(&db).unwrap().counts("long", None).unwrap();
+    assert_eq!(counts.running, 0, "every claim was released: {counts:?}");
+
+    // Damage one checkpoint: that job starts over (with a warning), the others resume.
+    let damaged = std::fs::read_dir(db.with_file_name("checkpoints"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let mut bytes = std::fs::read(&damaged).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0xff;
+    std::fs::write(&damaged, bytes).unwrap();
+    let resumed = run_command(&manifest, &db, "2")
+        .args(["--checkpoint-every", "1h"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&resumed.stderr);
+    assert!(resumed.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("starts again from episode 0") && stderr.contains("checksum mismatch"),
+        "{stderr}"
+    );
+    assert_eq!(
+        stderr.matches("continues from its checkpoint").count(),
+        2,
+        "the two intact checkpoints resume: {stderr}"
+    );
+    assert!(all_rows(&manifest, &db) == expected);
+}

@@ -341,6 +341,15 @@ impl LearnerState {
         }
     }
 
+    /// Training env steps taken at this point.
+    pub fn env_steps(&self) -> u64 {
+        match self {
+            LearnerState::Ppo(s) => s.env_steps,
+            LearnerState::Appo(s) => s.ppo.env_steps,
+            LearnerState::Sac(s) => s.env_steps,
+        }
+    }
+
     /// Updates made at this point (events of later updates are redone).
     pub fn updates(&self) -> u64 {
         match self {

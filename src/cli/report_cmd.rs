@@ -171,6 +171,26 @@ pub fn status(args: &StatusArgs) -> Result<()> {
                 per_job * left as f64
             )?;
         }
+        let checkpoints = super::run_cmd::checkpoint_dir(&args.db);
+        for job in jobs.iter().filter(|j| j.status == "running") {
+            let age = std::fs::metadata(crate::farm::checkpoint::path(&checkpoints, &job.key))
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| std::time::SystemTime::now().duration_since(t).ok());
+            writeln!(
+                out,
+                "  running {} {} seed {} ({}): {} episodes stored; {}",
+                job.algorithm,
+                job.env,
+                job.seed,
+                &job.key[..12],
+                job.episodes,
+                age.map_or("no checkpoint yet".into(), |a| format!(
+                    "checkpoint {:.0} s old",
+                    a.as_secs_f64()
+                ))
+            )?;
+        }
         for job in jobs.iter().filter(|j| j.status == "failed") {
             writeln!(
                 out,

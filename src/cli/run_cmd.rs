@@ -1,6 +1,6 @@
 //! `farm run`: a manifest's jobs on all cores, into the store, resumable.
 
-use crate::farm::runner::{self, RunEvent, RunOptions};
+use crate::farm::runner::{self, CheckpointOptions, RunEvent, RunOptions};
 use crate::farm::shard::Shard;
 use crate::farm::store::Store;
 use crate::farm::store::Summary;
@@ -34,16 +34,63 @@ pub struct RunArgs {
     /// key, for running one sweep on many machines (`docs/CLUSTER.md`).
     #[arg(long, value_name = "M/N")]
     shard: Option<Shard>,
+    /// How often a running job writes a checkpoint (`checkpoints/` beside the store), so
+    /// that a job stopped any way continues where it was: `90s`, `5m`, `1h`, or `off`.
+    /// Ctrl-C and SIGTERM write one at once.
+    #[arg(long, value_name = "DURATION", default_value = "5m", value_parser = parse_interval)]
+    checkpoint_every: Interval,
 }
 
-/// Set by a first Ctrl-C (stop at the next episode boundary); a second exits at once.
-fn install_interrupt(stop: Arc<AtomicBool>) {
+/// A checkpoint interval, or none.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Interval(Option<Duration>);
+
+/// `off`, or a positive number with a unit: `ms`, `s`, `m` or `h`.
+fn parse_interval(text: &str) -> Result<Interval, String> {
+    if text == "off" {
+        return Ok(Interval(None));
+    }
+    let split = text
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(text.len());
+    let (number, unit) = text.split_at(split);
+    let seconds = match unit {
+        "ms" => 1e-3,
+        "s" => 1.0,
+        "m" => 60.0,
+        "h" => 3600.0,
+        _ => {
+            return Err(format!(
+                "`{text}`: give a unit (ms, s, m or h), e.g. 5m, or `off`"
+            ));
+        }
+    };
+    match number.parse::<f64>() {
+        Ok(n) if n > 0.0 && n.is_finite() => {
+            Ok(Interval(Some(Duration::from_secs_f64(n * seconds))))
+        }
+        _ => Err(format!(
+            "`{text}`: expected a positive number and a unit, e.g. 5m, or `off`"
+        )),
+    }
+}
+
+/// Set by a first Ctrl-C or SIGTERM (stop at the next episode boundary, or with
+/// checkpoints at the next point a job can resume from, writing one); a second exits at
+/// once.
+fn install_interrupt(stop: Arc<AtomicBool>, checkpoints: bool) {
     let presses = AtomicUsize::new(0);
     let _ = ctrlc::set_handler(move || {
         if presses.fetch_add(1, Ordering::SeqCst) == 0 {
-            eprintln!(
-                "\nfarm: stopping: running jobs end at their next episode and are redone on resume (Ctrl-C again to quit now)"
-            );
+            if checkpoints {
+                eprintln!(
+                    "\nfarm: stopping: running jobs write a checkpoint and continue from it on resume (Ctrl-C again to quit now)"
+                );
+            } else {
+                eprintln!(
+                    "\nfarm: stopping: running jobs end at their next episode and are redone on resume (Ctrl-C again to quit now)"
+                );
+            }
             stop.store(true, Ordering::SeqCst);
         } else {
             std::process::exit(130);
@@ -85,8 +132,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if let Some(jobs) = args.jobs {
         options.jobs = jobs;
     }
+    options.checkpoints = args.checkpoint_every.0.map(|every| CheckpointOptions {
+        dir: checkpoint_dir(&args.db),
+        every,
+    });
     let stop = Arc::new(AtomicBool::new(false));
-    install_interrupt(stop.clone());
+    install_interrupt(stop.clone(), options.checkpoints.is_some());
 
     let started = Instant::now();
     let mut reporter = Reporter::new(total, before.done, args.quiet);
@@ -212,6 +263,20 @@ impl Reporter {
                     &key[..12]
                 ));
             }
+            RunEvent::JobResumed { key, episodes } => {
+                let label = self.running.get(&key).map_or("", |r| r.0.as_str());
+                self.line(format!(
+                    "farm: job {label} ({}) continues from its checkpoint after episode {episodes}",
+                    &key[..12]
+                ));
+            }
+            RunEvent::CheckpointRefused { key, reason } => {
+                let label = self.running.get(&key).map_or("", |r| r.0.as_str());
+                self.line(format!(
+                    "farm: warning: job {label} ({}) starts again from episode 0: its checkpoint cannot be used ({reason})",
+                    &key[..12]
+                ));
+            }
         }
     }
 
@@ -244,6 +309,11 @@ fn finished_line(done: u64, total: u64, label: &str, key: &str, summary: &Summar
         summary.episodes,
         summary.wall_seconds
     )
+}
+
+/// Where the checkpoints of the store at `db` live: `checkpoints/` beside it.
+pub(crate) fn checkpoint_dir(db: &std::path::Path) -> PathBuf {
+    db.with_file_name("checkpoints")
 }
 
 /// tracing to stderr, filtered by `RUST_LOG` (default: warnings), and at `info` to

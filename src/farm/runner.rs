@@ -11,13 +11,16 @@
 //! in batched transactions. A job's results depend only on its config: the pool size and
 //! the order jobs finish in change nothing that is stored except timings.
 
+use super::checkpoint::{self, Checkpoint};
 use super::shard::Shard;
 use super::store::{Claim, Store, StoreError, Summary};
-use crate::algo::{self, EpisodeRecord, TrainEvent};
+use crate::algo::{self, Checkpoints, EpisodeRecord, LearnerState, TrainEvent};
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
+use std::cell::RefCell;
 use std::collections::BTreeSet;
 use std::ops::ControlFlow;
 use std::panic::AssertUnwindSafe;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -37,6 +40,17 @@ pub struct RunOptions {
     pub heartbeat_every: Duration,
     /// Events buffered before a write transaction (also written at least every second).
     pub batch_size: usize,
+    /// Checkpoints of running jobs (`None`: a stopped job starts again from zero).
+    pub checkpoints: Option<CheckpointOptions>,
+}
+
+/// Where and how often running jobs write checkpoints.
+#[derive(Debug, Clone)]
+pub struct CheckpointOptions {
+    /// The directory of `<job key>.ckpt` files (`checkpoints/` beside the store).
+    pub dir: PathBuf,
+    /// The time between two checkpoints of a job; a stop request also writes one.
+    pub every: Duration,
 }
 
 impl Default for RunOptions {
@@ -48,6 +62,7 @@ impl Default for RunOptions {
             stale_after: Duration::from_secs(60),
             heartbeat_every: Duration::from_secs(10),
             batch_size: 512,
+            checkpoints: None,
         }
     }
 }
@@ -69,6 +84,14 @@ enum WorkerEvent {
     },
     Stopped {
         key: String,
+    },
+    Resumed {
+        key: String,
+        episodes: u64,
+    },
+    CheckpointRefused {
+        key: String,
+        reason: String,
     },
 }
 
@@ -104,6 +127,20 @@ pub enum RunEvent {
         key: String,
         /// Why.
         error: String,
+    },
+    /// A job continues from its checkpoint.
+    JobResumed {
+        /// Job key.
+        key: String,
+        /// Episodes it had finished.
+        episodes: u64,
+    },
+    /// A job's checkpoint could not be used; the job starts from episode 0.
+    CheckpointRefused {
+        /// Job key.
+        key: String,
+        /// Why.
+        reason: String,
     },
 }
 
@@ -171,7 +208,8 @@ pub fn run(
                     });
                     running.insert(claim.key.clone());
                     let (sender, stop) = (sender.clone(), stop.clone());
-                    pool.spawn(move || run_job(claim, sender, stop));
+                    let checkpoints = options.checkpoints.clone();
+                    pool.spawn(move || run_job(claim, sender, stop, checkpoints));
                 }
                 None => exhausted = true,
             }
@@ -180,6 +218,14 @@ pub fn run(
             break;
         }
         match receiver.recv_timeout(Duration::from_millis(200)) {
+            Ok(WorkerEvent::Resumed { key, episodes }) => {
+                tracing::info!(job = %key, episodes, "resumed from its checkpoint");
+                report(RunEvent::JobResumed { key, episodes });
+            }
+            Ok(WorkerEvent::CheckpointRefused { key, reason }) => {
+                tracing::info!(job = %key, "checkpoint refused, starting from episode 0: {reason}");
+                report(RunEvent::CheckpointRefused { key, reason });
+            }
             Ok(WorkerEvent::Train { key, event }) => {
                 if let TrainEvent::EpisodeFinished(episode) = &event {
                     report(RunEvent::JobProgress {
@@ -207,6 +253,7 @@ pub fn run(
                         timed(&mut stats.store_seconds, || {
                             store.finish(&key, &summary, &policy)
                         })?;
+                        remove_checkpoint(options, &key);
                         running.remove(&key);
                         stats.finished += 1;
                         tracing::info!(job = %key, episodes = summary.episodes, env_steps = summary.env_steps,
@@ -215,6 +262,7 @@ pub fn run(
                     }
                     WorkerEvent::Failed { key, error } => {
                         timed(&mut stats.store_seconds, || store.fail(&key, &error))?;
+                        remove_checkpoint(options, &key);
                         running.remove(&key);
                         stats.failed += 1;
                         tracing::info!(job = %key, "failed: {error}");
@@ -226,7 +274,9 @@ pub fn run(
                         stats.released += 1;
                         tracing::info!(job = %key, "stopped; released to be redone");
                     }
-                    WorkerEvent::Train { .. } => unreachable!("handled above"),
+                    WorkerEvent::Train { .. }
+                    | WorkerEvent::Resumed { .. }
+                    | WorkerEvent::CheckpointRefused { .. } => unreachable!("handled above"),
                 }
             }
             Err(RecvTimeoutError::Timeout) => {}
@@ -255,31 +305,141 @@ fn label(claim: &Claim) -> String {
     format!("{} {env} seed {}", c.algorithm.as_str(), c.seed)
 }
 
-/// One job on a worker thread: train, forwarding events; a panic or an error fails the
-/// job, a stop request releases it.
-fn run_job(claim: Claim, sender: Sender<WorkerEvent>, stop: Arc<AtomicBool>) {
+/// A done or failed job needs its checkpoint no more.
+fn remove_checkpoint(options: &RunOptions, key: &str) {
+    if let Some(c) = &options.checkpoints
+        && let Err(e) = checkpoint::remove(&c.dir, key)
+    {
+        tracing::warn!(job = %key, "could not remove its checkpoint: {e}");
+    }
+}
+
+/// A job's checkpoints: due every `every`, and at once when a stop is requested (the run
+/// then stops right after writing it).
+struct JobCheckpoints<'a> {
+    options: &'a CheckpointOptions,
+    key: &'a str,
+    stop: &'a AtomicBool,
+    /// Every event the run has sent, the replayed ones included.
+    history: &'a RefCell<Vec<TrainEvent>>,
+    last: Instant,
+    started: Instant,
+    wall_before: f64,
+}
+
+impl Checkpoints for JobCheckpoints<'_> {
+    fn due(&mut self) -> bool {
+        self.stop.load(Ordering::SeqCst) || self.last.elapsed() >= self.options.every
+    }
+
+    fn save(&mut self, state: LearnerState) -> ControlFlow<()> {
+        let checkpoint = Checkpoint {
+            state,
+            events: self.history.borrow().clone(),
+            wall_seconds: self.wall_before + self.started.elapsed().as_secs_f64(),
+        };
+        let writing = Instant::now();
+        match checkpoint::write(&self.options.dir, self.key, &checkpoint) {
+            Ok(path) => tracing::info!(
+                job = %self.key,
+                bytes = std::fs::metadata(&path).map_or(0, |m| m.len()),
+                seconds = writing.elapsed().as_secs_f64(),
+                episodes = checkpoint.state.episodes(),
+                env_steps = checkpoint.state.env_steps(),
+                "checkpoint written"
+            ),
+            // The run goes on: a checkpoint is an optimisation, never a reason to fail.
+            Err(e) => tracing::warn!(job = %self.key, "could not write a checkpoint: {e}"),
+        }
+        self.last = Instant::now();
+        if self.stop.load(Ordering::SeqCst) {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+}
+
+/// One job on a worker thread: train (from its checkpoint, if it has a usable one),
+/// forwarding events; a panic or an error fails the job, a stop request releases it.
+fn run_job(
+    claim: Claim,
+    sender: Sender<WorkerEvent>,
+    stop: Arc<AtomicBool>,
+    checkpoints: Option<CheckpointOptions>,
+) {
     let started = Instant::now();
     let key = claim.key.clone();
     let mut episodes: Vec<EpisodeRecord> = Vec::new();
+    let history = RefCell::new(Vec::new());
+    let resume = checkpoints.as_ref().and_then(|c| {
+        checkpoint::read(&c.dir, &key).unwrap_or_else(|e| {
+            let _ = sender.send(WorkerEvent::CheckpointRefused {
+                key: key.clone(),
+                reason: e.to_string(),
+            });
+            None
+        })
+    });
+    let mut wall_before = 0.0;
+    let state = resume.map(|c| {
+        // The claim discarded the job's rows: write the ones before the checkpoint again.
+        for event in &c.events {
+            if let TrainEvent::EpisodeFinished(e) = event {
+                episodes.push(e.clone());
+            }
+            let _ = sender.send(WorkerEvent::Train {
+                key: key.clone(),
+                event: event.clone(),
+            });
+        }
+        let _ = sender.send(WorkerEvent::Resumed {
+            key: key.clone(),
+            episodes: c.state.episodes(),
+        });
+        wall_before = c.wall_seconds;
+        *history.borrow_mut() = c.events;
+        c.state
+    });
     let result = std::panic::catch_unwind(AssertUnwindSafe(|| {
-        algo::train(&claim.config, &mut |event| {
+        let mut sink = |event: TrainEvent| {
             if let TrainEvent::EpisodeFinished(e) = &event {
                 episodes.push(e.clone());
             }
-            // A closed channel means the dispatcher is gone: stop.
-            if sender
+            if checkpoints.is_some() {
+                history.borrow_mut().push(event.clone());
+            }
+            // A closed channel means the dispatcher is gone: stop. A stop request stops
+            // at once without checkpoints; with them, at the next checkpoint.
+            let gone = sender
                 .send(WorkerEvent::Train {
                     key: key.clone(),
                     event,
                 })
-                .is_err()
-                || stop.load(Ordering::SeqCst)
-            {
+                .is_err();
+            if gone || (checkpoints.is_none() && stop.load(Ordering::SeqCst)) {
                 ControlFlow::Break(())
             } else {
                 ControlFlow::Continue(())
             }
-        })
+        };
+        match &checkpoints {
+            Some(options) => algo::train_resumable(
+                &claim.config,
+                state,
+                &mut sink,
+                &mut JobCheckpoints {
+                    options,
+                    key: &key,
+                    stop: &stop,
+                    history: &history,
+                    last: Instant::now(),
+                    started,
+                    wall_before,
+                },
+            ),
+            None => algo::train_resumable(&claim.config, None, &mut sink, &mut algo::NoCheckpoints),
+        }
     }));
     let event = match result {
         Ok(Ok(outcome)) if outcome.stopped => WorkerEvent::Stopped { key },
@@ -288,7 +448,7 @@ fn run_job(claim: Claim, sender: Sender<WorkerEvent>, stop: Arc<AtomicBool>) {
                 &episodes,
                 outcome.env_steps,
                 outcome.eval_steps,
-                started.elapsed().as_secs_f64(),
+                wall_before + started.elapsed().as_secs_f64(),
             ),
             policy: outcome.policy.to_blob(),
             key,

@@ -57,6 +57,11 @@ impl ArrayJob {
         let _ = writeln!(s, "#SBATCH --array=0-{}{throttle}", self.shards - 1);
         let _ = writeln!(s, "#SBATCH --cpus-per-task={}", self.cpus_per_task);
         let _ = writeln!(s, "#SBATCH --ntasks=1");
+        // SIGTERM to farm (the batch shell execs it) two minutes before the time limit:
+        // it checkpoints its running jobs and exits, and a requeued (after preemption)
+        // or resubmitted task continues them where they stopped.
+        let _ = writeln!(s, "#SBATCH --signal=B:TERM@120");
+        let _ = writeln!(s, "#SBATCH --requeue");
         if let Some(partition) = &self.partition {
             let _ = writeln!(s, "#SBATCH --partition={partition}");
         }
