@@ -81,6 +81,23 @@ fn episodes_only(
         .collect()
 }
 
+/// Sends `signal` to a running `farm run` and checks it stops as asked (exit 130).
+fn stop_with(child: std::process::Child, signal: &str) -> Output {
+    let sent = Command::new("kill")
+        .args([signal, &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let output = child.wait_with_output().unwrap();
+    assert_eq!(
+        output.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
+
 #[test]
 fn one_worker_and_two_workers_store_identical_episodes() {
     let dir = scratch("jobs");
@@ -478,18 +495,7 @@ fn ctrl_c_stops_at_an_episode_boundary_and_the_rerun_completes_the_sweep() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_millis(400));
-    let sent = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(sent.success());
-    let output = child.wait_with_output().unwrap();
-    assert_eq!(
-        output.status.code(),
-        Some(130),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    stop_with(child, "-INT");
     let stopped = contents(&manifest, &db);
     assert!(
         stopped
@@ -875,18 +881,7 @@ fn sigterm_checkpoints_and_releases_then_a_corrupt_checkpoint_restarts_with_a_wa
             "a job finished before all had started: make the jobs longer"
         );
     }
-    let sent = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(sent.success());
-    let output = child.wait_with_output().unwrap();
-    assert_eq!(
-        output.status.code(),
-        Some(130),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    stop_with(child, "-TERM");
     // The hour-long interval never came: these checkpoints are the SIGTERM's.
     assert_eq!(
         checkpoint_files(&db),

@@ -377,6 +377,19 @@ mod tests {
     const NINE_ARMS: [f64; 9] = [0.3, 0.1, 0.6, 0.0, 0.8, 0.2, 0.7, 0.4, 0.5];
     const BEST: usize = 4;
 
+    /// The bandit this crate had before issue 11 (paid the level in APPO).
+    fn old_default() -> BanditConfig {
+        BanditConfig {
+            estimator: Estimator::RecencyWeighted,
+            discount: 0.9,
+            bonus: Bonus::Paper,
+            lambda: 0.2,
+            scale: Scale::Range,
+            first_round: FirstRound::InOrder,
+            ..BanditConfig::default()
+        }
+    }
+
     /// The mean, over `seeds` problems, of f(choices).
     fn mean_over_seeds(
         config: &BanditConfig,
@@ -437,15 +450,7 @@ mod tests {
     #[test]
     fn the_papers_bonus_keeps_every_arm_near_a_fixed_share() {
         // Why the old default could not concentrate: λ√(N/Nᵢ) on range-normalised values.
-        let old = BanditConfig {
-            estimator: Estimator::RecencyWeighted,
-            discount: 0.9,
-            bonus: Bonus::Paper,
-            lambda: 0.2,
-            scale: Scale::Range,
-            first_round: FirstRound::InOrder,
-            ..BanditConfig::default()
-        };
+        let old = old_default();
         let after_200 = mean_over_seeds(
             &old,
             20,
@@ -516,15 +521,7 @@ mod tests {
 
     #[test]
     fn paying_the_level_rewards_the_latest_arm_and_paying_the_change_the_best() {
-        let old = BanditConfig {
-            estimator: Estimator::RecencyWeighted,
-            discount: 0.9,
-            bonus: Bonus::Paper,
-            lambda: 0.2,
-            scale: Scale::Range,
-            first_round: FirstRound::InOrder,
-            ..BanditConfig::default()
-        };
+        let old = old_default();
         let seeds = 20;
         let best_share = |config: &BanditConfig, paid_level: bool| {
             (0..seeds)
