@@ -471,12 +471,13 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         Format::Json => writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?,
         Format::Csv | Format::Md => {
             let markdown = args.format == Format::Md;
-            write_table(
-                &mut out,
-                &rows,
-                &table_columns(&rows, &args.group_by),
-                markdown,
-            )?;
+            let columns = table_columns(&rows, &args.group_by);
+            let grouping: Vec<String> = columns
+                .iter()
+                .filter(|c| !TABLE_STATS.contains(&c.as_str()))
+                .cloned()
+                .collect();
+            write_table(&mut out, &rows, &columns, markdown, &grouping)?;
             let mut blocks = Vec::new();
             if args.stats {
                 blocks.extend([
@@ -532,7 +533,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                 } else {
                     writeln!(out)?;
                 }
-                write_table(&mut out, rows, &columns, markdown)?;
+                write_table(&mut out, rows, &columns, markdown, &[])?;
             }
         }
     }
@@ -590,11 +591,14 @@ fn interval_columns(leading: &[&str], intervals: &[&str]) -> Vec<String> {
     columns
 }
 
+/// `rows` as a Markdown or CSV table of `columns`; numbers to two decimals, except in the
+/// `as_written` columns (grouping values: a clip bound of 0.005 is not 0.01).
 fn write_table(
     out: &mut impl Write,
     rows: &[Value],
     columns: &[String],
     markdown: bool,
+    as_written: &[String],
 ) -> std::io::Result<()> {
     if columns.is_empty() {
         return Ok(());
@@ -617,7 +621,16 @@ fn write_table(
         columns.iter().map(|_| "---").collect::<Vec<_>>().join("|")
     )?;
     for row in rows {
-        let cells: Vec<String> = columns.iter().map(|c| report::cell_text(&row[c])).collect();
+        let cells: Vec<String> = columns
+            .iter()
+            .map(|c| {
+                if as_written.contains(c) {
+                    report::value_text(&row[c])
+                } else {
+                    report::cell_text(&row[c])
+                }
+            })
+            .collect();
         writeln!(out, "| {} |", cells.join(" | "))?;
     }
     Ok(())
