@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The paper's three experiments (Table 1 scale, five seeds) into results/paper.sqlite,
+# then their figures, the statistics tables and the HTML report of the whole store.
+# Rerun the same command after any interruption: finished jobs are kept, running ones
+# continue from their checkpoints (results/checkpoints/). Extra arguments go to every
+# `farm run` (e.g. --jobs 4).
+#
+#   scripts/reproduce.sh [farm run options]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+db=results/paper.sqlite
+sweeps=(paper_comparison ablation_arms generalization)
+cargo build --release --quiet
+farm=./target/release/farm
+for sweep in "${sweeps[@]}"; do
+    "$farm" run "experiments/$sweep.json" --db "$db" "$@"
+done
+for sweep in "${sweeps[@]}"; do
+    "$farm" plot --db "$db" --sweep "$sweep" --out results/figures --group-by variant,algorithm,appo.arms,env.difficulty
+done
+"$farm" report --db "$db" --stats --bandit > results/reproduction_tables.md
+for sweep in paper_comparison ablation_arms; do
+    python3 scripts/window_means.py "$db" "$sweep" 450 549
+done >> results/reproduction_tables.md
+"$farm" report --db "$db" --html results/report.html > /dev/null
+echo "wrote results/figures/, results/reproduction_tables.md and results/report.html"
