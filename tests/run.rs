@@ -891,31 +891,51 @@ fn sigterm_checkpoints_and_releases_then_a_corrupt_checkpoint_restarts_with_a_wa
     let counts = Store::open(&db).unwrap().counts("long", None).unwrap();
     assert_eq!(counts.running, 0, "every claim was released: {counts:?}");
 
-    // Damage one checkpoint: that job starts over (with a warning), the others resume.
-    let damaged = std::fs::read_dir(db.with_file_name("checkpoints"))
+    // Damage the SAC job's checkpoint, and give the APPO job the PPO job's state under its
+    // own key (intact bytes, a state that does not fit): both start over with a warning,
+    // the PPO job resumes.
+    let jobs = Manifest::parse(&std::fs::read_to_string(&manifest).unwrap())
         .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
-    let mut bytes = std::fs::read(&damaged).unwrap();
+        .expand()
+        .unwrap();
+    let key_of = |algorithm: farm::algo::Algorithm| {
+        jobs.iter()
+            .find(|j| j.config.algorithm == algorithm)
+            .unwrap()
+            .key
+            .clone()
+    };
+    let dir = db.with_file_name("checkpoints");
+    let sac = farm::farm::checkpoint::path(&dir, &key_of(farm::algo::Algorithm::Sac));
+    let mut bytes = std::fs::read(&sac).unwrap();
     let last = bytes.len() - 1;
     bytes[last] ^= 0xff;
-    std::fs::write(&damaged, bytes).unwrap();
+    std::fs::write(&sac, bytes).unwrap();
+    let ppo = key_of(farm::algo::Algorithm::Ppo);
+    let ppo_checkpoint = farm::farm::checkpoint::read(&dir, &ppo).unwrap().unwrap();
+    farm::farm::checkpoint::write(&dir, &key_of(farm::algo::Algorithm::Appo), &ppo_checkpoint)
+        .unwrap();
+
     let resumed = run_command(&manifest, &db, "2")
         .args(["--checkpoint-every", "1h"])
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&resumed.stderr);
     assert!(resumed.status.success(), "{stderr}");
+    assert_eq!(
+        stderr.matches("starts again from episode 0").count(),
+        2,
+        "{stderr}"
+    );
+    assert!(stderr.contains("checksum mismatch"), "{stderr}");
     assert!(
-        stderr.contains("starts again from episode 0") && stderr.contains("checksum mismatch"),
+        stderr.contains("it holds a ppo run, the config is appo"),
         "{stderr}"
     );
     assert_eq!(
         stderr.matches("continues from its checkpoint").count(),
-        2,
-        "the two intact checkpoints resume: {stderr}"
+        1,
+        "the intact checkpoint resumes: {stderr}"
     );
     assert!(all_rows(&manifest, &db) == expected);
 }

@@ -370,39 +370,116 @@ fn run_job(
 ) {
     let started = Instant::now();
     let key = claim.key.clone();
-    let mut episodes: Vec<EpisodeRecord> = Vec::new();
-    let history = RefCell::new(Vec::new());
-    let resume = checkpoints.as_ref().and_then(|c| {
+    let refuse = |reason: String| {
+        let _ = sender.send(WorkerEvent::CheckpointRefused {
+            key: key.clone(),
+            reason,
+        });
+    };
+    let mut resume = checkpoints.as_ref().and_then(|c| {
         checkpoint::read(&c.dir, &key).unwrap_or_else(|e| {
-            let _ = sender.send(WorkerEvent::CheckpointRefused {
-                key: key.clone(),
-                reason: e.to_string(),
-            });
+            refuse(e.to_string());
             None
         })
     });
-    let mut wall_before = 0.0;
-    let state = resume.map(|c| {
-        // The claim discarded the job's rows: write the ones before the checkpoint again.
-        for event in &c.events {
-            if let TrainEvent::EpisodeFinished(e) = event {
-                episodes.push(e.clone());
+    let result = std::panic::catch_unwind(AssertUnwindSafe(|| {
+        loop {
+            let resuming = resume.is_some();
+            let attempt = train_job(
+                &claim,
+                &sender,
+                &stop,
+                checkpoints.as_ref(),
+                resume.take(),
+                started,
+            );
+            match attempt {
+                // A checkpoint that decodes but does not fit the learner: nothing of it
+                // was sent yet, so the job starts afresh.
+                (Err(algo::TrainError::Resume(reason)), ..) if resuming => refuse(reason),
+                done => return done,
             }
-            let _ = sender.send(WorkerEvent::Train {
+        }
+    }));
+    let event = match result {
+        Ok((Ok(outcome), _, _)) if outcome.stopped => WorkerEvent::Stopped { key },
+        Ok((Ok(outcome), episodes, wall_before)) => WorkerEvent::Finished {
+            summary: Summary::of(
+                &episodes,
+                outcome.env_steps,
+                outcome.eval_steps,
+                wall_before + started.elapsed().as_secs_f64(),
+            ),
+            policy: outcome.policy.to_blob(),
+            key,
+        },
+        Ok((Err(error), ..)) => WorkerEvent::Failed {
+            key,
+            error: error.to_string(),
+        },
+        Err(panic) => {
+            let message = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "unknown panic".into());
+            WorkerEvent::Failed {
+                key,
+                error: format!("panicked: {message}"),
+            }
+        }
+    };
+    let _ = sender.send(event);
+}
+
+/// One training attempt of `claim`'s job, from `resume` if given: its result, every
+/// episode of the run (the checkpoint's included) and the wall time before this attempt.
+/// The checkpoint's events are sent again just before the resumed run's first event (or
+/// at its end), so a state the learner refuses has sent nothing.
+fn train_job(
+    claim: &Claim,
+    sender: &Sender<WorkerEvent>,
+    stop: &AtomicBool,
+    checkpoints: Option<&CheckpointOptions>,
+    resume: Option<Checkpoint>,
+    started: Instant,
+) -> (
+    Result<algo::TrainOutcome, algo::TrainError>,
+    Vec<EpisodeRecord>,
+    f64,
+) {
+    let key = &claim.key;
+    let mut episodes: Vec<EpisodeRecord> = Vec::new();
+    let history = RefCell::new(Vec::new());
+    let (state, mut pending, wall_before) = match resume {
+        Some(c) => {
+            let resumed_at = c.state.episodes();
+            *history.borrow_mut() = c.events.clone();
+            (Some(c.state), Some((c.events, resumed_at)), c.wall_seconds)
+        }
+        None => (None, None, 0.0),
+    };
+    // The claim discarded the job's rows: the ones before the checkpoint are written again.
+    let mut replay = |episodes: &mut Vec<EpisodeRecord>| {
+        if let Some((events, resumed_at)) = pending.take() {
+            for event in events {
+                if let TrainEvent::EpisodeFinished(e) = &event {
+                    episodes.push(e.clone());
+                }
+                let _ = sender.send(WorkerEvent::Train {
+                    key: key.clone(),
+                    event,
+                });
+            }
+            let _ = sender.send(WorkerEvent::Resumed {
                 key: key.clone(),
-                event: event.clone(),
+                episodes: resumed_at,
             });
         }
-        let _ = sender.send(WorkerEvent::Resumed {
-            key: key.clone(),
-            episodes: c.state.episodes(),
-        });
-        wall_before = c.wall_seconds;
-        *history.borrow_mut() = c.events;
-        c.state
-    });
-    let result = std::panic::catch_unwind(AssertUnwindSafe(|| {
+    };
+    let result = {
         let mut sink = |event: TrainEvent| {
+            replay(&mut episodes);
             if let TrainEvent::EpisodeFinished(e) = &event {
                 episodes.push(e.clone());
             }
@@ -423,15 +500,15 @@ fn run_job(
                 ControlFlow::Continue(())
             }
         };
-        match &checkpoints {
+        match checkpoints {
             Some(options) => algo::train_resumable(
                 &claim.config,
                 state,
                 &mut sink,
                 &mut JobCheckpoints {
                     options,
-                    key: &key,
-                    stop: &stop,
+                    key,
+                    stop,
                     history: &history,
                     last: Instant::now(),
                     started,
@@ -440,34 +517,9 @@ fn run_job(
             ),
             None => algo::train_resumable(&claim.config, None, &mut sink, &mut algo::NoCheckpoints),
         }
-    }));
-    let event = match result {
-        Ok(Ok(outcome)) if outcome.stopped => WorkerEvent::Stopped { key },
-        Ok(Ok(outcome)) => WorkerEvent::Finished {
-            summary: Summary::of(
-                &episodes,
-                outcome.env_steps,
-                outcome.eval_steps,
-                wall_before + started.elapsed().as_secs_f64(),
-            ),
-            policy: outcome.policy.to_blob(),
-            key,
-        },
-        Ok(Err(error)) => WorkerEvent::Failed {
-            key,
-            error: error.to_string(),
-        },
-        Err(panic) => {
-            let message = panic
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_else(|| "unknown panic".into());
-            WorkerEvent::Failed {
-                key,
-                error: format!("panicked: {message}"),
-            }
-        }
     };
-    let _ = sender.send(event);
+    if result.is_ok() {
+        replay(&mut episodes);
+    }
+    (result, episodes, wall_before)
 }
