@@ -147,6 +147,9 @@ pub struct Store {
     owner: String,
     /// The schema version of the file (a reader may open an older one as it is).
     schema: i64,
+    /// Per sweep, the position of the last job this store handle claimed: the next claim
+    /// looks for pending jobs after it first.
+    claim_cursor: std::sync::Mutex<std::collections::HashMap<String, i64>>,
 }
 
 impl Drop for Store {
@@ -272,6 +275,7 @@ impl Store {
             path: path.to_path_buf(),
             owner,
             schema: latest_schema(),
+            claim_cursor: Default::default(),
         })
     }
 
@@ -337,6 +341,7 @@ impl Store {
             path: path.to_path_buf(),
             owner: String::new(),
             schema,
+            claim_cursor: Default::default(),
         })
     }
 
@@ -433,34 +438,74 @@ impl Store {
             .runtime
             .block_on(async {
                 let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-                let rows = sqlx::query(
-                    "SELECT j.key, j.status, j.owner, j.heartbeat FROM jobs j JOIN sweep_jobs s ON s.key = j.key
-                     WHERE s.sweep = ? AND j.status != 'done' ORDER BY s.position",
-                )
-                .bind(sweep)
-                .fetch_all(&mut *tx)
-                .await?;
-                let stale_before = now() - stale_after.as_secs_f64();
-                let candidates: Vec<(String, String, Option<String>, Option<f64>)> = rows
-                    .iter()
-                    .map(|r| (r.get(0), r.get(1), r.get(2), r.get(3)))
-                    .filter(|(key, ..): &(String, _, _, _)| shard.is_none_or(|s| s.contains(key)))
-                    .collect();
-                let pick = candidates
-                    .iter()
-                    .find(|c| c.1 == "pending")
-                    .or_else(|| {
-                        candidates.iter().find(|(_, status, owner, heartbeat)| {
+                let in_shard = |key: &String| shard.is_none_or(|s| s.contains(key));
+                // Pending jobs in manifest order, from just after this handle's last claim
+                // (a page at a time, so a claim reads a few rows, not the whole sweep),
+                // then from the start (a job released back to pending behind the cursor).
+                let cursor = self.claim_cursor.lock().expect("not poisoned").get(sweep).copied();
+                let mut pick: Option<(String, i64)> = None;
+                'scan: for start in [cursor, None] {
+                    let mut after = start.unwrap_or(-1);
+                    loop {
+                        let page = sqlx::query(
+                            "SELECT j.key, s.position FROM sweep_jobs s JOIN jobs j ON j.key = s.key
+                             WHERE s.sweep = ? AND s.position > ? AND j.status = 'pending'
+                             ORDER BY s.position LIMIT 256",
+                        )
+                        .bind(sweep)
+                        .bind(after)
+                        .fetch_all(&mut *tx)
+                        .await?;
+                        for row in &page {
+                            let (key, position): (String, i64) = (row.get(0), row.get(1));
+                            if in_shard(&key) {
+                                pick = Some((key, position));
+                                break 'scan;
+                            }
+                            after = position;
+                        }
+                        if page.len() < 256 {
+                            break;
+                        }
+                    }
+                    if start.is_none() {
+                        break;
+                    }
+                }
+                if pick.is_none() {
+                    // No pending job: a running one whose owner is gone, or a failed one.
+                    let rows = sqlx::query(
+                        "SELECT j.key, j.status, j.owner, j.heartbeat, s.position FROM jobs j
+                         JOIN sweep_jobs s ON s.key = j.key
+                         WHERE s.sweep = ? AND j.status IN ('running', 'failed') ORDER BY s.position",
+                    )
+                    .bind(sweep)
+                    .fetch_all(&mut *tx)
+                    .await?;
+                    let stale_before = now() - stale_after.as_secs_f64();
+                    let candidates: Vec<(String, String, Option<String>, Option<f64>, i64)> = rows
+                        .iter()
+                        .map(|r| (r.get(0), r.get(1), r.get(2), r.get(3), r.get(4)))
+                        .filter(|c: &(String, String, _, _, _)| in_shard(&c.0))
+                        .collect();
+                    pick = candidates
+                        .iter()
+                        .find(|(_, status, owner, heartbeat, _)| {
                             status == "running"
                                 && owner.as_deref() != Some(self.owner.as_str())
                                 && (heartbeat.is_none_or(|h| h < stale_before) || owner.as_deref().is_none_or(owner_is_gone))
                         })
-                    })
-                    .or_else(|| if retry_failed { candidates.iter().find(|c| c.1 == "failed") } else { None });
-                let Some((key, ..)) = pick else {
+                        .or_else(|| if retry_failed { candidates.iter().find(|c| c.1 == "failed") } else { None })
+                        .map(|c| (c.0.clone(), c.4));
+                }
+                let Some((key, position)) = pick else {
                     tx.commit().await?;
                     return Ok(None);
                 };
+                self.claim_cursor
+                    .lock()
+                    .expect("not poisoned")
+                    .insert(sweep.to_string(), position);
                 let key = key.clone();
                 discard_partial(&mut tx, &key).await?;
                 let row = sqlx::query(
@@ -617,6 +662,8 @@ impl Store {
 
     /// Gives an interrupted job back: pending again, its partial rows deleted.
     pub fn release(&self, key: &str) -> Result<(), StoreError> {
+        // The released job is pending again behind the cursors: claims start over.
+        self.claim_cursor.lock().expect("not poisoned").clear();
         self.runtime
             .block_on(async {
                 let mut tx = self.pool.begin().await?;
