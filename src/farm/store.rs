@@ -483,20 +483,26 @@ impl Store {
                     .fetch_all(&mut *tx)
                     .await?;
                     let stale_before = now() - stale_after.as_secs_f64();
-                    let candidates: Vec<(String, String, Option<String>, Option<f64>, i64)> = rows
-                        .iter()
-                        .map(|r| (r.get(0), r.get(1), r.get(2), r.get(3), r.get(4)))
-                        .filter(|c: &(String, String, _, _, _)| in_shard(&c.0))
-                        .collect();
-                    pick = candidates
-                        .iter()
-                        .find(|(_, status, owner, heartbeat, _)| {
-                            status == "running"
-                                && owner.as_deref() != Some(self.owner.as_str())
-                                && (heartbeat.is_none_or(|h| h < stale_before) || owner.as_deref().is_none_or(owner_is_gone))
-                        })
-                        .or_else(|| if retry_failed { candidates.iter().find(|c| c.1 == "failed") } else { None })
-                        .map(|c| (c.0.clone(), c.4));
+                    let mut failed = None;
+                    for row in &rows {
+                        let (key, status): (String, String) = (row.get(0), row.get(1));
+                        let (owner, heartbeat): (Option<String>, Option<f64>) = (row.get(2), row.get(3));
+                        if !in_shard(&key) {
+                            continue;
+                        }
+                        let taken_back = status == "running"
+                            && owner.as_deref() != Some(self.owner.as_str())
+                            && (heartbeat.is_none_or(|h| h < stale_before)
+                                || owner.as_deref().is_none_or(owner_is_gone));
+                        if taken_back {
+                            pick = Some((key, row.get(4)));
+                            break;
+                        }
+                        if retry_failed && status == "failed" && failed.is_none() {
+                            failed = Some((key, row.get(4)));
+                        }
+                    }
+                    pick = pick.or(failed);
                 }
                 let Some((key, position)) = pick else {
                     tx.commit().await?;
