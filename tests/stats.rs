@@ -94,3 +94,50 @@ fn intervals_are_reproducible_by_seed_and_degenerate_when_the_data_is() {
     let single = aggregate_interval(&[vec![2.5]], median, &bootstrap(100));
     assert_eq!((single.estimate, single.low, single.high), (2.5, 2.5, 2.5));
 }
+
+/// The rank count gives exactly the pairwise definition: ties count one half, a NaN
+/// (either side) wins nothing, over tasks of unequal sizes.
+#[test]
+fn probability_of_improvement_equals_the_pairwise_count_exactly() {
+    use rand::{RngExt, SeedableRng};
+    let pairwise = |x: &[Vec<f64>], y: &[Vec<f64>]| {
+        let per_task: Vec<f64> = x
+            .iter()
+            .zip(y)
+            .map(|(xs, ys)| {
+                let mut wins = 0.0;
+                for a in xs {
+                    for b in ys {
+                        wins += match a.partial_cmp(b) {
+                            Some(std::cmp::Ordering::Greater) => 1.0,
+                            Some(std::cmp::Ordering::Equal) => 0.5,
+                            _ => 0.0,
+                        };
+                    }
+                }
+                wins / (xs.len() * ys.len()) as f64
+            })
+            .collect();
+        mean(&per_task)
+    };
+    let mut rng = farm::rng::ChaCha8Rng::seed_from_u64(3);
+    for _ in 0..200 {
+        let mut task = |n: usize| -> Vec<f64> {
+            (0..n)
+                .map(|_| match rng.random_range(0..10) {
+                    0 => f64::NAN,
+                    1 => -0.0,
+                    2 => 0.0,
+                    // Few distinct values: many ties.
+                    _ => rng.random_range(-3..4) as f64,
+                })
+                .collect()
+        };
+        let tasks = 3;
+        let x: Vec<Vec<f64>> = (0..tasks).map(|t| task(1 + t * 4)).collect();
+        let y: Vec<Vec<f64>> = (0..tasks).map(|t| task(7 - t * 2)).collect();
+        let fast = probability_of_improvement(&x, &y);
+        let slow = pairwise(&x, &y);
+        assert_eq!(fast.to_bits(), slow.to_bits(), "{x:?} vs {y:?}");
+    }
+}

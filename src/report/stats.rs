@@ -120,17 +120,24 @@ pub fn aggregate_interval(
 /// `y[t]` are the runs of both groups on task `t`.
 pub fn probability_of_improvement(x: &[Vec<f64>], y: &[Vec<f64>]) -> f64 {
     assert_eq!(x.len(), y.len(), "both groups need the same tasks");
+    let mut sorted = Vec::new();
     let per_task: Vec<f64> = x
         .iter()
         .zip(y)
         .map(|(xs, ys)| {
+            // A rank count, O((n + m) log m) instead of comparing all n·m pairs: for each
+            // x, the y below it and the y equal to it, by binary search in sorted y. A NaN
+            // on either side wins nothing, as it compares with nothing.
+            sorted.clear();
+            sorted.extend(ys.iter().copied().filter(|b| !b.is_nan()));
+            sorted.sort_by(f64::total_cmp);
             let wins: f64 = xs
                 .iter()
-                .flat_map(|a| ys.iter().map(move |b| (a, b)))
-                .map(|(a, b)| match a.partial_cmp(b) {
-                    Some(std::cmp::Ordering::Greater) => 1.0,
-                    Some(std::cmp::Ordering::Equal) => 0.5,
-                    _ => 0.0,
+                .filter(|a| !a.is_nan())
+                .map(|&a| {
+                    let below = sorted.partition_point(|&b| b < a);
+                    let not_above = sorted.partition_point(|&b| b <= a);
+                    below as f64 + 0.5 * (not_above - below) as f64
                 })
                 .sum();
             wins / (xs.len() * ys.len()) as f64
