@@ -50,15 +50,20 @@ fn run(manifest: &Path, db: &Path, jobs: &str) -> Output {
     run_command(manifest, db, jobs).output().unwrap()
 }
 
+/// The jobs `manifest` expands to.
+fn jobs_of(manifest: &Path) -> Vec<farm::farm::manifest::Job> {
+    Manifest::parse(&std::fs::read_to_string(manifest).unwrap())
+        .unwrap()
+        .expand()
+        .unwrap()
+}
+
 /// Every job's episodes, keyed by job, and each job's (status, attempts).
 fn contents(
     manifest: &Path,
     db: &Path,
 ) -> Vec<(String, String, i64, Vec<farm::algo::EpisodeRecord>)> {
-    let jobs = Manifest::parse(&std::fs::read_to_string(manifest).unwrap())
-        .unwrap()
-        .expand()
-        .unwrap();
+    let jobs = jobs_of(manifest);
     let store = Store::open(db).unwrap();
     jobs.iter()
         .map(|job| {
@@ -754,10 +759,7 @@ type JobRows = (
 );
 
 fn all_rows(manifest: &Path, db: &Path) -> Vec<JobRows> {
-    let jobs = Manifest::parse(&std::fs::read_to_string(manifest).unwrap())
-        .unwrap()
-        .expand()
-        .unwrap();
+    let jobs = jobs_of(manifest);
     let store = Store::open(db).unwrap();
     jobs.iter()
         .map(|job| {
@@ -894,10 +896,7 @@ fn sigterm_checkpoints_and_releases_then_a_corrupt_checkpoint_restarts_with_a_wa
     // Damage the SAC job's checkpoint, and give the APPO job the PPO job's state under its
     // own key (intact bytes, a state that does not fit): both start over with a warning,
     // the PPO job resumes.
-    let jobs = Manifest::parse(&std::fs::read_to_string(&manifest).unwrap())
-        .unwrap()
-        .expand()
-        .unwrap();
+    let jobs = jobs_of(&manifest);
     let key_of = |algorithm: farm::algo::Algorithm| {
         jobs.iter()
             .find(|j| j.config.algorithm == algorithm)
