@@ -924,8 +924,11 @@ impl Store {
                 sqlx::query(
                     "SELECT j.key, s.variant, s.axes, j.algorithm, j.env, j.difficulty, j.arms, j.seed, j.status,
                             j.attempts, j.error, j.started_at, j.finished_at,
-                            (SELECT COALESCE(MAX(e.env_steps), 0) FROM episodes e WHERE e.job = j.key),
-                            (SELECT COUNT(*) FROM episodes e WHERE e.job = j.key),
+                            -- A done job's counts are in its row; only the others' are counted.
+                            CASE WHEN j.status = 'done' AND j.episodes IS NOT NULL THEN j.env_steps
+                                 ELSE (SELECT COALESCE(MAX(e.env_steps), 0) FROM episodes e WHERE e.job = j.key) END,
+                            CASE WHEN j.status = 'done' AND j.episodes IS NOT NULL THEN j.episodes
+                                 ELSE (SELECT COUNT(*) FROM episodes e WHERE e.job = j.key) END,
                             m.last100_mean, m.last100_var, m.success_rate, m.collision_rate, m.episodes,
                             m.env_steps, m.eval_steps, m.wall_seconds
                      FROM jobs j JOIN sweep_jobs s ON s.key = j.key LEFT JOIN summaries m ON m.job = j.key
