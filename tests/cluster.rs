@@ -3,7 +3,7 @@
 //! exactly the store a local `farm run` makes.
 
 use farm::farm::manifest::Manifest;
-use farm::farm::shard::Shard;
+use farm::farm::shard::{Partition, Shard};
 use farm::farm::store::Store;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -53,7 +53,7 @@ fn shards_partition_the_jobs_and_keep_them_when_the_manifest_grows() {
     for count in 1..=7 {
         for key in &large {
             let owners: Vec<u64> = (0..count)
-                .filter(|&index| Shard { index, count }.contains(key))
+                .filter(|&index| hash(index, count).contains(key, 0))
                 .collect();
             assert_eq!(
                 owners.len(),
@@ -66,7 +66,7 @@ fn shards_partition_the_jobs_and_keep_them_when_the_manifest_grows() {
             (0..count)
                 .flat_map(|index| {
                     keys.iter()
-                        .filter(move |k| Shard { index, count }.contains(k))
+                        .filter(move |k| hash(index, count).contains(k, 0))
                         .map(move |k| (k.clone(), index))
                 })
                 .collect()
@@ -83,7 +83,7 @@ fn shards_partition_the_jobs_and_keep_them_when_the_manifest_grows() {
         for index in 0..count {
             let members = large
                 .iter()
-                .filter(|k| Shard { index, count }.contains(k))
+                .filter(|k| hash(index, count).contains(k, 0))
                 .count();
             assert!(
                 members * count as usize >= large.len() / 3,
@@ -91,13 +91,57 @@ fn shards_partition_the_jobs_and_keep_them_when_the_manifest_grows() {
             );
         }
     }
-    assert_eq!(
-        "2/4".parse::<Shard>().unwrap(),
-        Shard { index: 2, count: 4 }
-    );
-    for bad in ["4/4", "1", "a/b", "0/0", "-1/3"] {
+    assert_eq!("2/4".parse::<Shard>().unwrap(), hash(2, 4));
+    assert_eq!("hash:2/4".parse::<Shard>().unwrap(), hash(2, 4));
+    for bad in ["4/4", "1", "a/b", "0/0", "-1/3", "round:1/4", "count:4/4"] {
         assert!(bad.parse::<Shard>().is_err(), "{bad} accepted");
     }
+}
+
+fn hash(index: u64, count: u64) -> Shard {
+    Shard {
+        index,
+        count,
+        by: Partition::Hash,
+    }
+}
+
+#[test]
+fn count_shards_deal_jobs_by_position_balanced_to_one() {
+    let jobs = keys(60).len() as u64; // 120 jobs
+    for count in 1..=7 {
+        let shard: Shard = format!("count:0/{count}").parse().unwrap();
+        assert_eq!(shard.by, Partition::Count);
+        let sizes: Vec<u64> = (0..count)
+            .map(|index| {
+                let shard = Shard {
+                    index,
+                    count,
+                    by: Partition::Count,
+                };
+                (0..jobs).filter(|&p| shard.contains("any key", p)).count() as u64
+            })
+            .collect();
+        assert_eq!(sizes.iter().sum::<u64>(), jobs, "every job in one shard");
+        let (min, max) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+        assert!(max - min <= 1, "{count} shards: {sizes:?}");
+    }
+    // The quickstart's six jobs over four shards: none empty, which hash cannot promise.
+    let six: Vec<u64> = (0..4)
+        .map(|index| {
+            (0..6u64)
+                .filter(|&p| {
+                    Shard {
+                        index,
+                        count: 4,
+                        by: Partition::Count,
+                    }
+                    .contains("", p)
+                })
+                .count() as u64
+        })
+        .collect();
+    assert_eq!(six, [2, 2, 1, 1]);
 }
 
 /// A small sweep of eight quick Pendulum jobs.
@@ -199,6 +243,39 @@ fn shards_merged_equal_a_local_run_and_merging_again_changes_nothing() {
 }
 
 #[test]
+fn count_shards_run_balanced_and_merge_equal_to_a_local_run() {
+    let dir = scratch("count-merge");
+    let manifest = manifest(&dir);
+    let shards: Vec<PathBuf> = (0..3)
+        .map(|m| dir.join(format!("shard-{m}.sqlite")))
+        .collect();
+    for (m, shard) in shards.iter().enumerate() {
+        let printed = farm_ok(&[
+            "run",
+            manifest.to_str().unwrap(),
+            "--shard",
+            &format!("count:{m}/3"),
+            "--db",
+            shard.to_str().unwrap(),
+            "--quiet",
+        ]);
+        // 8 jobs over 3 shards: 3, 3 and 2.
+        let expected = if m < 2 { 3 } else { 2 };
+        assert!(
+            printed.contains(&format!(
+                "{expected} jobs in shard count:{m}/3 (of 8 in all)"
+            )),
+            "{printed}"
+        );
+    }
+    let merged = dir.join("merged.sqlite");
+    let mut args = vec!["merge", "--into", merged.to_str().unwrap()];
+    args.extend(shards.iter().map(|s| s.to_str().unwrap()));
+    farm_ok(&args);
+    assert_eq!(contents(&merged), contents(&run_local(&dir, &manifest)));
+}
+
+#[test]
 fn merging_a_different_result_for_a_job_is_refused_and_changes_nothing() {
     let dir = scratch("conflict");
     let manifest = manifest(&dir);
@@ -270,7 +347,7 @@ fn slurm_writes_an_array_script_with_the_options_asked_for() {
         "#SBATCH --cpus-per-task=4",
         "#SBATCH --signal=B:TERM@120",
         "#SBATCH --requeue",
-        "--shard \"${SLURM_ARRAY_TASK_ID}/5\"",
+        "--shard \"count:${SLURM_ARRAY_TASK_ID}/5\"",
     ] {
         assert!(script.contains(line), "script lacks {line}:\n{script}");
     }

@@ -2,7 +2,7 @@
 //! `farm run --shard M/N` into their own stores; `merge` folds them into one.
 
 use super::UsageError;
-use crate::farm::shard::Shard;
+use crate::farm::shard::{Partition, Shard};
 use crate::farm::slurm::ArrayJob;
 use crate::farm::store::{MergeStats, Store};
 use anyhow::{Context, Result, bail};
@@ -69,6 +69,10 @@ pub struct SlurmArgs {
     /// Array tasks, one shard each.
     #[arg(long, default_value_t = 4)]
     shards: u64,
+    /// How jobs are dealt to the tasks: `count` (by manifest position, balanced to one
+    /// job) or `hash` (by key, stable when the manifest is edited between submissions).
+    #[arg(long, value_enum, default_value_t = Partition::Count)]
+    shard_by: Partition,
     /// Run at most K tasks at once (`--array=…%K`).
     #[arg(long, value_name = "K")]
     throttle: Option<u64>,
@@ -131,6 +135,7 @@ pub fn slurm(args: &SlurmArgs) -> Result<()> {
         partition: args.partition.clone(),
         time: args.time.clone(),
         cpus_per_task: args.cpus_per_task,
+        shard_by: args.shard_by,
     };
     for dir in [&array.shards_dir, &array.logs_dir] {
         std::fs::create_dir_all(dir)
@@ -139,9 +144,18 @@ pub fn slurm(args: &SlurmArgs) -> Result<()> {
     let script = array.logs_dir.join(format!("{}.sbatch", manifest.name));
     std::fs::write(&script, array.script())
         .with_context(|| format!("failed to write {}", script.display()))?;
-    let empty = (0..args.shards)
-        .filter(|&m| !jobs.iter().any(|j| Shard::of(&j.key, args.shards) == m))
-        .count();
+    let shard = |index| Shard {
+        index,
+        count: args.shards,
+        by: args.shard_by,
+    };
+    let members = |index| {
+        (0u64..)
+            .zip(&jobs)
+            .filter(|(p, j)| shard(index).contains(&j.key, *p))
+            .count() as u64
+    };
+    let empty = (0..args.shards).filter(|&m| members(m) == 0).count();
     println!(
         "wrote {}: {} jobs in {} array tasks{}",
         script.display(),
@@ -191,14 +205,10 @@ pub fn slurm(args: &SlurmArgs) -> Result<()> {
     merge_into(&args.into, &shards)?;
     let mut unfinished = Vec::new();
     for m in 0..args.shards {
-        let shard = Shard {
-            index: m,
-            count: args.shards,
-        };
-        let expected = jobs.iter().filter(|j| shard.contains(&j.key)).count() as u64;
+        let expected = members(m);
         let done = if array.shard_store(m).exists() {
             Store::open(&array.shard_store(m))?
-                .counts(&manifest.name, Some(shard))?
+                .counts(&manifest.name, Some(shard(m)))?
                 .done
         } else {
             0

@@ -30,8 +30,9 @@ pub struct RunArgs {
     /// No progress lines; only a line per finished job.
     #[arg(long)]
     quiet: bool,
-    /// Run only shard M of N (0 ≤ M < N): a stable partition of the manifest's jobs by
-    /// key, for running one sweep on many machines (`docs/CLUSTER.md`).
+    /// Run only shard M of N (0 ≤ M < N), for running one sweep on many machines
+    /// (`docs/CLUSTER.md`): `M/N` or `hash:M/N` deals jobs by key (stable under manifest
+    /// edits), `count:M/N` by manifest position (balanced to one job).
     #[arg(long, value_name = "M/N")]
     shard: Option<Shard>,
     /// How often a running job writes a checkpoint (`checkpoints/` beside the store), so
@@ -110,7 +111,10 @@ pub fn run(args: &RunArgs) -> Result<()> {
     store.register(&manifest, &text, &jobs)?;
     let before = store.counts(&manifest.name, args.shard)?;
     let total = match args.shard {
-        Some(shard) => jobs.iter().filter(|j| shard.contains(&j.key)).count() as u64,
+        Some(shard) => (0u64..)
+            .zip(&jobs)
+            .filter(|(p, j)| shard.contains(&j.key, *p))
+            .count() as u64,
         None => jobs.len() as u64,
     };
     let shard_note = args

@@ -1,12 +1,28 @@
 //! Shards: a stable partition of a sweep's jobs for running it on many machines.
 //!
-//! A job's shard is a function of its key alone (the key is already a well-mixed hash of
-//! its config), so a job stays in its shard whatever else the manifest gains or loses, and
-//! every job is in exactly one shard — the `hash:M/N` partition of cargo-nextest, with
-//! 0-based M to match Slurm's array task ids and Kubernetes' completion indexes.
+//! Two partitions, as cargo-nextest offers them, with 0-based M to match Slurm's array task
+//! ids and Kubernetes' completion indexes; every job is in exactly one shard of either:
+//!
+//! * `hash:M/N` (or just `M/N`): a job's shard is a function of its key alone (the key is
+//!   already a well-mixed hash of its config), so a job stays in its shard whatever else
+//!   the manifest gains or loses; shards are balanced only on average.
+//! * `count:M/N`: the job at position p of the manifest's expansion is in shard p mod N,
+//!   so shard sizes differ by at most one; a job keeps its shard as long as the manifest
+//!   expands the same (editing it may move jobs, which then run again elsewhere and merge
+//!   as equal results).
 
 use std::fmt;
 use std::str::FromStr;
+
+/// How jobs are dealt to shards.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum)]
+pub enum Partition {
+    /// By job key: stable under any manifest edit, balanced on average.
+    #[default]
+    Hash,
+    /// By position in the manifest's expansion: balanced to one job.
+    Count,
+}
 
 /// Shard `index` of `count` (0 ≤ index < count).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -15,6 +31,8 @@ pub struct Shard {
     pub index: u64,
     /// How many shards there are.
     pub count: u64,
+    /// How jobs are dealt.
+    pub by: Partition,
 }
 
 impl Shard {
@@ -33,15 +51,21 @@ impl Shard {
         bits % count
     }
 
-    /// Whether job `key` is in this shard.
-    pub fn contains(&self, key: &str) -> bool {
-        Shard::of(key, self.count) == self.index
+    /// Whether job `key`, at `position` in its sweep's expansion, is in this shard.
+    pub fn contains(&self, key: &str, position: u64) -> bool {
+        match self.by {
+            Partition::Hash => Shard::of(key, self.count) == self.index,
+            Partition::Count => position % self.count == self.index,
+        }
     }
 }
 
 impl fmt::Display for Shard {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}/{}", self.index, self.count)
+        match self.by {
+            Partition::Hash => write!(f, "{}/{}", self.index, self.count),
+            Partition::Count => write!(f, "count:{}/{}", self.index, self.count),
+        }
     }
 }
 
@@ -49,8 +73,16 @@ impl FromStr for Shard {
     type Err = String;
 
     fn from_str(text: &str) -> Result<Shard, String> {
-        let usage = || format!("a shard is M/N with 0 ≤ M < N, e.g. 0/4; got `{text}`");
-        let (index, count) = text.split_once('/').ok_or_else(usage)?;
+        let usage = || {
+            format!("a shard is M/N, hash:M/N or count:M/N with 0 ≤ M < N, e.g. 0/4; got `{text}`")
+        };
+        let (by, rest) = match text.split_once(':') {
+            None => (Partition::Hash, text),
+            Some(("hash", rest)) => (Partition::Hash, rest),
+            Some(("count", rest)) => (Partition::Count, rest),
+            Some(_) => return Err(usage()),
+        };
+        let (index, count) = rest.split_once('/').ok_or_else(usage)?;
         let (index, count): (u64, u64) = (
             index.trim().parse().map_err(|_| usage())?,
             count.trim().parse().map_err(|_| usage())?,
@@ -58,6 +90,6 @@ impl FromStr for Shard {
         if count == 0 || index >= count {
             return Err(usage());
         }
-        Ok(Shard { index, count })
+        Ok(Shard { index, count, by })
     }
 }

@@ -29,6 +29,8 @@ pub struct ArrayJob {
     pub time: Option<String>,
     /// CPUs per task; the task runs that many jobs at once.
     pub cpus_per_task: u64,
+    /// How jobs are dealt to the tasks.
+    pub shard_by: crate::farm::shard::Partition,
 }
 
 impl ArrayJob {
@@ -79,9 +81,13 @@ impl ArrayJob {
         let _ = writeln!(s, "cd {}", quote(&self.workdir));
         let _ = writeln!(
             s,
-            "exec {} run {} --shard \"${{SLURM_ARRAY_TASK_ID}}/{}\" --db {}/{}-\"${{SLURM_ARRAY_TASK_ID}}\".sqlite --jobs \"${{SLURM_CPUS_PER_TASK:-{}}}\" --quiet",
+            "exec {} run {} --shard \"{}${{SLURM_ARRAY_TASK_ID}}/{}\" --db {}/{}-\"${{SLURM_ARRAY_TASK_ID}}\".sqlite --jobs \"${{SLURM_CPUS_PER_TASK:-{}}}\" --quiet",
             quote(&self.farm),
             quote(&self.manifest),
+            match self.shard_by {
+                crate::farm::shard::Partition::Hash => "",
+                crate::farm::shard::Partition::Count => "count:",
+            },
             self.shards,
             quote(&self.shards_dir),
             shell_quote(&self.sweep),

@@ -438,7 +438,8 @@ impl Store {
             .runtime
             .block_on(async {
                 let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-                let in_shard = |key: &String| shard.is_none_or(|s| s.contains(key));
+                let in_shard =
+                    |key: &String, position: i64| shard.is_none_or(|s| s.contains(key, position as u64));
                 // Pending jobs in manifest order, from just after this handle's last claim
                 // (a page at a time, so a claim reads a few rows, not the whole sweep),
                 // then from the start (a job released back to pending behind the cursor).
@@ -458,7 +459,7 @@ impl Store {
                         .await?;
                         for row in &page {
                             let (key, position): (String, i64) = (row.get(0), row.get(1));
-                            if in_shard(&key) {
+                            if in_shard(&key, position) {
                                 pick = Some((key, position));
                                 break 'scan;
                             }
@@ -487,7 +488,8 @@ impl Store {
                     for row in &rows {
                         let (key, status): (String, String) = (row.get(0), row.get(1));
                         let (owner, heartbeat): (Option<String>, Option<f64>) = (row.get(2), row.get(3));
-                        if !in_shard(&key) {
+                        let position: i64 = row.get(4);
+                        if !in_shard(&key, position) {
                             continue;
                         }
                         let taken_back = status == "running"
@@ -495,11 +497,11 @@ impl Store {
                             && (heartbeat.is_none_or(|h| h < stale_before)
                                 || owner.as_deref().is_none_or(owner_is_gone));
                         if taken_back {
-                            pick = Some((key, row.get(4)));
+                            pick = Some((key, position));
                             break;
                         }
                         if retry_failed && status == "failed" && failed.is_none() {
-                            failed = Some((key, row.get(4)));
+                            failed = Some((key, position));
                         }
                     }
                     pick = pick.or(failed);
@@ -689,7 +691,7 @@ impl Store {
             .runtime
             .block_on(
                 sqlx::query(
-                    "SELECT j.key, j.status FROM jobs j JOIN sweep_jobs s ON s.key = j.key WHERE s.sweep = ?",
+                    "SELECT j.key, j.status, s.position FROM jobs j JOIN sweep_jobs s ON s.key = j.key WHERE s.sweep = ?",
                 )
                 .bind(sweep)
                 .fetch_all(&self.pool),
@@ -697,8 +699,9 @@ impl Store {
             .map_err(|e| self.sql(e))?;
         let mut counts = JobCounts::default();
         for row in rows {
-            let (key, status): (String, String) = (row.get(0), row.get(1));
-            if shard.is_some_and(|s| !s.contains(&key)) {
+            let (key, status, position): (String, String, i64) =
+                (row.get(0), row.get(1), row.get(2));
+            if shard.is_some_and(|s| !s.contains(&key, position as u64)) {
                 continue;
             }
             match status.as_str() {
