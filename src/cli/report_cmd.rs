@@ -162,13 +162,18 @@ pub fn status(args: &StatusArgs) -> Result<()> {
                 .sum::<f64>()
                 / finished.len() as f64;
             let left = count("pending") + count("running");
+            // Wall time at the rate jobs have been finishing (all workers, claims and
+            // writes included), which is what a person waits for.
+            let jobs_per_second = finished.len() as f64 / (end - first_start).max(1e-9);
             writeln!(
                 out,
-                "  throughput {:.0} env steps/s overall; {:.1} s per job; {} left ≈ {:.0} s of worker time",
+                "  throughput {:.0} env steps/s overall; {:.1} s per job; {} left ≈ {:.0} s of worker time, ≈ {:.0} s of wall time at the sweep's rate so far ({:.3} jobs/s)",
                 rate,
                 per_job,
                 left,
-                per_job * left as f64
+                per_job * left as f64,
+                left as f64 / jobs_per_second,
+                jobs_per_second
             )?;
         }
         let checkpoints = super::run_cmd::checkpoint_dir(&args.db);
