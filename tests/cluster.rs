@@ -192,23 +192,36 @@ fn run_local(dir: &Path, manifest: &Path) -> PathBuf {
     local
 }
 
+/// `farm run --shard {kind}M/3` for M = 0, 1, 2, each into its own store: the stores and
+/// what each run printed.
+fn run_shards(dir: &Path, manifest: &Path, kind: &str) -> (Vec<PathBuf>, Vec<String>) {
+    let shards: Vec<PathBuf> = (0..3)
+        .map(|m| dir.join(format!("shard-{m}.sqlite")))
+        .collect();
+    let printed = shards
+        .iter()
+        .enumerate()
+        .map(|(m, shard)| {
+            farm_ok(&[
+                "run",
+                manifest.to_str().unwrap(),
+                "--shard",
+                &format!("{kind}{m}/3"),
+                "--db",
+                shard.to_str().unwrap(),
+                "--quiet",
+            ])
+        })
+        .collect();
+    (shards, printed)
+}
+
 #[test]
 fn shards_merged_equal_a_local_run_and_merging_again_changes_nothing() {
     let dir = scratch("merge");
     let manifest = manifest(&dir);
-    let shards: Vec<PathBuf> = (0..3)
-        .map(|m| dir.join(format!("shard-{m}.sqlite")))
-        .collect();
-    for (m, shard) in shards.iter().enumerate() {
-        let printed = farm_ok(&[
-            "run",
-            manifest.to_str().unwrap(),
-            "--shard",
-            &format!("{m}/3"),
-            "--db",
-            shard.to_str().unwrap(),
-            "--quiet",
-        ]);
+    let (shards, printed) = run_shards(&dir, &manifest, "");
+    for (m, printed) in printed.iter().enumerate() {
         assert!(
             printed.contains(&format!("in shard {m}/3 (of 8 in all)")),
             "{printed}"
@@ -246,19 +259,8 @@ fn shards_merged_equal_a_local_run_and_merging_again_changes_nothing() {
 fn count_shards_run_balanced_and_merge_equal_to_a_local_run() {
     let dir = scratch("count-merge");
     let manifest = manifest(&dir);
-    let shards: Vec<PathBuf> = (0..3)
-        .map(|m| dir.join(format!("shard-{m}.sqlite")))
-        .collect();
-    for (m, shard) in shards.iter().enumerate() {
-        let printed = farm_ok(&[
-            "run",
-            manifest.to_str().unwrap(),
-            "--shard",
-            &format!("count:{m}/3"),
-            "--db",
-            shard.to_str().unwrap(),
-            "--quiet",
-        ]);
+    let (shards, printed) = run_shards(&dir, &manifest, "count:");
+    for (m, printed) in printed.iter().enumerate() {
         // 8 jobs over 3 shards: 3, 3 and 2.
         let expected = if m < 2 { 3 } else { 2 };
         assert!(
