@@ -744,7 +744,7 @@ fn long_jobs_manifest(dir: &Path) -> PathBuf {
         "appo": {"arms": [0.1, 0.2]}},
         "grid": {"seed": {"range": [0, 1]}},
         "variants": [{"name": "appo", "set": {"algorithm": "appo"}},
-                     {"name": "sac", "set": {"algorithm": "sac", "budget": {"env_steps": 5000}}}]}"#;
+                     {"name": "sac", "set": {"algorithm": "sac", "budget": {"env_steps": 8000}}}]}"#;
     let path = dir.join("long.json");
     std::fs::write(&path, text).unwrap();
     path
@@ -792,17 +792,17 @@ fn a_job_killed_mid_training_continues_from_its_checkpoint_bit_for_bit() {
     let dir = scratch("checkpoint-kill");
     let manifest = long_jobs_manifest(&dir);
     let reference = dir.join("reference.sqlite");
-    let started = std::time::Instant::now();
     let output = run_command(&manifest, &reference, "2")
         .args(["--checkpoint-every", "off"])
         .output()
         .unwrap();
-    let sweep_ms = started.elapsed().as_millis() as u64;
     assert!(output.status.success());
     let expected = all_rows(&manifest, &reference);
 
-    // Kills a third and two thirds of the way through the sweep.
-    for (i, delay_ms) in [sweep_ms / 3, 2 * sweep_ms / 3].into_iter().enumerate() {
+    // Two kill points, found by watching the store rather than a clock (the speed of a
+    // test machine varies): as soon as a running job has written a checkpoint, and once a
+    // job is done while another is still mid-training with one.
+    for (i, jobs_done) in [0u64, 1].into_iter().enumerate() {
         let db = dir
             .join(format!("killed-{i}").as_str())
             .join("store.sqlite");
@@ -812,15 +812,26 @@ fn a_job_killed_mid_training_continues_from_its_checkpoint_bit_for_bit() {
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_millis(delay_ms));
+        let started = std::time::Instant::now();
+        loop {
+            std::thread::sleep(Duration::from_millis(20));
+            assert!(started.elapsed() < Duration::from_secs(120), "no progress");
+            let Ok(counts) = Store::open_read_only(&db).and_then(|s| s.counts("long", None)) else {
+                continue;
+            };
+            assert!(
+                counts.done < 3,
+                "the sweep ended before the kill point: make the jobs longer"
+            );
+            if counts.done >= jobs_done && counts.running > 0 && checkpoint_files(&db) > 0 {
+                break;
+            }
+        }
         child.kill().unwrap(); // SIGKILL: no chance to write anything more
         child.wait().unwrap();
         let interrupted = Store::open(&db).unwrap().counts("long", None).unwrap();
         assert!(interrupted.done < 3, "the kill came after the sweep ended");
-        assert!(
-            checkpoint_files(&db) > 0,
-            "killed after {delay_ms} ms before any job wrote a checkpoint"
-        );
+        assert!(checkpoint_files(&db) > 0);
         let resumed = run_command(&manifest, &db, "2")
             .args(["--checkpoint-every", "100ms"])
             .output()
@@ -833,7 +844,7 @@ fn a_job_killed_mid_training_continues_from_its_checkpoint_bit_for_bit() {
         );
         assert!(
             all_rows(&manifest, &db) == expected,
-            "killed after {delay_ms} ms: the resumed sweep differs from the uninterrupted one"
+            "killed with {jobs_done} jobs done: the resumed sweep differs from the uninterrupted one"
         );
         assert_eq!(
             checkpoint_files(&db),
@@ -884,36 +895,47 @@ fn sigterm_checkpoints_and_releases_then_a_corrupt_checkpoint_restarts_with_a_wa
         );
     }
     stop_with(child, "-TERM");
-    // The hour-long interval never came: these checkpoints are the SIGTERM's.
-    assert_eq!(
-        checkpoint_files(&db),
-        3,
-        "SIGTERM checkpoints every running job"
-    );
-    let counts = Store::open(&db).unwrap().counts("long", None).unwrap();
+    // The hour-long interval never came: these checkpoints are the SIGTERM's. Every job
+    // that was stopped has one; a job whose budget ran out before its next resumable
+    // point finished instead (and has none).
+    let store = Store::open(&db).unwrap();
+    let counts = store.counts("long", None).unwrap();
     assert_eq!(counts.running, 0, "every claim was released: {counts:?}");
-
-    // Damage the SAC job's checkpoint, and give the APPO job the PPO job's state under its
-    // own key (intact bytes, a state that does not fit): both start over with a warning,
-    // the PPO job resumes.
-    let jobs = jobs_of(&manifest);
-    let key_of = |algorithm: farm::algo::Algorithm| {
-        jobs.iter()
-            .find(|j| j.config.algorithm == algorithm)
-            .unwrap()
-            .key
-            .clone()
-    };
     let dir = db.with_file_name("checkpoints");
-    let sac = farm::farm::checkpoint::path(&dir, &key_of(farm::algo::Algorithm::Sac));
-    let mut bytes = std::fs::read(&sac).unwrap();
+    let mut stopped = Vec::new();
+    for job in jobs_of(&manifest) {
+        let (status, _, _) = store.job_status(&job.key).unwrap().unwrap();
+        let has = farm::farm::checkpoint::path(&dir, &job.key).exists();
+        assert_eq!(status == "pending", has, "{status} job, checkpoint: {has}");
+        if has {
+            stopped.push(job);
+        }
+    }
+    drop(store);
+    assert!(
+        stopped.len() >= 2,
+        "{} jobs were stopped: make the jobs longer",
+        stopped.len()
+    );
+
+    // Give the second stopped job the first one's state under its own key (intact bytes,
+    // another algorithm: a state that does not fit), then damage the first one's file:
+    // both start over with a warning, any third resumes.
+    let (first, second) = (&stopped[0], &stopped[1]);
+    let checkpoint = farm::farm::checkpoint::read(&dir, &first.key)
+        .unwrap()
+        .unwrap();
+    farm::farm::checkpoint::write(&dir, &second.key, &checkpoint).unwrap();
+    let path = farm::farm::checkpoint::path(&dir, &first.key);
+    let mut bytes = std::fs::read(&path).unwrap();
     let last = bytes.len() - 1;
     bytes[last] ^= 0xff;
-    std::fs::write(&sac, bytes).unwrap();
-    let ppo = key_of(farm::algo::Algorithm::Ppo);
-    let ppo_checkpoint = farm::farm::checkpoint::read(&dir, &ppo).unwrap().unwrap();
-    farm::farm::checkpoint::write(&dir, &key_of(farm::algo::Algorithm::Appo), &ppo_checkpoint)
-        .unwrap();
+    std::fs::write(&path, bytes).unwrap();
+    let misfit = format!(
+        "it holds a {} run, the config is {}",
+        first.config.algorithm.as_str(),
+        second.config.algorithm.as_str()
+    );
 
     let resumed = run_command(&manifest, &db, "2")
         .args(["--checkpoint-every", "1h"])
@@ -927,14 +949,11 @@ fn sigterm_checkpoints_and_releases_then_a_corrupt_checkpoint_restarts_with_a_wa
         "{stderr}"
     );
     assert!(stderr.contains("checksum mismatch"), "{stderr}");
-    assert!(
-        stderr.contains("it holds a ppo run, the config is appo"),
-        "{stderr}"
-    );
+    assert!(stderr.contains(&misfit), "{stderr}");
     assert_eq!(
         stderr.matches("continues from its checkpoint").count(),
-        1,
-        "the intact checkpoint resumes: {stderr}"
+        stopped.len() - 2,
+        "an intact checkpoint resumes: {stderr}"
     );
     assert!(all_rows(&manifest, &db) == expected);
 }
