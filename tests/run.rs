@@ -775,6 +775,24 @@ fn all_rows(manifest: &Path, db: &Path) -> Vec<JobRows> {
         .collect()
 }
 
+/// Polls the store at `db` (read-only, while a `farm run` writes it) until `ready` says
+/// so; a store not yet created or busy is polled again. Fails after two minutes.
+fn wait_for(
+    db: &Path,
+    mut ready: impl FnMut(&Store) -> Result<bool, farm::farm::store::StoreError>,
+) {
+    let started = std::time::Instant::now();
+    loop {
+        std::thread::sleep(Duration::from_millis(20));
+        assert!(started.elapsed() < Duration::from_secs(120), "no progress");
+        if let Ok(store) = Store::open_read_only(db)
+            && let Ok(true) = ready(&store)
+        {
+            return;
+        }
+    }
+}
+
 fn checkpoint_files(db: &Path) -> usize {
     std::fs::read_dir(db.with_file_name("checkpoints"))
         .map(|d| {
@@ -812,21 +830,14 @@ fn a_job_killed_mid_training_continues_from_its_checkpoint_bit_for_bit() {
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        let started = std::time::Instant::now();
-        loop {
-            std::thread::sleep(Duration::from_millis(20));
-            assert!(started.elapsed() < Duration::from_secs(120), "no progress");
-            let Ok(counts) = Store::open_read_only(&db).and_then(|s| s.counts("long", None)) else {
-                continue;
-            };
+        wait_for(&db, |store| {
+            let counts = store.counts("long", None)?;
             assert!(
                 counts.done < 3,
                 "the sweep ended before the kill point: make the jobs longer"
             );
-            if counts.done >= jobs_done && counts.running > 0 && checkpoint_files(&db) > 0 {
-                break;
-            }
-        }
+            Ok(counts.done >= jobs_done && counts.running > 0 && checkpoint_files(&db) > 0)
+        });
         child.kill().unwrap(); // SIGKILL: no chance to write anything more
         child.wait().unwrap();
         let interrupted = Store::open(&db).unwrap().counts("long", None).unwrap();
@@ -876,24 +887,14 @@ fn sigterm_checkpoints_and_releases_then_a_corrupt_checkpoint_restarts_with_a_wa
         .spawn()
         .unwrap();
     // Signal once every job has stored episodes (they are all running then).
-    let started = std::time::Instant::now();
-    loop {
-        std::thread::sleep(Duration::from_millis(50));
-        assert!(started.elapsed() < Duration::from_secs(60), "no progress");
-        let Ok(store) = Store::open_read_only(&db) else {
-            continue;
-        };
-        let Ok(jobs) = store.jobs("long") else {
-            continue;
-        };
-        if jobs.len() == 3 && jobs.iter().all(|j| j.status == "running" && j.episodes > 0) {
-            break;
-        }
+    wait_for(&db, |store| {
+        let jobs = store.jobs("long")?;
         assert!(
             jobs.iter().all(|j| j.status != "done"),
             "a job finished before all had started: make the jobs longer"
         );
-    }
+        Ok(jobs.len() == 3 && jobs.iter().all(|j| j.status == "running" && j.episodes > 0))
+    });
     stop_with(child, "-TERM");
     // The hour-long interval never came: these checkpoints are the SIGTERM's. Every job
     // that was stopped has one; a job whose budget ran out before its next resumable
