@@ -2,7 +2,9 @@
 # The test command of README.md: every test, including those that need outside programs,
 # which this script installs when they are absent (Debian packages, so root and apt):
 #   * Chromium, for the HTML report's headless-browser check;
-#   * a one-node Slurm (scripts/slurm-up.sh), for the job-array test; stopped on exit.
+#   * a one-node Slurm (scripts/slurm-up.sh), for the job-array test; stopped on exit;
+#   * a Python venv (target/python-venv) with the Gymnasium package built from python/
+#     (`pip install ./python`, the wheel build through maturin) and pytest.
 # Tests that need them are #[ignore]d in a plain `cargo test` and run here with
 # --include-ignored, so a missing program fails loudly instead of skipping quietly.
 set -euo pipefail
@@ -29,3 +31,10 @@ if [[ -z "${SLURM_CONF:-}" ]]; then
 fi
 
 cargo test --release -- --include-ignored
+
+# The Python package: built as a user builds it, then its tests against this build's
+# farm binary.
+venv=target/python-venv
+[[ -x $venv/bin/python ]] || python3 -m venv "$venv"
+"$venv/bin/pip" install --quiet --disable-pip-version-check ./python pytest
+FARM_BIN="$PWD/target/release/farm" "$venv/bin/python" -m pytest -q python/tests

@@ -25,6 +25,14 @@ fn fonts() -> Arc<usvg::fontdb::Database> {
 
 /// Rasterises `svg` at [`PNG_SCALE`]; an error names what resvg rejected.
 pub fn render(svg: &str) -> Result<Vec<u8>, String> {
+    rasterise(svg, PNG_SCALE)?
+        .encode_png()
+        .map_err(|e| format!("PNG encoding failed: {e}"))
+}
+
+/// Rasterises `svg` at `scale` pixels per SVG pixel into premultiplied RGBA (what the
+/// Python package hands Gymnasium's `rgb_array` render mode).
+pub fn rasterise(svg: &str, scale: f32) -> Result<tiny_skia::Pixmap, String> {
     let options = usvg::Options {
         font_family: super::svg::FONT_FAMILY.into(),
         fontdb: fonts(),
@@ -34,16 +42,14 @@ pub fn render(svg: &str) -> Result<Vec<u8>, String> {
     let size = tree
         .size()
         .to_int_size()
-        .scale_by(PNG_SCALE)
+        .scale_by(scale)
         .ok_or("empty SVG")?;
     let mut pixmap =
         tiny_skia::Pixmap::new(size.width(), size.height()).ok_or("SVG too large to render")?;
     resvg::render(
         &tree,
-        tiny_skia::Transform::from_scale(PNG_SCALE, PNG_SCALE),
+        tiny_skia::Transform::from_scale(scale, scale),
         &mut pixmap.as_mut(),
     );
-    pixmap
-        .encode_png()
-        .map_err(|e| format!("PNG encoding failed: {e}"))
+    Ok(pixmap)
 }
