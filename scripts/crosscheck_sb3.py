@@ -1,0 +1,261 @@
+#!/usr/bin/env python3
+"""Same task, two implementations: Stable-Baselines3's PPO and SAC against the farm's.
+
+Not part of CI (it needs torch and takes hours). Each SB3 run trains on
+farm/AUVNavigation-v0, easy, for a number of *episodes* (the farm's budget unit) and
+writes one JSON line per episode to OUT/sb3_ALGO_seedS.jsonl; `report` puts them beside
+the farm's runs of the same seeds from a farm store, in the table of docs/LEARNERS.md
+("Same task, two implementations").
+
+    pip install ./python stable-baselines3
+    scripts/crosscheck_sb3.py run --algo ppo --seed 0      # one run; a finished one is skipped
+    scripts/crosscheck_sb3.py report --db results/learning.sqlite
+
+The SB3 run of seed s sees the farm job of seed s's episodes: the same site (layout
+seed s) and the same sequence of starts and targets (reset stream of training env 0).
+Hyperparameters are the farm's AUV defaults (docs/LEARNERS.md) as far as SB3 has them;
+where it has not, the difference is listed in `DIFFERENCES` and printed with the report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sqlite3
+import sys
+import time
+
+import gymnasium
+import numpy as np
+
+import farm_env
+
+DIFFERENCES = {
+    "ppo": [
+        "target_kl: SB3 stops an update's epochs mid-epoch once approx. KL > 1.5 x 0.02; "
+        "the farm finishes the epoch and stops when KL > 0.02",
+        "reward scaling: SB3's VecNormalize divides by the std of the discounted return, "
+        "like the farm, but updates its statistics from every env step it sees",
+    ],
+    "sac": [
+        "one learning rate (3e-4) for actor, critics and alpha; the farm uses 3e-4 for the "
+        "actor and alpha, 1e-3 for the critics (CleanRL)",
+        "actor updated every step; the farm (CleanRL) updates it twice every second step",
+    ],
+}
+
+
+class HideEpisodeFlags(gymnasium.ObservationWrapper):
+    """Zeroes the done flag chi, which the farm's learners never see either."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.flags = list(env.unwrapped.spec_farm["episode_flags"])
+
+    def observation(self, observation):
+        observation = observation.copy()
+        observation[self.flags] = 0.0
+        return observation
+
+
+class EpisodeLog(gymnasium.Wrapper):
+    """Records each finished episode's raw return, length and outcome."""
+
+    def __init__(self, env, episodes):
+        super().__init__(env)
+        self.episodes = episodes
+        self.ret, self.length, self.env_steps = 0.0, 0, 0
+
+    def reset(self, **kwargs):
+        self.ret, self.length = 0.0, 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.ret += reward
+        self.length += 1
+        self.env_steps += 1
+        if terminated or truncated:
+            self.episodes.append({
+                "episode": len(self.episodes), "env_steps": self.env_steps,
+                "return": self.ret, "length": self.length, "outcome": info["outcome"],
+                "targets_reached": info["targets_reached"],
+            })
+        return obs, reward, terminated, truncated, info
+
+
+def make_env(episodes):
+    env = farm_env.AuvEnv(difficulty="easy")
+    env = HideEpisodeFlags(env)
+    env = EpisodeLog(env, episodes)
+    # The farm's learners act in [-1, 1] and command bias + scale * u.
+    return gymnasium.wrappers.RescaleAction(env, -1.0, 1.0)
+
+
+def run(args):
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    torch.set_num_threads(args.threads)
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"sb3_{args.algo}_seed{args.seed}.jsonl"
+    if path.exists() and sum(1 for _ in path.open()) >= args.episodes:
+        print(f"{path}: already has {args.episodes} episodes", file=sys.stderr)
+        return
+    episodes: list[dict] = []
+    venv = DummyVecEnv([lambda: make_env(episodes)])
+    venv.seed(args.seed)
+    venv.set_options({"training_env": 0})
+
+    class StopAfterEpisodes(BaseCallback):
+        def _on_step(self) -> bool:
+            return len(episodes) < args.episodes
+
+    if args.algo == "ppo":
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0,
+                            clip_reward=10.0, gamma=0.99)
+        model = PPO(
+            "MlpPolicy", venv, learning_rate=3e-4, n_steps=2048, batch_size=64, n_epochs=10,
+            gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, vf_coef=0.5,
+            max_grad_norm=0.5, target_kl=0.02, seed=args.seed, device="cpu",
+            policy_kwargs=dict(net_arch=dict(pi=[256, 256], vf=[256, 256]),
+                               activation_fn=torch.nn.Tanh, log_std_init=0.0,
+                               ortho_init=True),
+        )
+    else:
+        model = SAC(
+            "MlpPolicy", venv, learning_rate=3e-4, buffer_size=1_000_000,
+            learning_starts=5000, batch_size=256, tau=0.005, gamma=0.99, train_freq=1,
+            gradient_steps=1, ent_coef="auto_1.0", target_update_interval=1, seed=args.seed,
+            device="cpu", policy_kwargs=dict(net_arch=[256, 256]),
+        )
+    start = time.time()
+    # Far more steps than 1000 episodes can take; the callback stops at the episode count.
+    model.learn(total_timesteps=args.episodes * 2000, callback=StopAfterEpisodes())
+    wall = time.time() - start
+    with path.open("w") as file:
+        for record in episodes[: args.episodes]:
+            file.write(json.dumps(record) + "\n")
+    print(f"{path}: {len(episodes)} episodes, {episodes[-1]['env_steps']} steps, "
+          f"{wall:.0f} s", file=sys.stderr)
+
+
+def last100(episodes):
+    tail = episodes[-100:]
+    return (float(np.mean([e["return"] for e in tail])),
+            float(np.mean([e["outcome"] == "goal" for e in tail])))
+
+
+def farm_runs(db, algo, seeds, sweep):
+    """Per-episode records of the farm's default runs of `algo` on easy, by seed."""
+    store = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+    rows = store.execute(
+        "SELECT j.seed, j.key FROM jobs j JOIN sweep_jobs s ON s.key = j.key "
+        "WHERE s.sweep = ? AND j.algorithm = ? AND j.difficulty = 'easy' "
+        "AND j.status = 'done'", (sweep, algo)).fetchall()
+    runs = {}
+    for seed, key in rows:
+        if seed in seeds and seed not in runs:
+            runs[seed] = [
+                {"return": r, "outcome": o, "env_steps": n} for r, o, n in store.execute(
+                    "SELECT episode_return, outcome, env_steps FROM episodes WHERE job = ? "
+                    "ORDER BY episode", (key,))
+            ]
+    return runs
+
+
+def report(args):
+    out = pathlib.Path(args.out)
+    seeds = list(args.seeds)
+    rows = []
+    curves = {}
+    for algo in ("ppo", "sac"):
+        farm = farm_runs(args.db, algo, seeds, args.sweep)
+        for seed in seeds:
+            path = out / f"sb3_{algo}_seed{seed}.jsonl"
+            sb3 = [json.loads(line) for line in path.open()] if path.exists() else None
+            for name, episodes in (("farm", farm.get(seed)), ("SB3", sb3)):
+                if not episodes:
+                    rows.append((algo, name, seed, None, None, None, None))
+                    continue
+                ret, success = last100(episodes)
+                rows.append((algo, name, seed, ret, success, len(episodes),
+                             episodes[-1]["env_steps"]))
+                curves[(algo, name, seed)] = [e["return"] for e in episodes]
+    print("| learner | implementation | seed | last-100 return | last-100 success | "
+          "episodes | env steps |")
+    print("|---|---|---|---|---|---|---|")
+    for algo, name, seed, ret, success, n, steps in rows:
+        if ret is None:
+            print(f"| {algo.upper()} | {name} | {seed} | – | – | not run | – |")
+        else:
+            print(f"| {algo.upper()} | {name} | {seed} | {ret:.0f} | {success:.0%} | {n} | "
+                  f"{steps} |")
+    print()
+    for algo in ("ppo", "sac"):
+        for name in ("farm", "SB3"):
+            got = [r for r in rows if r[0] == algo and r[1] == name and r[3] is not None]
+            if got:
+                returns = [r[3] for r in got]
+                success = [r[4] for r in got]
+                print(f"{algo.upper()} {name}: {len(got)} seeds, return "
+                      f"{np.mean(returns):.0f} (seeds {', '.join(f'{x:.0f}' for x in returns)}),"
+                      f" success {np.mean(success):.0%} "
+                      f"(seeds {', '.join(f'{x:.0%}' for x in success)})")
+    print()
+    for algo, differences in DIFFERENCES.items():
+        for difference in differences:
+            print(f"* {algo.upper()}: {difference}")
+    if args.figure:
+        plot(curves, args.figure)
+
+
+def plot(curves, figure):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for ax, algo in zip(axes, ("ppo", "sac")):
+        for (a, name, seed), returns in sorted(curves.items()):
+            if a != algo:
+                continue
+            window = 20
+            smooth = np.convolve(returns, np.ones(window) / window, mode="valid")
+            ax.plot(np.arange(window, len(returns) + 1), smooth,
+                    color="#1d3557" if name == "farm" else "#e76f51", alpha=0.8,
+                    label=f"{name}" if seed == min(s for (b, n, s) in curves if b == a and n == name) else None)
+        ax.set_title(f"{algo.upper()} on easy (20-episode moving average, one line per seed)")
+        ax.set_xlabel("episode")
+        ax.legend()
+    axes[0].set_ylabel("episode return")
+    fig.tight_layout()
+    fig.savefig(figure, dpi=120)
+    print(f"wrote {figure}", file=sys.stderr)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="train one SB3 run")
+    r.add_argument("--algo", choices=["ppo", "sac"], required=True)
+    r.add_argument("--seed", type=int, required=True)
+    r.add_argument("--episodes", type=int, default=1000)
+    r.add_argument("--threads", type=int, default=1, help="torch threads")
+    r.add_argument("--out", default="results/crosscheck")
+    p = sub.add_parser("report", help="the table of docs/LEARNERS.md")
+    p.add_argument("--db", default="results/learning.sqlite")
+    p.add_argument("--sweep", default="learnability")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--out", default="results/crosscheck")
+    p.add_argument("--figure", help="also draw the curves into this PNG (needs matplotlib)")
+    args = parser.parse_args()
+    {"run": run, "report": report}[args.command](args)
+
+
+if __name__ == "__main__":
+    main()
