@@ -141,3 +141,145 @@ fn probability_of_improvement_equals_the_pairwise_count_exactly() {
         assert_eq!(fast.to_bits(), slow.to_bits(), "{x:?} vs {y:?}");
     }
 }
+
+/// The counted bootstrap of P(X > Y) gives bit for bit what resampling the values and
+/// counting pairs gives, with ties, signed zeros and NaNs, over tasks of unequal sizes.
+#[test]
+fn probability_of_improvement_interval_equals_the_resampled_pairwise_bootstrap() {
+    use rand::{RngExt, SeedableRng};
+    let pairwise = |x: &[Vec<f64>], y: &[Vec<f64>]| {
+        let per_task: Vec<f64> = x
+            .iter()
+            .zip(y)
+            .map(|(xs, ys)| {
+                let mut wins = 0.0;
+                for a in xs {
+                    for b in ys {
+                        wins += match a.partial_cmp(b) {
+                            Some(std::cmp::Ordering::Greater) => 1.0,
+                            Some(std::cmp::Ordering::Equal) => 0.5,
+                            _ => 0.0,
+                        };
+                    }
+                }
+                wins / (xs.len() * ys.len()) as f64
+            })
+            .collect();
+        mean(&per_task)
+    };
+    // The reference: resample values as the bootstrap's stream does (x tasks, then y).
+    let reference = |x: &[Vec<f64>], y: &[Vec<f64>], b: &Bootstrap| {
+        let mut rng = farm::rng::ChaCha8Rng::seed_from_u64(b.seed);
+        let mut stats: Vec<f64> = (0..b.resamples)
+            .map(|_| {
+                let mut draw = |tasks: &[Vec<f64>]| -> Vec<Vec<f64>> {
+                    tasks
+                        .iter()
+                        .map(|t| {
+                            (0..t.len())
+                                .map(|_| t[rng.random_range(0..t.len())])
+                                .collect()
+                        })
+                        .collect()
+                };
+                let xs = draw(x);
+                let ys = draw(y);
+                pairwise(&xs, &ys)
+            })
+            .collect();
+        stats.sort_by(f64::total_cmp);
+        let tail = (1.0 - b.confidence) / 2.0;
+        (quantile(&stats, tail), quantile(&stats, 1.0 - tail))
+    };
+    let mut rng = farm::rng::ChaCha8Rng::seed_from_u64(11);
+    for case in 0..30 {
+        let mut task = |n: usize| -> Vec<f64> {
+            (0..n)
+                .map(|_| match rng.random_range(0..10) {
+                    0 => f64::NAN,
+                    1 => -0.0,
+                    2 => 0.0,
+                    _ => rng.random_range(-3..4) as f64,
+                })
+                .collect()
+        };
+        let x: Vec<Vec<f64>> = (0..3).map(|t| task(1 + t * 4)).collect();
+        let y: Vec<Vec<f64>> = (0..3).map(|t| task(7 - t * 2)).collect();
+        let b = Bootstrap {
+            resamples: 300,
+            confidence: 0.9,
+            seed: case,
+        };
+        let fast = probability_of_improvement_interval(&x, &y, &b);
+        let (low, high) = reference(&x, &y, &b);
+        assert_eq!(
+            (fast.low.to_bits(), fast.high.to_bits()),
+            (low.to_bits(), high.to_bits()),
+            "{x:?} vs {y:?}"
+        );
+    }
+}
+
+/// Φ⁻¹ at the quantiles intervals use, against tabulated values.
+#[test]
+fn normal_quantile_matches_the_table() {
+    use farm::report::stats::normal_quantile;
+    for (p, z) in [
+        (0.975, 1.959963984540054),
+        (0.95, 1.644853626951472),
+        (0.995, 2.575829303548901),
+        (0.5, 0.0),
+        (0.01, -2.326347874040841),
+    ] {
+        assert!(
+            (normal_quantile(p) - z).abs() < 1e-8,
+            "{p}: {}",
+            normal_quantile(p)
+        );
+    }
+}
+
+/// Above BOOTSTRAP_RUNS_MAX runs the band is the normal interval, and it agrees with the
+/// percentile bootstrap it replaces: at 250 skewed runs the ends differ by < 5 % of the
+/// width.
+#[test]
+fn a_large_groups_band_is_the_normal_interval_and_agrees_with_the_bootstrap() {
+    use farm::report::stats::{BOOTSTRAP_RUNS_MAX, mean_interval, normal_mean_interval};
+    use rand::{RngExt, SeedableRng};
+    let mut rng = farm::rng::ChaCha8Rng::seed_from_u64(5);
+    let runs: Vec<f64> = (0..BOOTSTRAP_RUNS_MAX + 50)
+        .map(|_| {
+            let u: f64 = rng.random_range(0.0..1.0);
+            -1000.0 * (1.0 - u).ln() // exponential: skewed, as returns are
+        })
+        .collect();
+    let b = Bootstrap {
+        resamples: 4000,
+        confidence: 0.95,
+        seed: 1,
+    };
+    let band = mean_interval(&runs, &b, &mut rng);
+    let normal = normal_mean_interval(&runs, 0.95);
+    assert_eq!((band.low, band.high), (normal.low, normal.high));
+    // The bootstrap the band would have been.
+    let mut draws = farm::rng::ChaCha8Rng::seed_from_u64(2);
+    let mut means: Vec<f64> = (0..b.resamples)
+        .map(|_| {
+            let resample: Vec<f64> = (0..runs.len())
+                .map(|_| runs[draws.random_range(0..runs.len())])
+                .collect();
+            mean(&resample)
+        })
+        .collect();
+    means.sort_by(f64::total_cmp);
+    let (low, high) = (quantile(&means, 0.025), quantile(&means, 0.975));
+    let width = high - low;
+    assert!(
+        (normal.low - low).abs() < 0.05 * width,
+        "{normal:?} vs [{low}, {high}]"
+    );
+    assert!(
+        (normal.high - high).abs() < 0.05 * width,
+        "{normal:?} vs [{low}, {high}]"
+    );
+}

@@ -245,9 +245,9 @@ fn a_store_error_names_its_cause_once() {
     );
 }
 
-#[test]
-fn the_best_100_episode_success_window_is_found_per_job() {
-    let (store, _) = fresh_store("window");
+/// Job A: 30 collisions, 90 goals, 80 collisions: best window 90 %, last 100 20 %.
+/// Job B: 40 episodes, one goal in four: fewer than a window, so the best is all of them.
+fn window_jobs(store: &Store) -> (String, String) {
     let with = |index: u64, outcome: Outcome| match episode(index) {
         TrainEvent::EpisodeFinished(mut e) => {
             e.outcome = outcome;
@@ -255,44 +255,110 @@ fn the_best_100_episode_success_window_is_found_per_job() {
         }
         _ => unreachable!(),
     };
-    // Job A: 30 collisions, 90 goals, 80 collisions: best window 90 %, last 100 20 %.
-    let a = store
-        .claim("tiny", None, STALE, false)
+    let mut keys = Vec::new();
+    for outcomes in [
+        (0..200u64)
+            .map(|i| match i {
+                30..120 => Outcome::Goal,
+                _ => Outcome::Collision,
+            })
+            .collect::<Vec<_>>(),
+        (0..40u64)
+            .map(|i| {
+                if i % 4 == 0 {
+                    Outcome::Goal
+                } else {
+                    Outcome::Timeout
+                }
+            })
+            .collect(),
+    ] {
+        let key = store
+            .claim("tiny", None, STALE, false)
+            .unwrap()
+            .unwrap()
+            .key;
+        let events: Vec<_> = outcomes
+            .into_iter()
+            .enumerate()
+            .map(|(i, o)| (key.clone(), with(i as u64, o)))
+            .collect();
+        store.record(&events).unwrap();
+        let episodes = store.episodes(&key).unwrap();
+        store
+            .finish(&key, &Summary::of(&episodes, 0, 0, 1.0), b"policy")
+            .unwrap();
+        keys.push(key);
+    }
+    (keys[0].clone(), keys[1].clone())
+}
+
+fn best_windows(store: &Store) -> Vec<(String, f64)> {
+    store
+        .jobs("tiny")
         .unwrap()
-        .unwrap()
-        .key;
-    let outcomes = (0..200u64).map(|i| match i {
-        30..120 => Outcome::Goal,
-        _ => Outcome::Collision,
-    });
-    let events: Vec<_> = outcomes
-        .enumerate()
-        .map(|(i, o)| (a.clone(), with(i as u64, o)))
-        .collect();
-    store.record(&events).unwrap();
-    // Job B: 40 episodes, one goal in four: fewer than a window, so the best is all of them.
-    let b = store
-        .claim("tiny", None, STALE, false)
-        .unwrap()
-        .unwrap()
-        .key;
-    let events: Vec<_> = (0..40u64)
-        .map(|i| {
-            let o = if i % 4 == 0 {
-                Outcome::Goal
-            } else {
-                Outcome::Timeout
-            };
-            (b.clone(), with(i, o))
-        })
-        .collect();
-    store.record(&events).unwrap();
-    let jobs = store.jobs("tiny").unwrap();
-    let best = |key: &str| jobs.iter().find(|j| j.key == key).unwrap().best100_success;
-    assert_eq!(best(&a), Some(0.9));
-    assert_eq!(best(&b), Some(0.25));
-    assert_eq!(
-        jobs.iter().filter(|j| j.best100_success.is_none()).count(),
-        2
+        .into_iter()
+        .filter_map(|j| Some((j.key, j.summary?.best100_success)))
+        .collect()
+}
+
+#[test]
+fn the_best_100_episode_success_window_is_kept_with_each_summary() {
+    let (store, _) = fresh_store("window");
+    let (a, b) = window_jobs(&store);
+    assert_eq!(best_windows(&store), vec![(a, 0.9), (b, 0.25)]);
+}
+
+/// A store finished before schema 5 has no stored best window: read as it is, the
+/// readers compute it from the episodes; opened by a writer, migration 5 fills it in
+/// with the same numbers Summary::of gives.
+#[test]
+fn stores_before_schema_5_get_the_same_best_windows() {
+    let (store, path) = fresh_store("window-old");
+    let expected = {
+        let (a, b) = window_jobs(&store);
+        vec![(a, 0.9), (b, 0.25)]
+    };
+    drop(store);
+    // Back to schema 4, as a store written by the previous farm was.
+    let old = sqlite_with_python(
+        &path,
+        "ALTER TABLE summaries DROP COLUMN best100_success;
+         DELETE FROM _sqlx_migrations WHERE version = 5;",
     );
+    assert!(old.success(), "sqlite3 failed");
+    let reader = Store::open_read_only(&path).unwrap();
+    assert_eq!(best_windows(&reader), expected);
+    drop(reader);
+    let writer = Store::open(&path).unwrap();
+    assert_eq!(best_windows(&writer), expected);
+    drop(writer);
+    // And the migration stored them: the column itself, read with SQL.
+    let stored = std::process::Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3, sys; c = sqlite3.connect(sys.argv[1]); \
+             print(sorted(v for (v,) in c.execute('SELECT best100_success FROM summaries')))",
+        ])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(
+        String::from_utf8_lossy(&stored.stdout).trim(),
+        "[0.25, 0.9]"
+    );
+}
+
+/// Runs SQL on the store file with Python's sqlite3 (the farm's own API cannot undo a
+/// migration, which is the point).
+fn sqlite_with_python(path: &std::path::Path, sql: &str) -> std::process::ExitStatus {
+    std::process::Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3, sys; c = sqlite3.connect(sys.argv[1]); c.executescript(sys.argv[2]); c.commit()",
+        ])
+        .arg(path)
+        .arg(sql)
+        .status()
+        .unwrap()
 }

@@ -107,6 +107,9 @@ pub struct Summary {
     pub eval_steps: u64,
     /// Wall time of the attempt that finished.
     pub wall_seconds: f64,
+    /// The best success rate over any [`SUCCESS_WINDOW`] consecutive episodes (over all
+    /// of them if fewer): with the last-100 rate it says whether a run collapsed.
+    pub best100_success: f64,
 }
 
 impl Summary {
@@ -126,7 +129,19 @@ impl Summary {
             .sum::<f64>()
             / n;
         let rate = |o: Outcome| tail.iter().filter(|e| e.outcome == o).count() as f64 / n;
+        let window = (SUCCESS_WINDOW as usize).min(episodes.len()).max(1);
+        let goal = |e: &EpisodeRecord| usize::from(e.outcome == Outcome::Goal);
+        let mut goals: usize = episodes[..window.min(episodes.len())]
+            .iter()
+            .map(goal)
+            .sum();
+        let mut best_goals = goals;
+        for i in window..episodes.len() {
+            goals = goals + goal(&episodes[i]) - goal(&episodes[i - window]);
+            best_goals = best_goals.max(goals);
+        }
         Summary {
+            best100_success: best_goals as f64 / window as f64,
             last100_mean: mean,
             last100_var: var,
             success_rate: rate(Outcome::Goal),
@@ -593,7 +608,8 @@ impl Store {
                     .await?;
                 sqlx::query(
                     "INSERT INTO summaries (job, last100_mean, last100_var, success_rate, collision_rate,
-                         episodes, env_steps, eval_steps, wall_seconds) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                         episodes, env_steps, eval_steps, wall_seconds, best100_success)
+                     VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 )
                 .bind(key)
                 .bind(summary.last100_mean)
@@ -604,6 +620,7 @@ impl Store {
                 .bind(summary.env_steps as i64)
                 .bind(summary.eval_steps as i64)
                 .bind(summary.wall_seconds)
+                .bind(summary.best100_success)
                 .execute(&mut *tx)
                 .await?;
                 sqlx::query(
@@ -743,6 +760,20 @@ impl Store {
             .collect()
     }
 
+    /// The returns of a job's stored episodes, in episode order: what a reward curve
+    /// needs, without decoding the other eight columns of [`Store::episodes`].
+    pub fn episode_returns(&self, key: &str) -> Result<Vec<f64>, StoreError> {
+        self.runtime
+            .block_on(
+                sqlx::query_scalar(
+                    "SELECT episode_return FROM episodes WHERE job = ? ORDER BY episode",
+                )
+                .bind(key)
+                .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.sql(e))
+    }
+
     /// The stored bandit pulls of a job, in update order.
     pub fn bandit_pulls(&self, key: &str) -> Result<Vec<BanditPullRecord>, StoreError> {
         let rows = self
@@ -768,6 +799,43 @@ impl Store {
                 })
             })
             .collect()
+    }
+
+    /// What a bandit figure needs of a job's pulls, without decoding every pull's JSON:
+    /// each pull's arm and clip bound in update order, and every arm's value estimate
+    /// after the last pull. `None` for a job without pulls.
+    pub fn pull_history(&self, key: &str) -> Result<Option<PullHistory>, StoreError> {
+        let pulls: Vec<(i64, f64)> = self
+            .runtime
+            .block_on(
+                sqlx::query_as(
+                    "SELECT arm, clip FROM bandit_pulls WHERE job = ? ORDER BY update_index",
+                )
+                .bind(key)
+                .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.sql(e))?;
+        if pulls.is_empty() {
+            return Ok(None);
+        }
+        let last: String = self
+            .runtime
+            .block_on(
+                sqlx::query_scalar(
+                    "SELECT arm_values FROM bandit_pulls WHERE job = ?
+                     ORDER BY update_index DESC LIMIT 1",
+                )
+                .bind(key)
+                .fetch_one(&self.pool),
+            )
+            .map_err(|e| self.sql(e))?;
+        Ok(Some(PullHistory {
+            pulls: pulls
+                .into_iter()
+                .map(|(arm, clip)| (arm as usize, clip))
+                .collect(),
+            final_values: self.parse_json(&last, "arm_values")?,
+        }))
     }
 
     /// The stored trajectories of a job, by layout.
@@ -899,12 +967,9 @@ pub struct JobRow {
     pub started_at: Option<f64>,
     /// When it finished (unix s).
     pub finished_at: Option<f64>,
-    /// The best success rate over any window of 100 consecutive episodes stored (of all
-    /// of them if fewer): with the last-100 rate it says whether a run collapsed.
-    pub best100_success: Option<f64>,
 }
 
-/// Episodes per window of [`JobRow::best100_success`] (the summaries' last-100 window).
+/// Episodes per window of [`Summary::best100_success`] (the summaries' last-100 window).
 pub const SUCCESS_WINDOW: i64 = 100;
 
 impl Store {
@@ -924,7 +989,7 @@ impl Store {
         let rows = self
             .runtime
             .block_on(
-                sqlx::query(
+                sqlx::query(sqlx::AssertSqlSafe(format!(
                     "SELECT j.key, s.variant, s.axes, j.algorithm, j.env, j.difficulty, j.arms, j.seed, j.status,
                             j.attempts, j.error, j.started_at, j.finished_at,
                             -- A done job's counts are in its row; only the others' are counted.
@@ -933,35 +998,46 @@ impl Store {
                             CASE WHEN j.status = 'done' AND j.episodes IS NOT NULL THEN j.episodes
                                  ELSE (SELECT COUNT(*) FROM episodes e WHERE e.job = j.key) END,
                             m.last100_mean, m.last100_var, m.success_rate, m.collision_rate, m.episodes,
-                            m.env_steps, m.eval_steps, m.wall_seconds
+                            m.env_steps, m.eval_steps, m.wall_seconds, {best}
                      FROM jobs j JOIN sweep_jobs s ON s.key = j.key LEFT JOIN summaries m ON m.job = j.key
                      WHERE s.sweep = ? ORDER BY s.position",
-                )
+                    // Stores before schema 5 lack the column; their best windows are
+                    // computed from the episodes below.
+                    best = if self.schema >= 5 {
+                        "m.best100_success"
+                    } else {
+                        "NULL"
+                    }
+                )))
                 .bind(sweep)
                 .fetch_all(&self.pool),
             )
             .map_err(|e| self.sql(e))?;
-        // One pass over the sweep's episodes: a sliding count of goals per job (SQLite has
-        // no lateral joins, so not a subquery per job).
-        let best: std::collections::HashMap<String, f64> = self
-            .runtime
-            .block_on(
-                sqlx::query_as::<_, (String, f64)>(
-                    "SELECT job, MAX(goals) * 1.0 / MIN(?2, MAX(n)) FROM (
+        // A store of schema < 5 (read as it is): one pass over the sweep's episodes, a
+        // sliding count of goals per job (SQLite has no lateral joins, so not a subquery
+        // per job). Migration 5 stores the same number with each summary.
+        let computed: std::collections::HashMap<String, f64> = if self.schema >= 5 {
+            Default::default()
+        } else {
+            self.runtime
+                .block_on(
+                    sqlx::query_as::<_, (String, f64)>(
+                        "SELECT job, MAX(goals) * 1.0 / MIN(?2, MAX(n)) FROM (
                          SELECT e.job, e.episode,
                                 SUM(e.outcome = 'goal') OVER (PARTITION BY e.job ORDER BY e.episode
                                     ROWS BETWEEN ?2 - 1 PRECEDING AND CURRENT ROW) AS goals,
                                 COUNT(*) OVER (PARTITION BY e.job) AS n
                          FROM episodes e JOIN sweep_jobs s ON s.key = e.job WHERE s.sweep = ?1)
                      WHERE episode >= MIN(?2, n) - 1 GROUP BY job",
+                    )
+                    .bind(sweep)
+                    .bind(SUCCESS_WINDOW)
+                    .fetch_all(&self.pool),
                 )
-                .bind(sweep)
-                .bind(SUCCESS_WINDOW)
-                .fetch_all(&self.pool),
-            )
-            .map_err(|e| self.sql(e))?
-            .into_iter()
-            .collect();
+                .map_err(|e| self.sql(e))?
+                .into_iter()
+                .collect()
+        };
         Ok(rows
             .iter()
             .map(|r| {
@@ -976,9 +1052,12 @@ impl Store {
                     env_steps: r.get::<i64, _>(20) as u64,
                     eval_steps: r.get::<i64, _>(21) as u64,
                     wall_seconds: r.get(22),
+                    best100_success: r
+                        .get::<Option<f64>, _>(23)
+                        .or_else(|| computed.get(&key).copied())
+                        .unwrap_or(f64::NAN),
                 });
                 JobRow {
-                    best100_success: best.get(&key).copied(),
                     key,
                     variant: r.get(1),
                     axes: serde_json::from_str(&axes).unwrap_or_default(),
@@ -999,6 +1078,15 @@ impl Store {
             })
             .collect())
     }
+}
+
+/// A job's bandit pulls as [`Store::pull_history`] reads them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PullHistory {
+    /// (arm, clip bound) of each pull, in update order.
+    pub pulls: Vec<(usize, f64)>,
+    /// Every arm's value estimate after the last pull (`None`: never tried).
+    pub final_values: Vec<Option<f64>>,
 }
 
 /// What [`Store::merge_from`] did, job by job.

@@ -54,8 +54,19 @@ fn clip_levels(runs: &[BanditRun]) -> Vec<f64> {
     levels
 }
 
-/// The heat-strip figure: one row per run, one column per update, coloured by ε.
+/// Runs up to which [`render_pulls`] draws a strip per run; beyond, a row per group.
+pub const STRIPS_MAX: usize = 48;
+
+/// Columns of the per-group figure: updates are binned down to this many.
+const SHARE_BINS: usize = 100;
+
+/// The heat-strip figure: one row per run, one column per update, coloured by ε. Beyond
+/// [`STRIPS_MAX`] runs (a strip per run would be unreadable, and at 10,000 runs the SVG
+/// too large to rasterise) it is [`render_pull_shares`] instead.
 pub fn render_pulls(title: &str, runs: &[BanditRun]) -> String {
+    if runs.len() > STRIPS_MAX {
+        return render_pull_shares(title, runs);
+    }
     let levels = clip_levels(runs);
     let level_colour = |clip: f64| {
         let rank = levels.iter().position(|&l| l == clip).unwrap_or(0);
@@ -138,6 +149,117 @@ pub fn render_pulls(title: &str, runs: &[BanditRun]) -> String {
     canvas.finish()
 }
 
+/// One row per group: at each stretch of updates (at most [`SHARE_BINS`] columns), the
+/// share of its runs' pulls that went to each clip bound, stacked from the smallest ε at
+/// the top. Its size depends on groups, columns and arms, not on runs.
+pub fn render_pull_shares(title: &str, runs: &[BanditRun]) -> String {
+    let levels = clip_levels(runs);
+    let colours: Vec<String> = levels
+        .iter()
+        .enumerate()
+        .map(|(rank, _)| viridis(rank as f64 / (levels.len().max(2) - 1) as f64))
+        .collect();
+    let mut groups: Vec<(&str, Vec<&BanditRun>)> = Vec::new();
+    for run in runs {
+        match groups.iter_mut().find(|(g, _)| *g == run.group) {
+            Some((_, members)) => members.push(run),
+            None => groups.push((&run.group, vec![run])),
+        }
+    }
+    let updates = runs
+        .iter()
+        .map(|r| r.pulled.len())
+        .max()
+        .unwrap_or(0)
+        .max(1);
+    let bins = updates.min(SHARE_BINS);
+    let (left, width, row) = (230.0, 1000.0, 60.0);
+    let plot_width = width - 40.0;
+    let items: Vec<(&str, String)> = levels
+        .iter()
+        .zip(&colours)
+        .map(|(l, c)| (c.as_str(), format!("ε = {l}")))
+        .collect();
+    let legend_height = 20.0 * legend_rows(plot_width, &items) as f64;
+    let strip_height = row * groups.len() as f64;
+    let height = 50.0 + strip_height + 50.0 + legend_height + 10.0;
+    let mut canvas = Canvas::new(left + width - 40.0 + 30.0, height);
+    canvas.text(left, 30.0, 17.0, "start", "#111", title);
+    let cell = plot_width / bins as f64;
+    let mut counts = vec![0usize; levels.len()];
+    for (g, (name, members)) in groups.iter().enumerate() {
+        let top = 50.0 + g as f64 * row;
+        canvas.text(left - 8.0, top + row * 0.45, 11.0, "end", "#222", name);
+        canvas.text(
+            left - 8.0,
+            top + row * 0.45 + 14.0,
+            11.0,
+            "end",
+            "#555",
+            &format!("{} runs, share of pulls", members.len()),
+        );
+        for bin in 0..bins {
+            let (from, to) = (bin * updates / bins, (bin + 1) * updates / bins);
+            counts.fill(0);
+            for run in members {
+                for &clip in run
+                    .pulled
+                    .get(from..to.min(run.pulled.len()))
+                    .unwrap_or(&[])
+                {
+                    if let Some(level) = levels.iter().position(|&l| l == clip) {
+                        counts[level] += 1;
+                    }
+                }
+            }
+            let total: usize = counts.iter().sum();
+            if total == 0 {
+                continue;
+            }
+            let mut y = top;
+            for (level, &count) in counts.iter().enumerate().filter(|(_, c)| **c > 0) {
+                let share = count as f64 / total as f64;
+                let h = share * (row - 4.0);
+                canvas.raw(&format!(
+                    "<rect x=\"{:.2}\" y=\"{y:.2}\" width=\"{:.2}\" height=\"{h:.2}\" fill=\"{}\"><title>updates {}–{}: ε = {}, {:.0} % of pulls</title></rect>\n",
+                    left + bin as f64 * cell,
+                    cell,
+                    colours[level],
+                    from,
+                    to - 1,
+                    escape(&levels[level].to_string()),
+                    100.0 * share
+                ));
+                y += h;
+            }
+        }
+    }
+    let axes = Axes::new(
+        (left, 50.0, plot_width, strip_height.max(row)),
+        (0.0, updates as f64),
+        (0.0, 1.0),
+    );
+    let bottom = 50.0 + strip_height;
+    for &v in &super::svg::nice_ticks(0.0, updates as f64, 8) {
+        if v > updates as f64 {
+            continue;
+        }
+        let x = axes.x.at(v);
+        canvas.line((x, bottom), (x, bottom + 4.0), "#444", 1.0);
+        canvas.text(x, bottom + 16.0, 11.0, "middle", "#444", &format!("{v:.0}"));
+    }
+    canvas.text(
+        left + plot_width / 2.0,
+        bottom + 34.0,
+        13.0,
+        "middle",
+        "#222",
+        "PPO update (share of each group's pulls per clip bound)",
+    );
+    legend(&mut canvas, left, bottom + 46.0, plot_width, &items);
+    canvas.finish()
+}
+
 /// Each group's final arm values (mean over its runs) against the arm's clip bound.
 pub fn render_values(title: &str, runs: &[BanditRun]) -> String {
     let mut groups: Vec<(&str, Vec<&BanditRun>)> = Vec::new();
@@ -191,4 +313,46 @@ pub fn render_values(title: &str, runs: &[BanditRun]) -> String {
         }
     }
     chart.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn runs(count: usize, updates: usize) -> Vec<BanditRun> {
+        let clips = vec![0.1, 0.2, 0.3];
+        (0..count)
+            .map(|i| BanditRun {
+                group: format!("g{}", i % 3),
+                seed: i as i64,
+                // Group g0 pulls only 0.1 in its first half, then everything in turn.
+                pulled: (0..updates)
+                    .map(|u| {
+                        if i % 3 == 0 && u < updates / 2 {
+                            0.1
+                        } else {
+                            clips[(u + i) % 3]
+                        }
+                    })
+                    .collect(),
+                clips: clips.clone(),
+                final_values: vec![Some(1.0), None, Some(2.0)],
+            })
+            .collect()
+    }
+
+    #[test]
+    fn many_runs_become_one_row_per_group_of_bounded_size() {
+        let few = render_pulls("t", &runs(STRIPS_MAX, 40));
+        assert!(few.contains("seed 0"), "a strip per run up to STRIPS_MAX");
+        let many = render_pulls("t", &runs(3000, 300));
+        assert!(!many.contains("seed 0"));
+        assert!(many.contains("1000 runs, share of pulls"));
+        let rects = many.matches("<rect").count();
+        // 3 groups x 100 columns x 3 arms at most, plus the canvas's own.
+        assert!(rects <= 3 * SHARE_BINS * 3 + 5, "{rects} rects");
+        // g0's first column is all ε = 0.1; a later one splits in thirds.
+        assert!(many.contains("updates 0–2: ε = 0.1, 100 % of pulls"));
+        assert!(many.contains("updates 297–299: ε = 0.1, 33 % of pulls"));
+    }
 }

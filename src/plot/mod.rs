@@ -78,10 +78,7 @@ pub fn sweep_figures(
                 runs: g
                     .jobs
                     .iter()
-                    .map(|j| {
-                        let episodes = store.episodes(&j.key)?;
-                        Ok(episodes.iter().map(|e| e.episode_return).collect())
-                    })
+                    .map(|j| store.episode_returns(&j.key))
                     .collect::<Result<_, StoreError>>()?,
             })
         })
@@ -135,20 +132,21 @@ pub fn sweep_figures(
     let mut runs = Vec::new();
     for g in &groups {
         for job in &g.jobs {
-            let pulls = store.bandit_pulls(&job.key)?;
-            let Some(last) = pulls.last() else { continue };
+            let Some(history) = store.pull_history(&job.key)? else {
+                continue;
+            };
             // Each pull names its arm's clip bound; the bandit tries every arm first, so
             // the pulls spell out the whole arm set (an arm never pulled stays NaN).
-            let mut clips = vec![f64::NAN; last.values.len()];
-            for p in &pulls {
-                clips[p.arm] = p.clip;
+            let mut clips = vec![f64::NAN; history.final_values.len()];
+            for &(arm, clip) in &history.pulls {
+                clips[arm] = clip;
             }
             runs.push(bandit::BanditRun {
                 group: g.label.clone(),
                 seed: job.seed,
-                pulled: pulls.iter().map(|p| p.clip).collect(),
+                pulled: history.pulls.iter().map(|&(_, clip)| clip).collect(),
                 clips,
-                final_values: last.values.clone(),
+                final_values: history.final_values,
             });
         }
     }

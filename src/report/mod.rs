@@ -7,6 +7,7 @@ pub mod bandit;
 pub mod stats;
 
 use crate::farm::store::JobRow;
+use rayon::prelude::*;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 
@@ -220,7 +221,12 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
                 };
                 tasks[index].returns.push(summary.last100_mean);
                 tasks[index].successes.push(summary.success_rate);
-                let best = job.best100_success.unwrap_or(summary.success_rate);
+                // NaN only for a job of an old store with no episodes stored.
+                let best = if summary.best100_success.is_nan() {
+                    summary.success_rate
+                } else {
+                    summary.best100_success
+                };
                 tasks[index]
                     .drops
                     .push((best - summary.success_rate).max(0.0));
@@ -229,8 +235,10 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
         })
         .filter(|(_, tasks)| !tasks.is_empty())
         .collect();
+    // Every interval seeds its own bootstrap stream, so computing them in parallel gives
+    // the same numbers as one after another.
     let groups = scored
-        .iter()
+        .par_iter()
         .map(|(g, tasks)| {
             let scores: Vec<Vec<f64>> = tasks.iter().map(|t| t.returns.clone()).collect();
             let successes: Vec<Vec<f64>> = tasks.iter().map(|t| t.successes.clone()).collect();
@@ -257,12 +265,15 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
             }
         })
         .collect();
-    let mut improvements = Vec::new();
-    for (gx, x_tasks) in &scored {
-        for (gy, y_tasks) in &scored {
-            if std::ptr::eq(gx, gy) {
-                continue;
-            }
+    type Scored<'a> = (Group<'a>, Vec<TaskScores>);
+    let pairs: Vec<(&Scored, &Scored)> = scored
+        .iter()
+        .flat_map(|x| scored.iter().map(move |y| (x, y)))
+        .filter(|(x, y)| !std::ptr::eq(*x, *y))
+        .collect();
+    let improvements = pairs
+        .par_iter()
+        .filter_map(|((gx, x_tasks), (gy, y_tasks))| {
             let (x, y): (Vec<Vec<f64>>, Vec<Vec<f64>>) = x_tasks
                 .iter()
                 .filter_map(|x_task| {
@@ -271,16 +282,16 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
                 })
                 .unzip();
             if x.is_empty() {
-                continue;
+                return None;
             }
-            improvements.push(Improvement {
+            Some(Improvement {
                 x: gx.label.clone(),
                 y: gy.label.clone(),
                 tasks: x.len(),
                 probability: stats::probability_of_improvement_interval(&x, &y, bootstrap),
-            });
-        }
-    }
+            })
+        })
+        .collect();
     Statistics {
         confidence: bootstrap.confidence,
         task_dimensions,
@@ -315,7 +326,6 @@ mod tests {
             summary: None,
             started_at: None,
             finished_at: None,
-            best100_success: None,
         }
     }
 

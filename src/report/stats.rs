@@ -120,26 +120,32 @@ pub fn aggregate_interval(
 /// `y[t]` are the runs of both groups on task `t`.
 pub fn probability_of_improvement(x: &[Vec<f64>], y: &[Vec<f64>]) -> f64 {
     assert_eq!(x.len(), y.len(), "both groups need the same tasks");
-    let mut sorted = Vec::new();
+    let (mut sorted_x, mut sorted_y) = (Vec::new(), Vec::new());
     let per_task: Vec<f64> = x
         .iter()
         .zip(y)
         .map(|(xs, ys)| {
-            // A rank count, O((n + m) log m) instead of comparing all n·m pairs: for each
-            // x, the y below it and the y equal to it, by binary search in sorted y. A NaN
-            // on either side wins nothing, as it compares with nothing.
-            sorted.clear();
-            sorted.extend(ys.iter().copied().filter(|b| !b.is_nan()));
-            sorted.sort_by(f64::total_cmp);
-            let wins: f64 = xs
-                .iter()
-                .filter(|a| !a.is_nan())
-                .map(|&a| {
-                    let below = sorted.partition_point(|&b| b < a);
-                    let not_above = sorted.partition_point(|&b| b <= a);
-                    below as f64 + 0.5 * (not_above - below) as f64
-                })
-                .sum();
+            // A rank count, O((n + m) log(n + m)) instead of comparing all n·m pairs: both
+            // sorted, one walk counts for each x the y below it and the y equal to it. A
+            // NaN on either side wins nothing, as it compares with nothing. The counts are
+            // integers and halves, so their sum is exact in any order.
+            for (values, sorted) in [(xs, &mut sorted_x), (ys, &mut sorted_y)] {
+                sorted.clear();
+                sorted.extend(values.iter().copied().filter(|v| !v.is_nan()));
+                sorted.sort_unstable_by(f64::total_cmp);
+            }
+            let (mut below, mut not_above) = (0, 0);
+            let mut wins = 0.0;
+            for &a in &sorted_x {
+                while below < sorted_y.len() && sorted_y[below] < a {
+                    below += 1;
+                }
+                not_above = not_above.max(below);
+                while not_above < sorted_y.len() && sorted_y[not_above] <= a {
+                    not_above += 1;
+                }
+                wins += below as f64 + 0.5 * (not_above - below) as f64;
+            }
             wins / (xs.len() * ys.len()) as f64
         })
         .collect();
@@ -148,31 +154,118 @@ pub fn probability_of_improvement(x: &[Vec<f64>], y: &[Vec<f64>]) -> f64 {
 
 /// [`probability_of_improvement`] with a stratified bootstrap interval: the runs of both
 /// groups are resampled, independently, within each task.
+///
+/// A resample is drawn as [`resample_into`] draws it (same stream, same order: every x
+/// task, then every y task), but kept as a count per run in sorted order, so P(X > Y) of a
+/// resample is one walk over the counts instead of two sorts: at 2000 runs a group that
+/// was most of `report --stats`'s time.
 pub fn probability_of_improvement_interval(
     x: &[Vec<f64>],
     y: &[Vec<f64>],
     bootstrap: &Bootstrap,
 ) -> Interval {
+    assert_eq!(x.len(), y.len(), "both groups need the same tasks");
     let estimate = probability_of_improvement(x, y);
     let mut rng = ChaCha8Rng::seed_from_u64(bootstrap.seed);
-    let mut xs: Vec<Vec<f64>> = x.iter().map(|t| Vec::with_capacity(t.len())).collect();
-    let mut ys: Vec<Vec<f64>> = y.iter().map(|t| Vec::with_capacity(t.len())).collect();
+    let (xs, ys): (Vec<Ranked>, Vec<Ranked>) = (
+        x.iter().map(|t| Ranked::new(t)).collect(),
+        y.iter().map(|t| Ranked::new(t)).collect(),
+    );
+    let mut x_counts: Vec<Vec<u32>> = xs.iter().map(|t| vec![0; t.sorted.len()]).collect();
+    let mut y_counts: Vec<Vec<u32>> = ys.iter().map(|t| vec![0; t.sorted.len()]).collect();
     let mut statistics: Vec<f64> = (0..bootstrap.resamples)
         .map(|_| {
-            for (task, out) in x.iter().zip(&mut xs).chain(y.iter().zip(&mut ys)) {
-                out.clear();
-                resample_into(task, &mut rng, out);
+            for (task, counts) in xs
+                .iter()
+                .zip(&mut x_counts)
+                .chain(ys.iter().zip(&mut y_counts))
+            {
+                task.resample_counts(&mut rng, counts);
             }
-            probability_of_improvement(&xs, &ys)
+            let per_task: Vec<f64> = (0..xs.len())
+                .map(|t| {
+                    let wins =
+                        wins_of_counts(&xs[t].sorted, &x_counts[t], &ys[t].sorted, &y_counts[t]);
+                    wins / (xs[t].len * ys[t].len) as f64
+                })
+                .collect();
+            mean(&per_task)
         })
         .collect();
     percentile_interval(estimate, &mut statistics, bootstrap.confidence)
 }
 
+/// One task's runs, ready for counted resampling: the non-NaN values sorted, and for
+/// each run its place among them (`None` for a NaN, which wins nothing).
+struct Ranked {
+    sorted: Vec<f64>,
+    place: Vec<Option<usize>>,
+    len: usize,
+}
+
+impl Ranked {
+    fn new(values: &[f64]) -> Ranked {
+        let mut order: Vec<usize> = (0..values.len()).filter(|&i| !values[i].is_nan()).collect();
+        order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
+        let mut place = vec![None; values.len()];
+        for (rank, &i) in order.iter().enumerate() {
+            place[i] = Some(rank);
+        }
+        Ranked {
+            sorted: order.iter().map(|&i| values[i]).collect(),
+            place,
+            len: values.len(),
+        }
+    }
+
+    /// How often each sorted value is drawn in one resample of `len` runs.
+    fn resample_counts(&self, rng: &mut ChaCha8Rng, counts: &mut [u32]) {
+        counts.fill(0);
+        for _ in 0..self.len {
+            if let Some(rank) = self.place[rng.random_range(0..self.len)] {
+                counts[rank] += 1;
+            }
+        }
+    }
+}
+
+/// Σ over drawn x of (drawn y below it + ½ drawn y equal to it), from sorted values and
+/// their counts. Integers and halves: exact in f64, in any order of summation.
+fn wins_of_counts(x: &[f64], x_counts: &[u32], y: &[f64], y_counts: &[u32]) -> f64 {
+    let (mut j, mut below) = (0, 0u64);
+    let mut wins = 0.0;
+    for (&a, &n) in x.iter().zip(x_counts) {
+        if n == 0 {
+            continue;
+        }
+        while j < y.len() && y[j] < a {
+            below += y_counts[j] as u64;
+            j += 1;
+        }
+        let mut equal = 0u64;
+        let mut k = j;
+        while k < y.len() && y[k] <= a {
+            equal += y_counts[k] as u64;
+            k += 1;
+        }
+        wins += n as f64 * (below as f64 + 0.5 * equal as f64);
+    }
+    wins
+}
+
+/// Runs above which [`mean_interval`] uses the normal interval instead of the bootstrap.
+pub const BOOTSTRAP_RUNS_MAX: usize = 200;
+
 /// Mean across runs at one point with a percentile-bootstrap interval (one task): the
-/// band around a learning curve.
+/// band around a learning curve. Beyond [`BOOTSTRAP_RUNS_MAX`] runs it is the normal
+/// interval mean ± z·s/√n instead: the bootstrap of a mean converges to it, and at 2000
+/// runs × 400 points × 1000 resamples the bootstrap was a minute of every `farm plot`
+/// (issue 15). `rng` is not drawn from then.
 pub fn mean_interval(runs: &[f64], bootstrap: &Bootstrap, rng: &mut ChaCha8Rng) -> Interval {
     let estimate = mean(runs);
+    if runs.len() > BOOTSTRAP_RUNS_MAX {
+        return normal_mean_interval(runs, bootstrap.confidence);
+    }
     let mut resample = Vec::with_capacity(runs.len());
     let mut statistics: Vec<f64> = (0..bootstrap.resamples)
         .map(|_| {
@@ -182,6 +275,75 @@ pub fn mean_interval(runs: &[f64], bootstrap: &Bootstrap, rng: &mut ChaCha8Rng) 
         })
         .collect();
     percentile_interval(estimate, &mut statistics, bootstrap.confidence)
+}
+
+/// The normal (Wald) interval of the mean of `runs`: mean ± z·s/√n, s the sample std.
+pub fn normal_mean_interval(runs: &[f64], confidence: f64) -> Interval {
+    let n = runs.len() as f64;
+    let estimate = mean(runs);
+    let s = if runs.len() > 1 {
+        (runs.iter().map(|v| (v - estimate).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else {
+        0.0
+    };
+    let half = normal_quantile(0.5 + confidence / 2.0) * s / n.sqrt();
+    Interval {
+        estimate,
+        low: estimate - half,
+        high: estimate + half,
+    }
+}
+
+/// The standard normal quantile Φ⁻¹(p), 0 < p < 1 (Acklam's rational approximation,
+/// relative error below 1.2e-9).
+pub fn normal_quantile(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.38357751867269e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [
+        7.784695709041462e-3,
+        3.224671290700398e-1,
+        2.445134137142996,
+        3.754408661907416,
+    ];
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if p <= 0.0 {
+        f64::NEG_INFINITY
+    } else if p >= 1.0 {
+        f64::INFINITY
+    } else if p < 0.02425 {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p > 1.0 - 0.02425 {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
 }
 
 fn resample_into(values: &[f64], rng: &mut ChaCha8Rng, out: &mut Vec<f64>) {
