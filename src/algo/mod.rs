@@ -115,6 +115,27 @@ pub struct RunConfig {
     pub sac: sac::SacConfig,
 }
 
+/// [`RunConfig::defaults`] as JSON, converted once per (algorithm, env) and cloned after:
+/// a 100,000-job expansion resolved each job from a fresh conversion.
+fn defaults_value(algorithm: Algorithm, env: EnvKind) -> Value {
+    use std::sync::OnceLock;
+    static CACHE: [[OnceLock<Value>; 2]; 3] = [const { [const { OnceLock::new() }; 2] }; 3];
+    let a = match algorithm {
+        Algorithm::Ppo => 0,
+        Algorithm::Appo => 1,
+        Algorithm::Sac => 2,
+    };
+    let e = match env {
+        EnvKind::Auv => 0,
+        EnvKind::Pendulum => 1,
+    };
+    CACHE[a][e]
+        .get_or_init(|| {
+            serde_json::to_value(RunConfig::defaults(algorithm, env)).expect("configs serialise")
+        })
+        .clone()
+}
+
 impl RunConfig {
     /// The defaults for `algorithm` on `env`: the paper's values on the AUV, and
     /// documented, validated settings on Pendulum (see each config's `for_env`).
@@ -159,8 +180,7 @@ impl RunConfig {
             Some(k) => from_value::<EnvKind>(k.clone()).map_err(|e| e.within("env.kind"))?,
             None => EnvKind::Auv,
         };
-        let defaults = RunConfig::defaults(algorithm, env_kind);
-        let mut merged = serde_json::to_value(&defaults).expect("configs serialise");
+        let mut merged = defaults_value(algorithm, env_kind);
         merge(&mut merged, overrides);
         // The env goes through its own parser so that its errors keep their paths.
         let env_value = merged

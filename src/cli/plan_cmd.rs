@@ -5,8 +5,8 @@ use crate::farm::manifest::{Job, Manifest};
 use anyhow::Result;
 use clap::Args;
 use serde_json::json;
-use std::collections::BTreeMap;
-use std::io::Write;
+use std::collections::HashMap;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Args)]
@@ -36,30 +36,28 @@ pub fn load(path: &Path) -> Result<(Manifest, Vec<Job>, String)> {
 pub fn run(args: &PlanArgs) -> Result<()> {
     let (manifest, jobs, _) = load(&args.manifest)?;
     // Each job's status in the store, or "new".
-    let mut known: BTreeMap<String, String> = BTreeMap::new();
-    if args.db.exists() {
-        let store = super::report_cmd::open_existing(&args.db)?;
-        for job in &jobs {
-            if let Some((status, _, _)) = store.job_status(&job.key)? {
-                known.insert(job.key.clone(), status);
-            }
-        }
-    }
+    let known: HashMap<String, String> = if args.db.exists() {
+        super::report_cmd::open_existing(&args.db)?.statuses()?
+    } else {
+        HashMap::new()
+    };
     let status_of = |key: &str| known.get(key).map_or("new", String::as_str);
-    let mut out = std::io::stdout().lock();
+    let mut out = BufWriter::new(std::io::stdout().lock());
     if args.json {
-        let rows: Vec<_> = jobs
-            .iter()
-            .map(|j| {
-                json!({"key": j.key, "variant": j.variant, "axes": j.axes, "status": status_of(&j.key),
-                       "config": j.config})
-            })
-            .collect();
-        writeln!(
+        // Streamed a job at a time: 100,000 jobs as one JSON value took 2.9 GB.
+        write!(
             out,
-            "{}",
-            serde_json::to_string_pretty(&json!({"sweep": manifest.name, "jobs": rows}))?
+            "{{\n  \"sweep\": {},\n  \"jobs\": [",
+            serde_json::to_string(&manifest.name)?
         )?;
+        for (i, j) in jobs.iter().enumerate() {
+            let row = json!({"key": j.key, "variant": j.variant, "axes": j.axes,
+                             "status": status_of(&j.key), "config": j.config});
+            out.write_all(if i == 0 { b"\n" } else { b",\n" })?;
+            serde_json::to_writer_pretty(&mut out, &row)?;
+        }
+        writeln!(out, "\n  ]\n}}")?;
+        out.flush()?;
         return Ok(());
     }
     let done = jobs.iter().filter(|j| status_of(&j.key) == "done").count();
@@ -105,5 +103,6 @@ pub fn run(args: &PlanArgs) -> Result<()> {
             axes.join(" ")
         )?;
     }
+    out.flush()?;
     Ok(())
 }

@@ -18,6 +18,7 @@
 
 use crate::algo::{Algorithm, RunConfig};
 use crate::config::ConfigError;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -222,21 +223,35 @@ impl Manifest {
                     ));
                 }
             }
-            for combination in cartesian(&grid) {
-                let mut config = base.clone();
-                for (path, value) in &combination {
-                    set_path(&mut config, path, value.clone());
-                }
-                let resolved = RunConfig::resolve(&config).map_err(|e| {
-                    let origin = match variant {
-                        Some(v) => format!("variant `{}`", v.name),
-                        None => "the base grid".into(),
-                    };
-                    let at = describe(&combination);
-                    ConfigError::new(e.path.clone(), format!("{} (in {origin}{at})", e.message))
-                })?;
-                let key = job_key(&resolved);
-                if let Some(&other) = seen.get(&key) {
+            // Resolving and hashing a job's config is most of an expansion's time and
+            // independent per job: in parallel, collected in order, so the jobs and the
+            // first error reported are what a sequential expansion gives.
+            let resolved: Vec<Result<Job, ConfigError>> = cartesian(&grid)
+                .into_par_iter()
+                .map(|combination| {
+                    let mut config = base.clone();
+                    for (path, value) in &combination {
+                        set_path(&mut config, path, value.clone());
+                    }
+                    let resolved = RunConfig::resolve(&config).map_err(|e| {
+                        let origin = match variant {
+                            Some(v) => format!("variant `{}`", v.name),
+                            None => "the base grid".into(),
+                        };
+                        let at = describe(&combination);
+                        ConfigError::new(e.path.clone(), format!("{} (in {origin}{at})", e.message))
+                    })?;
+                    Ok(Job {
+                        key: job_key(&resolved),
+                        variant: variant.map(|v| v.name.clone()),
+                        axes: combination,
+                        config: resolved,
+                    })
+                })
+                .collect();
+            for job in resolved {
+                let job = job?;
+                if let Some(&other) = seen.get(&job.key) {
                     return Err(ConfigError::new(
                         grid_path.clone(),
                         format!(
@@ -245,7 +260,7 @@ impl Manifest {
                                 "variant `{}`",
                                 v.name
                             )),
-                            describe(&combination),
+                            describe(&job.axes),
                             jobs[other]
                                 .variant
                                 .as_deref()
@@ -254,13 +269,8 @@ impl Manifest {
                         ),
                     ));
                 }
-                seen.insert(key.clone(), jobs.len());
-                jobs.push(Job {
-                    key,
-                    variant: variant.map(|v| v.name.clone()),
-                    axes: combination,
-                    config: resolved,
-                });
+                seen.insert(job.key.clone(), jobs.len());
+                jobs.push(job);
             }
         }
         Ok(jobs)

@@ -18,6 +18,7 @@ use super::shard::Shard;
 use crate::algo::trajectory::TrajectoryRecord;
 use crate::algo::{BanditPullRecord, EpisodeRecord, RunConfig, TrainEvent};
 use crate::env::{EnvConfig, Outcome};
+use rayon::prelude::*;
 use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
 };
@@ -86,6 +87,51 @@ pub struct Claim {
     pub config: RunConfig,
     /// Attempts so far, this one included.
     pub attempts: i64,
+}
+
+/// Jobs per INSERT statement of [`Store::register`]: 8 parameters each, well below
+/// SQLite's limit of 32,766 per statement.
+const REGISTER_BATCH: usize = 500;
+
+/// A job's `jobs` and `sweep_jobs` columns, serialised for [`Store::register`].
+struct RegisteredJob<'a> {
+    key: &'a str,
+    algorithm: &'static str,
+    env: &'static str,
+    difficulty: Option<&'static str>,
+    arms: Option<String>,
+    seed: i64,
+    config: String,
+    position: i64,
+    variant: &'a Option<String>,
+    axes: String,
+}
+
+impl<'a> RegisteredJob<'a> {
+    fn of(position: usize, job: &'a Job) -> Self {
+        let (env, difficulty) = match &job.config.env {
+            EnvConfig::Auv(auv) => ("auv", Some(auv.difficulty.as_str())),
+            EnvConfig::Pendulum(_) => ("pendulum", None),
+        };
+        RegisteredJob {
+            key: &job.key,
+            algorithm: job.config.algorithm.as_str(),
+            env,
+            difficulty,
+            arms: (job.config.algorithm == crate::algo::Algorithm::Appo)
+                .then(|| serde_json::to_value(&job.config.appo.arms).expect("serialises"))
+                .map(|v| {
+                    v.as_str()
+                        .map(String::from)
+                        .unwrap_or_else(|| v.to_string())
+                }),
+            seed: job.config.seed as i64,
+            config: serde_json::to_string(&job.config).expect("configs serialise"),
+            position: position as i64,
+            variant: &job.variant,
+            axes: serde_json::to_string(&job.axes).expect("serialises"),
+        }
+    }
 }
 
 /// What a finished job leaves in `summaries`.
@@ -397,41 +443,44 @@ impl Store {
             // The sweep's job list is the manifest's current expansion; jobs it no longer
             // names keep their rows but leave the sweep.
             sqlx::query("DELETE FROM sweep_jobs WHERE sweep = ?").bind(&manifest.name).execute(&mut *tx).await?;
-            for (position, job) in jobs.iter().enumerate() {
-                let config = serde_json::to_string(&job.config).expect("configs serialise");
-                let (env, difficulty) = match &job.config.env {
-                    EnvConfig::Auv(auv) => ("auv", Some(auv.difficulty.as_str())),
-                    EnvConfig::Pendulum(_) => ("pendulum", None),
-                };
-                let arms = (job.config.algorithm == crate::algo::Algorithm::Appo)
-                    .then(|| serde_json::to_value(&job.config.appo.arms).expect("serialises"))
-                    .map(|v| v.as_str().map(String::from).unwrap_or_else(|| v.to_string()));
-                sqlx::query(
-                    "INSERT INTO jobs (key, algorithm, env, difficulty, arms, seed, config, farm_version)
-                     VALUES (?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT(key) DO NOTHING",
-                )
-                .bind(&job.key)
-                .bind(job.config.algorithm.as_str())
-                .bind(env)
-                .bind(difficulty)
-                .bind(arms)
-                .bind(job.config.seed as i64)
-                .bind(config)
-                .bind(env!("CARGO_PKG_VERSION"))
-                .execute(&mut *tx)
-                .await?;
-                sqlx::query(
-                    "INSERT INTO sweep_jobs (sweep, key, position, variant, axes) VALUES (?, ?, ?, ?, ?)
-                     ON CONFLICT(sweep, key) DO UPDATE SET position = excluded.position,
+            // Rows serialised on the rayon pool, then inserted a few hundred per statement:
+            // one statement per row made registering 100,000 jobs take 10 s.
+            let rows: Vec<RegisteredJob> = jobs
+                .par_iter()
+                .enumerate()
+                .map(|(position, job)| RegisteredJob::of(position, job))
+                .collect();
+            for chunk in rows.chunks(REGISTER_BATCH) {
+                let mut insert = sqlx::QueryBuilder::<Sqlite>::new(
+                    "INSERT INTO jobs (key, algorithm, env, difficulty, arms, seed, config, farm_version) ",
+                );
+                insert.push_values(chunk, |mut row, job| {
+                    row.push_bind(job.key)
+                        .push_bind(job.algorithm)
+                        .push_bind(job.env)
+                        .push_bind(job.difficulty)
+                        .push_bind(&job.arms)
+                        .push_bind(job.seed)
+                        .push_bind(&job.config)
+                        .push_bind(env!("CARGO_PKG_VERSION"));
+                });
+                insert.push(" ON CONFLICT(key) DO NOTHING");
+                insert.build().execute(&mut *tx).await?;
+                let mut member = sqlx::QueryBuilder::<Sqlite>::new(
+                    "INSERT INTO sweep_jobs (sweep, key, position, variant, axes) ",
+                );
+                member.push_values(chunk, |mut row, job| {
+                    row.push_bind(&manifest.name)
+                        .push_bind(job.key)
+                        .push_bind(job.position)
+                        .push_bind(job.variant)
+                        .push_bind(&job.axes);
+                });
+                member.push(
+                    " ON CONFLICT(sweep, key) DO UPDATE SET position = excluded.position,
                          variant = excluded.variant, axes = excluded.axes",
-                )
-                .bind(&manifest.name)
-                .bind(&job.key)
-                .bind(position as i64)
-                .bind(&job.variant)
-                .bind(serde_json::to_string(&job.axes).expect("serialises"))
-                .execute(&mut *tx)
-                .await?;
+                );
+                member.build().execute(&mut *tx).await?;
             }
             tx.commit().await
         })
@@ -928,6 +977,20 @@ impl Store {
                     .fetch_optional(&self.pool),
             )
             .map(|row| row.map(|r| (r.get(0), r.get(1), r.get(2))))
+            .map_err(|e| self.sql(e))
+    }
+}
+
+impl Store {
+    /// The status of every job in the store, by key, in one query (`farm plan --db` of
+    /// 100,000 jobs made one query per job).
+    pub fn statuses(&self) -> Result<std::collections::HashMap<String, String>, StoreError> {
+        self.runtime
+            .block_on(
+                sqlx::query_as::<_, (String, String)>("SELECT key, status FROM jobs")
+                    .fetch_all(&self.pool),
+            )
+            .map(|rows| rows.into_iter().collect())
             .map_err(|e| self.sql(e))
     }
 }
