@@ -319,3 +319,35 @@ fn train_rejects_a_bad_config_with_exit_2() {
     assert_eq!(output.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&output.stderr).contains("ppo.clip_coef"));
 }
+
+/// A job that cannot fit in the machine's memory is refused before it is claimed (exit
+/// 2, naming the job and the size), and stays pending: before, `run` allocated it and
+/// aborted the whole process with another job in flight.
+#[test]
+fn run_refuses_a_job_larger_than_the_machines_memory_before_claiming_it() {
+    let manifest = temp_file(
+        "huge.json",
+        r#"{"name": "huge", "base": {"algorithm": "ppo", "env": {"kind": "auv"},
+            "budget": {"episodes": 1},
+            "ppo": {"rollout": {"steps": 1000000}, "hidden": [8192, 8192, 8192]}},
+            "grid": {"seed": [0, 1]}}"#,
+    );
+    let db = manifest.with_file_name("huge.sqlite");
+    let _ = std::fs::remove_file(&db);
+    let run = farm(&[
+        "run",
+        manifest.to_str().unwrap(),
+        "--db",
+        db.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(run.status.code(), Some(2), "{run:?}");
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("needs at least") && stderr.contains("GiB of memory"),
+        "{stderr}"
+    );
+    let status = farm(&["status", "--db", db.to_str().unwrap()]);
+    let status = String::from_utf8_lossy(&status.stdout);
+    assert!(status.contains("0 running, 2 pending"), "{status}");
+}

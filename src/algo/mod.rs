@@ -136,6 +136,67 @@ fn defaults_value(algorithm: Algorithm, env: EnvKind) -> Value {
         .clone()
 }
 
+/// The bytes a job's largest allocations take, from its config alone (no env is built):
+/// the rollout or replay storage, the networks with their gradients and Adam moments, and
+/// the MLP scratch of the largest batch. A lower bound of what the run needs (envs, the
+/// sonar's buffers and the allocator's slack come on top); `farm run` checks it against
+/// the memory the machine has before it claims anything.
+pub fn memory_estimate(config: &RunConfig) -> u64 {
+    let (d, a, max_steps) = match &config.env {
+        EnvConfig::Auv(c) => (c.sonar.beams as u64 + 4, 2u64, c.max_episode_steps as u64),
+        EnvConfig::Pendulum(c) => (3, 1, c.max_episode_steps as u64),
+    };
+    const F32: u64 = 4;
+    // An MLP's parameters, and its scratch for `batch` rows (activations of every layer,
+    // two delta buffers of the widest layer).
+    let params = |sizes: &[u64]| -> u64 { sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum() };
+    let mlp = |sizes: &[u64], batch: u64| {
+        let params = params(sizes);
+        let widest = sizes.iter().copied().max().unwrap_or(0);
+        let scratch = batch * (sizes.iter().sum::<u64>() + 2 * widest);
+        // params, gradients, Adam's two moments; then the scratch.
+        (4 * params + scratch) * F32
+    };
+    let hidden = |h: &[usize]| h.iter().map(|&w| w as u64).collect::<Vec<u64>>();
+    match config.algorithm {
+        Algorithm::Ppo | Algorithm::Appo => {
+            let p = &config.ppo;
+            let n = p.num_envs as u64;
+            let horizon = match p.rollout {
+                ppo::Rollout::Steps(steps) => steps as u64,
+                ppo::Rollout::Episode => max_steps,
+            };
+            let capacity = horizon * n;
+            let batch = capacity.max(p.minibatch_size as u64).max(n);
+            let h = hidden(&p.hidden);
+            let actor = [&[d][..], &h, &[a]].concat();
+            let critic = [&[d][..], &h, &[1]].concat();
+            // Per transition: observation, action, and log-prob, reward, value, done,
+            // advantage, return, index.
+            let rollout = capacity * (d + a + 7) * F32;
+            let minibatch = p.minibatch_size as u64 * (d + a + 5) * F32;
+            rollout + minibatch + mlp(&actor, batch) + mlp(&critic, batch)
+        }
+        Algorithm::Sac => {
+            let c = &config.sac;
+            let bound = match (config.budget.env_steps, config.budget.episodes) {
+                (Some(steps), _) => steps,
+                (None, Some(episodes)) => episodes.saturating_mul(max_steps),
+                (None, None) => c.buffer_size as u64,
+            };
+            let capacity = (c.buffer_size as u64).min(bound).max(1);
+            let b = c.batch_size as u64;
+            let h = hidden(&c.hidden);
+            let actor = [&[d][..], &h, &[2 * a]].concat();
+            let q = [&[d + a][..], &h, &[1]].concat();
+            // Per transition: observation, next observation, action, reward, terminated.
+            let replay = capacity * (2 * d + a + 2) * F32;
+            // Two Q networks, each with a target copy (parameters only).
+            replay + mlp(&actor, b) + 2 * mlp(&q, b) + 2 * params(&q) * F32
+        }
+    }
+}
+
 impl RunConfig {
     /// The defaults for `algorithm` on `env`: the paper's values on the AUV, and
     /// documented, validated settings on Pendulum (see each config's `for_env`).

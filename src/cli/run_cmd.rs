@@ -136,6 +136,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if let Some(jobs) = args.jobs {
         options.jobs = jobs;
     }
+    if let Some(available) = available_memory() {
+        options.jobs = fit_in_memory(&store, &jobs, args.shard, options.jobs, available)?;
+    }
     options.checkpoints = args.checkpoint_every.0.map(|every| CheckpointOptions {
         dir: checkpoint_dir(&args.db),
         every,
@@ -176,6 +179,64 @@ pub fn run(args: &RunArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The machine's available memory in bytes (Linux's `MemAvailable`), if it says.
+fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+fn gib(bytes: u64) -> String {
+    format!("{:.1} GiB", bytes as f64 / (1u64 << 30) as f64)
+}
+
+/// Checks, before anything is claimed, that the jobs this run may start fit in
+/// `available` bytes: a job that alone needs more is refused (exit 2, it stays pending)
+/// instead of aborting the process mid-sweep with other jobs in flight; if `workers` of
+/// the largest would not fit together, fewer run at a time. Returns the worker count.
+fn fit_in_memory(
+    store: &Store,
+    jobs: &[crate::farm::manifest::Job],
+    shard: Option<crate::farm::shard::Shard>,
+    workers: usize,
+    available: u64,
+) -> Result<usize> {
+    let statuses = store.statuses()?;
+    let largest = (0u64..)
+        .zip(jobs)
+        .filter(|(p, j)| shard.is_none_or(|s| s.contains(&j.key, *p)))
+        .filter(|(_, j)| statuses.get(&j.key).map(String::as_str) != Some("done"))
+        .map(|(_, j)| (crate::algo::memory_estimate(&j.config), j))
+        .max_by_key(|(bytes, _)| *bytes);
+    let Some((bytes, job)) = largest else {
+        return Ok(workers);
+    };
+    if bytes > available {
+        let mut axes: Vec<String> = job.variant.iter().map(|v| format!("variant={v}")).collect();
+        axes.extend(job.axes.iter().map(|(k, v)| format!("{k}={v}")));
+        bail!(super::UsageError(format!(
+            "job {} ({}) needs at least {} of memory (rollout or replay storage, networks and their batch buffers), more than the {} this machine has available: shrink ppo.rollout, sac.buffer_size or the hidden widths, or run it on a bigger machine",
+            &job.key[..12],
+            axes.join(" "),
+            gib(bytes),
+            gib(available)
+        )));
+    }
+    let fit = usize::try_from(available / bytes.max(1))
+        .unwrap_or(usize::MAX)
+        .max(1);
+    if fit < workers {
+        eprintln!(
+            "farm: running {fit} job(s) at a time instead of {workers}: the largest needs at least {} and {} is available",
+            gib(bytes),
+            gib(available)
+        );
+        return Ok(fit);
+    }
+    Ok(workers)
 }
 
 /// The display of a run: an overall bar (jobs done of total, ETA) and one line per running
