@@ -99,45 +99,15 @@ fn intervals_are_reproducible_by_seed_and_degenerate_when_the_data_is() {
 /// (either side) wins nothing, over tasks of unequal sizes.
 #[test]
 fn probability_of_improvement_equals_the_pairwise_count_exactly() {
-    use rand::{RngExt, SeedableRng};
-    let pairwise = |x: &[Vec<f64>], y: &[Vec<f64>]| {
-        let per_task: Vec<f64> = x
-            .iter()
-            .zip(y)
-            .map(|(xs, ys)| {
-                let mut wins = 0.0;
-                for a in xs {
-                    for b in ys {
-                        wins += match a.partial_cmp(b) {
-                            Some(std::cmp::Ordering::Greater) => 1.0,
-                            Some(std::cmp::Ordering::Equal) => 0.5,
-                            _ => 0.0,
-                        };
-                    }
-                }
-                wins / (xs.len() * ys.len()) as f64
-            })
-            .collect();
-        mean(&per_task)
-    };
+    use rand::SeedableRng;
     let mut rng = farm::rng::ChaCha8Rng::seed_from_u64(3);
     for _ in 0..200 {
-        let mut task = |n: usize| -> Vec<f64> {
-            (0..n)
-                .map(|_| match rng.random_range(0..10) {
-                    0 => f64::NAN,
-                    1 => -0.0,
-                    2 => 0.0,
-                    // Few distinct values: many ties.
-                    _ => rng.random_range(-3..4) as f64,
-                })
-                .collect()
-        };
+        let mut task = |n: usize| tie_heavy_task(&mut rng, n);
         let tasks = 3;
         let x: Vec<Vec<f64>> = (0..tasks).map(|t| task(1 + t * 4)).collect();
         let y: Vec<Vec<f64>> = (0..tasks).map(|t| task(7 - t * 2)).collect();
         let fast = probability_of_improvement(&x, &y);
-        let slow = pairwise(&x, &y);
+        let slow = pairwise_probability(&x, &y);
         assert_eq!(fast.to_bits(), slow.to_bits(), "{x:?} vs {y:?}");
     }
 }
@@ -147,26 +117,6 @@ fn probability_of_improvement_equals_the_pairwise_count_exactly() {
 #[test]
 fn probability_of_improvement_interval_equals_the_resampled_pairwise_bootstrap() {
     use rand::{RngExt, SeedableRng};
-    let pairwise = |x: &[Vec<f64>], y: &[Vec<f64>]| {
-        let per_task: Vec<f64> = x
-            .iter()
-            .zip(y)
-            .map(|(xs, ys)| {
-                let mut wins = 0.0;
-                for a in xs {
-                    for b in ys {
-                        wins += match a.partial_cmp(b) {
-                            Some(std::cmp::Ordering::Greater) => 1.0,
-                            Some(std::cmp::Ordering::Equal) => 0.5,
-                            _ => 0.0,
-                        };
-                    }
-                }
-                wins / (xs.len() * ys.len()) as f64
-            })
-            .collect();
-        mean(&per_task)
-    };
     // The reference: resample values as the bootstrap's stream does (x tasks, then y).
     let reference = |x: &[Vec<f64>], y: &[Vec<f64>], b: &Bootstrap| {
         let mut rng = farm::rng::ChaCha8Rng::seed_from_u64(b.seed);
@@ -184,7 +134,7 @@ fn probability_of_improvement_interval_equals_the_resampled_pairwise_bootstrap()
                 };
                 let xs = draw(x);
                 let ys = draw(y);
-                pairwise(&xs, &ys)
+                pairwise_probability(&xs, &ys)
             })
             .collect();
         stats.sort_by(f64::total_cmp);
@@ -193,16 +143,7 @@ fn probability_of_improvement_interval_equals_the_resampled_pairwise_bootstrap()
     };
     let mut rng = farm::rng::ChaCha8Rng::seed_from_u64(11);
     for case in 0..30 {
-        let mut task = |n: usize| -> Vec<f64> {
-            (0..n)
-                .map(|_| match rng.random_range(0..10) {
-                    0 => f64::NAN,
-                    1 => -0.0,
-                    2 => 0.0,
-                    _ => rng.random_range(-3..4) as f64,
-                })
-                .collect()
-        };
+        let mut task = |n: usize| tie_heavy_task(&mut rng, n);
         let x: Vec<Vec<f64>> = (0..3).map(|t| task(1 + t * 4)).collect();
         let y: Vec<Vec<f64>> = (0..3).map(|t| task(7 - t * 2)).collect();
         let b = Bootstrap {
@@ -282,4 +223,40 @@ fn a_large_groups_band_is_the_normal_interval_and_agrees_with_the_bootstrap() {
         (normal.high - high).abs() < 0.05 * width,
         "{normal:?} vs [{low}, {high}]"
     );
+}
+
+/// P(X > Y) by its definition: every pair of runs of a task compared, ties one half, a
+/// NaN on either side winning nothing.
+fn pairwise_probability(x: &[Vec<f64>], y: &[Vec<f64>]) -> f64 {
+    let per_task: Vec<f64> = x
+        .iter()
+        .zip(y)
+        .map(|(xs, ys)| {
+            let mut wins = 0.0;
+            for a in xs {
+                for b in ys {
+                    wins += match a.partial_cmp(b) {
+                        Some(std::cmp::Ordering::Greater) => 1.0,
+                        Some(std::cmp::Ordering::Equal) => 0.5,
+                        _ => 0.0,
+                    };
+                }
+            }
+            wins / (xs.len() * ys.len()) as f64
+        })
+        .collect();
+    mean(&per_task)
+}
+
+/// `n` runs with NaNs, signed zeros and few distinct values (many ties).
+fn tie_heavy_task(rng: &mut farm::rng::ChaCha8Rng, n: usize) -> Vec<f64> {
+    use rand::RngExt;
+    (0..n)
+        .map(|_| match rng.random_range(0..10) {
+            0 => f64::NAN,
+            1 => -0.0,
+            2 => 0.0,
+            _ => rng.random_range(-3..4) as f64,
+        })
+        .collect()
 }

@@ -73,12 +73,7 @@ pub fn render_pulls(title: &str, runs: &[BanditRun]) -> String {
         viridis(rank as f64 / (levels.len().max(2) - 1) as f64)
     };
     let (left, width, row) = (230.0, 1000.0, 18.0);
-    let updates = runs
-        .iter()
-        .map(|r| r.pulled.len())
-        .max()
-        .unwrap_or(0)
-        .max(1);
+    let updates = longest_history(runs);
     let colours: Vec<String> = levels.iter().map(|&l| level_colour(l)).collect();
     let items: Vec<(&str, String)> = levels
         .iter()
@@ -123,30 +118,13 @@ pub fn render_pulls(title: &str, runs: &[BanditRun]) -> String {
             start = end;
         }
     }
-    let axes = Axes::new(
+    finish_strips(
+        canvas,
         (left, 50.0, plot_width, strip_height.max(row)),
-        (0.0, updates as f64),
-        (0.0, 1.0),
-    );
-    let bottom = 50.0 + strip_height;
-    for &v in &super::svg::nice_ticks(0.0, updates as f64, 8) {
-        if v > updates as f64 {
-            continue;
-        }
-        let x = axes.x.at(v);
-        canvas.line((x, bottom), (x, bottom + 4.0), "#444", 1.0);
-        canvas.text(x, bottom + 16.0, 11.0, "middle", "#444", &format!("{v:.0}"));
-    }
-    canvas.text(
-        left + plot_width / 2.0,
-        bottom + 34.0,
-        13.0,
-        "middle",
-        "#222",
+        updates,
         "PPO update (clip bound pulled by the bandit)",
-    );
-    legend(&mut canvas, left, bottom + 46.0, plot_width, &items);
-    canvas.finish()
+        &items,
+    )
 }
 
 /// One row per group: at each stretch of updates (at most [`SHARE_BINS`] columns), the
@@ -159,19 +137,8 @@ pub fn render_pull_shares(title: &str, runs: &[BanditRun]) -> String {
         .enumerate()
         .map(|(rank, _)| viridis(rank as f64 / (levels.len().max(2) - 1) as f64))
         .collect();
-    let mut groups: Vec<(&str, Vec<&BanditRun>)> = Vec::new();
-    for run in runs {
-        match groups.iter_mut().find(|(g, _)| *g == run.group) {
-            Some((_, members)) => members.push(run),
-            None => groups.push((&run.group, vec![run])),
-        }
-    }
-    let updates = runs
-        .iter()
-        .map(|r| r.pulled.len())
-        .max()
-        .unwrap_or(0)
-        .max(1);
+    let groups = by_group(runs);
+    let updates = longest_history(runs);
     let bins = updates.min(SHARE_BINS);
     let (left, width, row) = (230.0, 1000.0, 60.0);
     let plot_width = width - 40.0;
@@ -234,12 +201,48 @@ pub fn render_pull_shares(title: &str, runs: &[BanditRun]) -> String {
             }
         }
     }
-    let axes = Axes::new(
+    finish_strips(
+        canvas,
         (left, 50.0, plot_width, strip_height.max(row)),
-        (0.0, updates as f64),
-        (0.0, 1.0),
-    );
-    let bottom = 50.0 + strip_height;
+        updates,
+        "PPO update (share of each group's pulls per clip bound)",
+        &items,
+    )
+}
+
+/// Updates of the longest run (at least 1, so an axis always has a width).
+fn longest_history(runs: &[BanditRun]) -> usize {
+    runs.iter()
+        .map(|r| r.pulled.len())
+        .max()
+        .unwrap_or(0)
+        .max(1)
+}
+
+/// The runs of each group, groups in order of first appearance.
+fn by_group(runs: &[BanditRun]) -> Vec<(&str, Vec<&BanditRun>)> {
+    let mut groups: Vec<(&str, Vec<&BanditRun>)> = Vec::new();
+    for run in runs {
+        match groups.iter_mut().find(|(g, _)| *g == run.group) {
+            Some((_, members)) => members.push(run),
+            None => groups.push((&run.group, vec![run])),
+        }
+    }
+    groups
+}
+
+/// The update axis under the strips in `area` (x, y, width, height) — ticks and `label` —
+/// then the clip bounds' legend, and the finished SVG.
+fn finish_strips(
+    mut canvas: Canvas,
+    area: (f64, f64, f64, f64),
+    updates: usize,
+    label: &str,
+    items: &[(&str, String)],
+) -> String {
+    let (left, top, plot_width, height) = area;
+    let axes = Axes::new(area, (0.0, updates as f64), (0.0, 1.0));
+    let bottom = top + height;
     for &v in &super::svg::nice_ticks(0.0, updates as f64, 8) {
         if v > updates as f64 {
             continue;
@@ -254,21 +257,15 @@ pub fn render_pull_shares(title: &str, runs: &[BanditRun]) -> String {
         13.0,
         "middle",
         "#222",
-        "PPO update (share of each group's pulls per clip bound)",
+        label,
     );
-    legend(&mut canvas, left, bottom + 46.0, plot_width, &items);
+    legend(&mut canvas, left, bottom + 46.0, plot_width, items);
     canvas.finish()
 }
 
 /// Each group's final arm values (mean over its runs) against the arm's clip bound.
 pub fn render_values(title: &str, runs: &[BanditRun]) -> String {
-    let mut groups: Vec<(&str, Vec<&BanditRun>)> = Vec::new();
-    for run in runs {
-        match groups.iter_mut().find(|(g, _)| *g == run.group) {
-            Some((_, members)) => members.push(run),
-            None => groups.push((&run.group, vec![run])),
-        }
-    }
+    let groups = by_group(runs);
     let lines: Vec<Vec<(f64, f64)>> = groups
         .iter()
         .map(|(_, members)| {
