@@ -229,10 +229,10 @@ def plot(curves, figure):
             ax.plot(np.arange(window, len(returns) + 1), smooth,
                     color="#1d3557" if name == "farm" else "#e76f51", alpha=0.8,
                     label=f"{name}" if seed == min(s for (b, n, s) in curves if b == a and n == name) else None)
-        ax.set_title(f"{algo.upper()} on easy (20-episode moving average, one line per seed)")
+        ax.set_title(f"{algo.upper()} on easy, one line per seed")
         ax.set_xlabel("episode")
         ax.legend()
-    axes[0].set_ylabel("episode return")
+    axes[0].set_ylabel("episode return (20-episode moving average)")
     fig.tight_layout()
     fig.savefig(figure, dpi=120)
     print(f"wrote {figure}", file=sys.stderr)
