@@ -37,4 +37,5 @@ cargo test --release -- --include-ignored
 venv=target/python-venv
 [[ -x $venv/bin/python ]] || python3 -m venv "$venv"
 "$venv/bin/pip" install --quiet --disable-pip-version-check ./python pytest
-FARM_BIN="$PWD/target/release/farm" "$venv/bin/python" -m pytest -q python/tests
+FARM_BIN="$(realpath "${CARGO_TARGET_DIR:-target}")/release/farm" \
+    "$venv/bin/python" -m pytest -q python/tests
