@@ -86,6 +86,11 @@ pub fn check_hidden(path: &str, hidden: &[usize]) -> Result<(), ConfigError> {
 
 /// Deserialises `T` from a JSON value, naming the path of the first bad field.
 pub fn from_value<T: DeserializeOwned>(value: serde_json::Value) -> Result<T, ConfigError> {
+    // Tracking the path costs more than the parse itself (half of expanding a 100,000-job
+    // manifest): parse without it, and again with it only to name a bad field.
+    if let Ok(parsed) = T::deserialize(&value) {
+        return Ok(parsed);
+    }
     serde_path_to_error::deserialize(value).map_err(|err| {
         let path = err.path().to_string();
         let path = if path == "." { String::new() } else { path };

@@ -336,13 +336,13 @@ pub fn job_key(config: &RunConfig) -> String {
     for section in unused {
         sections.remove(*section);
     }
-    let mut canonical = String::new();
+    let mut canonical = Vec::with_capacity(4096);
     write_canonical(&value, &mut canonical);
     const OFFSET: u128 = 0x6c62272e07bb014262b821756295c58d;
     const PRIME: u128 = 0x0000000001000000000000000000013B;
     let mut hash = canonical
-        .bytes()
-        .fold(OFFSET, |h, byte| (h ^ byte as u128).wrapping_mul(PRIME));
+        .iter()
+        .fold(OFFSET, |h, &byte| (h ^ byte as u128).wrapping_mul(PRIME));
     // FNV's last bytes barely reach the high digits; a final xorshift-multiply mix makes
     // every digit depend on every byte, so short key prefixes tell jobs apart.
     const MIX: u128 = 0x9E37_79B9_7F4A_7C15_F39C_C060_5CED_C835;
@@ -354,32 +354,41 @@ pub fn job_key(config: &RunConfig) -> String {
     format!("{hash:032x}")
 }
 
-fn write_canonical(value: &Value, out: &mut String) {
+fn write_canonical(value: &Value, out: &mut Vec<u8>) {
     match value {
         Value::Object(map) => {
-            let mut keys: Vec<&String> = map.keys().collect();
-            keys.sort();
-            out.push('{');
-            for (i, key) in keys.into_iter().enumerate() {
-                if i > 0 {
-                    out.push(',');
-                }
-                out.push_str(&Value::String(key.clone()).to_string());
-                out.push(':');
-                write_canonical(&map[key], out);
+            let mut entries: Vec<(&String, &Value)> = map.iter().collect();
+            // Sorted already unless serde_json keeps insertion order somewhere.
+            if !entries.is_sorted_by(|a, b| a.0 <= b.0) {
+                entries.sort_by(|a, b| a.0.cmp(b.0));
             }
-            out.push('}');
+            out.push(b'{');
+            for (i, (key, item)) in entries.into_iter().enumerate() {
+                if i > 0 {
+                    out.push(b',');
+                }
+                write_compact(key, out);
+                out.push(b':');
+                write_canonical(item, out);
+            }
+            out.push(b'}');
         }
         Value::Array(items) => {
-            out.push('[');
+            out.push(b'[');
             for (i, item) in items.iter().enumerate() {
                 if i > 0 {
-                    out.push(',');
+                    out.push(b',');
                 }
                 write_canonical(item, out);
             }
-            out.push(']');
+            out.push(b']');
         }
-        scalar => out.push_str(&scalar.to_string()),
+        scalar => write_compact(scalar, out),
     }
+}
+
+/// Compact JSON of a key or a scalar, straight into the canonical text (what `Value`'s
+/// `to_string` gives, without its allocation).
+fn write_compact<T: serde::Serialize + ?Sized>(value: &T, out: &mut Vec<u8>) {
+    serde_json::to_writer(&mut *out, value).expect("keys and scalars serialise");
 }
