@@ -1,5 +1,6 @@
 //! Manifest expansion, job identity and validation.
 
+use farm::algo::RunConfig;
 use farm::farm::manifest::{Manifest, job_key};
 use std::collections::BTreeSet;
 use std::process::Command;
@@ -250,6 +251,11 @@ fn plan_lists_jobs_and_rejects_bad_manifests_with_exit_2() {
     assert!(output.status.success());
     let plan: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     assert_eq!(plan["jobs"].as_array().unwrap().len(), 15);
+    // The config printed is the job's: read back, it hashes to the key printed beside it.
+    for job in plan["jobs"].as_array().unwrap() {
+        let config: RunConfig = serde_json::from_value(job["config"].clone()).unwrap();
+        assert_eq!(job_key(&config), job["key"].as_str().unwrap());
+    }
 
     let bad = std::env::temp_dir().join(format!("farm-bad-manifest-{}.json", std::process::id()));
     std::fs::write(&bad, r#"{"name": "x", "grid": {"seed": []}}"#).unwrap();

@@ -362,3 +362,67 @@ fn sqlite_with_python(path: &std::path::Path, sql: &str) -> std::process::ExitSt
         .status()
         .unwrap()
 }
+
+#[test]
+fn shard_counts_and_claims_cover_exactly_the_shards_jobs() {
+    use farm::farm::shard::{Partition, Shard};
+    let text = r#"{"name": "tiny", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+      "budget": {"env_steps": 400}}, "grid": {"seed": {"range": [0, 11]}}}"#;
+    let dir = std::env::temp_dir().join(format!("farm-store-{}-shards", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let store = Store::open(&dir.join("farm.sqlite")).unwrap();
+    let manifest = Manifest::parse(text).unwrap();
+    let jobs = manifest.expand().unwrap();
+    store.register(&manifest, text, &jobs).unwrap();
+    // One job done, so that the counts split by status.
+    let first = store.claim("tiny", None, STALE, false).unwrap().unwrap();
+    let records = [(first.key.clone(), episode(0))];
+    store.record(&records).unwrap();
+    let episodes = store.episodes(&first.key).unwrap();
+    store
+        .finish(&first.key, &Summary::of(&episodes, 400, 0, 1.0), b"policy")
+        .unwrap();
+    for by in [Partition::Count, Partition::Hash] {
+        for index in 0..3 {
+            let shard = Shard {
+                index,
+                count: 3,
+                by,
+            };
+            let members: BTreeSet<&str> = (0u64..)
+                .zip(&jobs)
+                .filter(|(p, j)| shard.contains(&j.key, *p))
+                .map(|(_, j)| j.key.as_str())
+                .collect();
+            let done = u64::from(members.contains(first.key.as_str()));
+            assert_eq!(
+                store.counts("tiny", Some(shard)).unwrap(),
+                JobCounts {
+                    pending: members.len() as u64 - done,
+                    done,
+                    ..Default::default()
+                },
+                "{shard}"
+            );
+            // Claimed until none is left: exactly the shard's pending jobs.
+            let mut claimed = Vec::new();
+            while let Some(claim) = store.claim("tiny", Some(shard), STALE, false).unwrap() {
+                claimed.push(claim.key);
+            }
+            let expected: BTreeSet<&str> =
+                members.into_iter().filter(|k| *k != first.key).collect();
+            assert_eq!(
+                claimed.iter().map(String::as_str).collect::<BTreeSet<_>>(),
+                expected
+            );
+            assert_eq!(
+                claimed.len(),
+                expected.len(),
+                "{shard}: a job claimed twice"
+            );
+            for key in &claimed {
+                store.release(key).unwrap();
+            }
+        }
+    }
+}

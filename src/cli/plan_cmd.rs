@@ -4,7 +4,6 @@ use super::UsageError;
 use crate::farm::manifest::{Job, Manifest};
 use anyhow::Result;
 use clap::Args;
-use serde_json::json;
 use std::collections::HashMap;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -50,9 +49,24 @@ pub fn run(args: &PlanArgs) -> Result<()> {
             "{{\n  \"sweep\": {},\n  \"jobs\": [",
             serde_json::to_string(&manifest.name)?
         )?;
+        // Serialised from the job itself, not through a `Value` tree: building that tree
+        // was half of the time.
+        #[derive(serde::Serialize)]
+        struct Row<'a> {
+            key: &'a str,
+            status: &'a str,
+            variant: Option<&'a str>,
+            axes: &'a std::collections::BTreeMap<String, serde_json::Value>,
+            config: &'a crate::algo::RunConfig,
+        }
         for (i, j) in jobs.iter().enumerate() {
-            let row = json!({"key": j.key, "variant": j.variant, "axes": j.axes,
-                             "status": status_of(&j.key), "config": j.config});
+            let row = Row {
+                key: &j.key,
+                status: status_of(&j.key),
+                variant: j.variant.as_deref(),
+                axes: &j.axes,
+                config: &j.config,
+            };
             out.write_all(if i == 0 { b"\n" } else { b",\n" })?;
             serde_json::to_writer_pretty(&mut out, &row)?;
         }

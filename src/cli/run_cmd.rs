@@ -108,7 +108,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
         .with_context(|| format!("failed to open the store {}", args.db.display()))?;
     init_logging(&args.db)?;
     tracing::info!(sweep = %manifest.name, jobs = jobs.len(), db = %args.db.display(), "run started");
+    let registering = Instant::now();
     store.register(&manifest, &text, &jobs)?;
+    tracing::info!(
+        jobs = jobs.len(),
+        seconds = registering.elapsed().as_secs_f64(),
+        "sweep registered"
+    );
     let before = store.counts(&manifest.name, args.shard)?;
     let total = match args.shard {
         Some(shard) => (0u64..)

@@ -14,7 +14,7 @@
 //!   than the stale limit, or its owner was a process on this host that no longer exists.
 
 use super::manifest::{Job, Manifest};
-use super::shard::Shard;
+use super::shard::{Partition, Shard};
 use crate::algo::trajectory::TrajectoryRecord;
 use crate::algo::{BanditPullRecord, EpisodeRecord, RunConfig, TrainEvent};
 use crate::env::{EnvConfig, Outcome};
@@ -94,6 +94,20 @@ pub struct Claim {
 const REGISTER_BATCH: usize = 500;
 
 /// A job's `jobs` and `sweep_jobs` columns, serialised for [`Store::register`].
+/// A count shard as `position % modulus = remainder`, for SQL; `(1, 0)` (every job) for the
+/// whole sweep or a hash shard, which is filtered after the query.
+fn position_filter(shard: Option<Shard>) -> (i64, i64) {
+    match shard {
+        // Positions are below 2^63, so a modulus beyond it leaves them as they are, and an
+        // index beyond it matches none.
+        Some(s) if s.by == Partition::Count => (
+            i64::try_from(s.count).unwrap_or(i64::MAX),
+            i64::try_from(s.index).unwrap_or(-1),
+        ),
+        _ => (1, 0),
+    }
+}
+
 struct RegisteredJob<'a> {
     key: &'a str,
     algorithm: &'static str,
@@ -304,7 +318,10 @@ impl Store {
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Normal)
             .busy_timeout(Duration::from_secs(60))
-            .foreign_keys(true);
+            .foreign_keys(true)
+            // 64 MiB of page cache, taken only as pages are read: SQLite's 2 MiB default
+            // made registering a large sweep re-read the key indexes from the OS.
+            .pragma("cache_size", "-65536");
         // One connection: the store has one writer, and one connection keeps its
         // transactions strictly ordered.
         let pool = runtime
@@ -445,11 +462,15 @@ impl Store {
             sqlx::query("DELETE FROM sweep_jobs WHERE sweep = ?").bind(&manifest.name).execute(&mut *tx).await?;
             // Rows serialised on the rayon pool, then inserted a few hundred per statement:
             // one statement per row made registering 100,000 jobs take 10 s.
-            let rows: Vec<RegisteredJob> = jobs
+            let mut rows: Vec<RegisteredJob> = jobs
                 .par_iter()
                 .enumerate()
                 .map(|(position, job)| RegisteredJob::of(position, job))
                 .collect();
+            // In key order, so that the key indexes grow at their end instead of taking
+            // inserts all over (a job key is a hash): 100,000 jobs in hash order spent
+            // most of their time moving through and re-reading index pages.
+            rows.par_sort_unstable_by(|a, b| a.key.cmp(b.key));
             for chunk in rows.chunks(REGISTER_BATCH) {
                 let mut insert = sqlx::QueryBuilder::<Sqlite>::new(
                     "INSERT INTO jobs (key, algorithm, env, difficulty, arms, seed, config, farm_version) ",
@@ -507,6 +528,7 @@ impl Store {
                 // Pending jobs in manifest order, from just after this handle's last claim
                 // (a page at a time, so a claim reads a few rows, not the whole sweep),
                 // then from the start (a job released back to pending behind the cursor).
+                let by_position = position_filter(shard);
                 let cursor = self.claim_cursor.lock().expect("not poisoned").get(sweep).copied();
                 let mut pick: Option<(String, i64)> = None;
                 'scan: for start in [cursor, None] {
@@ -515,10 +537,13 @@ impl Store {
                         let page = sqlx::query(
                             "SELECT j.key, s.position FROM sweep_jobs s JOIN jobs j ON j.key = s.key
                              WHERE s.sweep = ? AND s.position > ? AND j.status = 'pending'
+                                 AND s.position % ? = ?
                              ORDER BY s.position LIMIT 256",
                         )
                         .bind(sweep)
                         .bind(after)
+                        .bind(by_position.0)
+                        .bind(by_position.1)
                         .fetch_all(&mut *tx)
                         .await?;
                         for row in &page {
@@ -753,29 +778,52 @@ impl Store {
 
     /// Jobs of `sweep` (of `shard`'s only, if given) by status.
     pub fn counts(&self, sweep: &str, shard: Option<Shard>) -> Result<JobCounts, StoreError> {
+        let mut counts = JobCounts::default();
+        let mut add = |status: &str, n: u64| match status {
+            "pending" => counts.pending += n,
+            "running" => counts.running += n,
+            "done" => counts.done += n,
+            _ => counts.failed += n,
+        };
+        if shard.is_some_and(|s| s.by == Partition::Hash) {
+            // A hash shard is a function of the key SQLite cannot compute: every row.
+            let rows = self
+                .runtime
+                .block_on(
+                    sqlx::query(
+                        "SELECT j.key, j.status FROM jobs j JOIN sweep_jobs s ON s.key = j.key WHERE s.sweep = ?",
+                    )
+                    .bind(sweep)
+                    .fetch_all(&self.pool),
+                )
+                .map_err(|e| self.sql(e))?;
+            for row in rows {
+                let (key, status): (String, String) = (row.get(0), row.get(1));
+                if shard.is_some_and(|s| s.contains(&key, 0)) {
+                    add(&status, 1);
+                }
+            }
+            return Ok(counts);
+        }
+        // The whole sweep or a count shard: counted by SQLite (100,000 rows through the
+        // driver took a second).
+        let by_position = position_filter(shard);
         let rows = self
             .runtime
             .block_on(
                 sqlx::query(
-                    "SELECT j.key, j.status, s.position FROM jobs j JOIN sweep_jobs s ON s.key = j.key WHERE s.sweep = ?",
+                    "SELECT j.status, count(*) FROM jobs j JOIN sweep_jobs s ON s.key = j.key
+                     WHERE s.sweep = ? AND s.position % ? = ? GROUP BY j.status",
                 )
                 .bind(sweep)
+                .bind(by_position.0)
+                .bind(by_position.1)
                 .fetch_all(&self.pool),
             )
             .map_err(|e| self.sql(e))?;
-        let mut counts = JobCounts::default();
         for row in rows {
-            let (key, status, position): (String, String, i64) =
-                (row.get(0), row.get(1), row.get(2));
-            if shard.is_some_and(|s| !s.contains(&key, position as u64)) {
-                continue;
-            }
-            match status.as_str() {
-                "pending" => counts.pending += 1,
-                "running" => counts.running += 1,
-                "done" => counts.done += 1,
-                _ => counts.failed += 1,
-            }
+            let (status, n): (String, i64) = (row.get(0), row.get(1));
+            add(&status, n as u64);
         }
         Ok(counts)
     }
