@@ -351,3 +351,27 @@ fn run_refuses_a_job_larger_than_the_machines_memory_before_claiming_it() {
     let status = String::from_utf8_lossy(&status.stdout);
     assert!(status.contains("0 running, 2 pending"), "{status}");
 }
+
+#[test]
+fn a_job_shorter_than_an_episode_says_so_instead_of_a_negative_zero_return() {
+    let manifest = temp_file(
+        "one-step.json",
+        r#"{"name": "one_step", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+            "budget": {"env_steps": 1},
+            "ppo": {"hidden": [4], "rollout": {"steps": 1}, "num_envs": 1, "minibatch_size": 1}},
+            "grid": {"seed": [0]}}"#,
+    );
+    let db = manifest.with_file_name("one-step.sqlite");
+    let _ = std::fs::remove_file(&db);
+    let run = farm(&[
+        "run",
+        manifest.to_str().unwrap(),
+        "--db",
+        db.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(run.status.success(), "{run:?}");
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("no episode finished"), "{stderr}");
+    assert!(!stderr.contains("-0.0"), "{stderr}");
+}

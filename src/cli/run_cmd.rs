@@ -445,12 +445,21 @@ impl Reporter {
 }
 
 fn finished_line(done: u64, total: u64, label: &str, key: &str, summary: &Summary) -> String {
+    let result = if summary.episodes == 0 {
+        // A budget shorter than an episode: there is no return to show (and the empty
+        // mean would print as -0.0).
+        "no episode finished".to_string()
+    } else {
+        format!(
+            "last-100 return {:.1} ± {:.1}, {} episodes",
+            summary.last100_mean,
+            summary.last100_var.sqrt(),
+            summary.episodes
+        )
+    };
     format!(
-        "[{done}/{total} done] {label} ({}): last-100 return {:.1} ± {:.1}, {} episodes in {:.1} s",
+        "[{done}/{total} done] {label} ({}): {result} in {:.1} s",
         &key[..12],
-        summary.last100_mean,
-        summary.last100_var.sqrt(),
-        summary.episodes,
         summary.wall_seconds
     )
 }
