@@ -323,16 +323,10 @@ fn train_rejects_a_bad_config_with_exit_2() {
 /// A job that cannot fit in the machine's memory is refused before it is claimed (exit
 /// 2, naming the job and the size), and stays pending: before, `run` allocated it and
 /// aborted the whole process with another job in flight.
-#[test]
-fn run_refuses_a_job_larger_than_the_machines_memory_before_claiming_it() {
-    let manifest = temp_file(
-        "huge.json",
-        r#"{"name": "huge", "base": {"algorithm": "ppo", "env": {"kind": "auv"},
-            "budget": {"episodes": 1},
-            "ppo": {"rollout": {"steps": 1000000}, "hidden": [8192, 8192, 8192]}},
-            "grid": {"seed": [0, 1]}}"#,
-    );
-    let db = manifest.with_file_name("huge.sqlite");
+/// `farm run --quiet` of a manifest written to a temp file, into a fresh store beside it.
+fn run_manifest(name: &str, manifest: &str) -> (Output, std::path::PathBuf) {
+    let manifest = temp_file(&format!("{name}.json"), manifest);
+    let db = manifest.with_file_name(format!("{name}.sqlite"));
     let _ = std::fs::remove_file(&db);
     let run = farm(&[
         "run",
@@ -341,6 +335,18 @@ fn run_refuses_a_job_larger_than_the_machines_memory_before_claiming_it() {
         db.to_str().unwrap(),
         "--quiet",
     ]);
+    (run, db)
+}
+
+#[test]
+fn run_refuses_a_job_larger_than_the_machines_memory_before_claiming_it() {
+    let (run, db) = run_manifest(
+        "huge",
+        r#"{"name": "huge", "base": {"algorithm": "ppo", "env": {"kind": "auv"},
+            "budget": {"episodes": 1},
+            "ppo": {"rollout": {"steps": 1000000}, "hidden": [8192, 8192, 8192]}},
+            "grid": {"seed": [0, 1]}}"#,
+    );
     assert_eq!(run.status.code(), Some(2), "{run:?}");
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(
@@ -354,22 +360,13 @@ fn run_refuses_a_job_larger_than_the_machines_memory_before_claiming_it() {
 
 #[test]
 fn a_job_shorter_than_an_episode_says_so_instead_of_a_negative_zero_return() {
-    let manifest = temp_file(
-        "one-step.json",
+    let (run, _) = run_manifest(
+        "one-step",
         r#"{"name": "one_step", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
             "budget": {"env_steps": 1},
             "ppo": {"hidden": [4], "rollout": {"steps": 1}, "num_envs": 1, "minibatch_size": 1}},
             "grid": {"seed": [0]}}"#,
     );
-    let db = manifest.with_file_name("one-step.sqlite");
-    let _ = std::fs::remove_file(&db);
-    let run = farm(&[
-        "run",
-        manifest.to_str().unwrap(),
-        "--db",
-        db.to_str().unwrap(),
-        "--quiet",
-    ]);
     assert!(run.status.success(), "{run:?}");
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(stderr.contains("no episode finished"), "{stderr}");
