@@ -162,18 +162,25 @@ pub fn status(args: &StatusArgs) -> Result<()> {
                 .sum::<f64>()
                 / finished.len() as f64;
             let left = count("pending") + count("running");
-            // Wall time at the rate jobs have been finishing (all workers, claims and
-            // writes included), which is what a person waits for.
-            let jobs_per_second = finished.len() as f64 / (end - first_start).max(1e-9);
+            // Wall time at the rate jobs have lately been finishing (all workers, claims
+            // and writes included), which is what a person waits for.
+            let finish_times: Vec<f64> = finished.iter().filter_map(|j| j.finished_at).collect();
+            let wall = match crate::report::recent_job_rate(&finish_times) {
+                Some(jobs_per_second) => format!(
+                    "≈ {:.0} s of wall time at the rate of the last {} finishes ({:.3} jobs/s)",
+                    left as f64 / jobs_per_second,
+                    finish_times.len().min(crate::report::RATE_WINDOW),
+                    jobs_per_second
+                ),
+                None => "wall time: estimating… (needs two finishes apart in time)".to_string(),
+            };
             writeln!(
                 out,
-                "  throughput {:.0} env steps/s overall; {:.1} s per job; {} left ≈ {:.0} s of worker time, ≈ {:.0} s of wall time at the sweep's rate so far ({:.3} jobs/s)",
+                "  throughput {:.0} env steps/s overall; {:.1} s per job; {} left ≈ {:.0} s of worker time, {wall}",
                 rate,
                 per_job,
                 left,
                 per_job * left as f64,
-                left as f64 / jobs_per_second,
-                jobs_per_second
             )?;
         }
         let checkpoints = super::run_cmd::checkpoint_dir(&args.db);

@@ -109,6 +109,21 @@ pub fn group<'a>(jobs: &'a [JobRow], dims: &[String]) -> Vec<Group<'a>> {
 }
 
 /// A dimension value as a person reads it: strings bare, `null` as `-`.
+/// Jobs finished per second lately: over the last [`RATE_WINDOW`] finish times (seconds
+/// since the epoch, any order). Not over the sweep's whole life: a sweep paused for a day,
+/// or sharing jobs done long ago by another sweep, would otherwise promise days for what
+/// its workers finish in minutes. `None` with fewer than two finishes apart in time.
+pub fn recent_job_rate(finished_at: &[f64]) -> Option<f64> {
+    let mut times = finished_at.to_vec();
+    times.sort_by(f64::total_cmp);
+    let recent = &times[times.len().saturating_sub(RATE_WINDOW)..];
+    let span = recent.last()? - recent.first()?;
+    (span > 0.0).then(|| (recent.len() - 1) as f64 / span)
+}
+
+/// How many of the latest finishes [`recent_job_rate`] looks at.
+pub const RATE_WINDOW: usize = 20;
+
 pub fn value_text(value: &Value) -> String {
     match value {
         Value::String(s) => s.clone(),
@@ -303,6 +318,24 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_job_rate_looks_at_recent_finishes_only() {
+        // Three jobs done two days ago, then the current run finishing one every 10 s.
+        let long_ago = 1.0e9;
+        let mut finishes = vec![long_ago, long_ago + 5.0, long_ago + 9.0];
+        let now = long_ago + 2.0 * 86_400.0;
+        finishes.extend((0..RATE_WINDOW).map(|i| now + 10.0 * i as f64));
+        let rate = recent_job_rate(&finishes).unwrap();
+        assert!((rate - 0.1).abs() < 1e-12, "{rate}");
+        // Order does not matter; two finishes are enough; one, or two at once, are not.
+        finishes.reverse();
+        assert!((recent_job_rate(&finishes).unwrap() - 0.1).abs() < 1e-12);
+        assert_eq!(recent_job_rate(&[5.0, 9.0]), Some(0.25));
+        assert_eq!(recent_job_rate(&[5.0]), None);
+        assert_eq!(recent_job_rate(&[5.0, 5.0]), None);
+        assert_eq!(recent_job_rate(&[]), None);
+    }
 
     fn job(key: &str, variant: Option<&str>, difficulty: &str, axis: Option<&str>) -> JobRow {
         let mut axes = serde_json::Map::new();
