@@ -93,7 +93,6 @@ pub struct Claim {
 /// SQLite's limit of 32,766 per statement.
 const REGISTER_BATCH: usize = 500;
 
-/// A job's `jobs` and `sweep_jobs` columns, serialised for [`Store::register`].
 /// A count shard as `position % modulus = remainder`, for SQL; `(1, 0)` (every job) for the
 /// whole sweep or a hash shard, which is filtered after the query.
 fn position_filter(shard: Option<Shard>) -> (i64, i64) {
@@ -108,6 +107,7 @@ fn position_filter(shard: Option<Shard>) -> (i64, i64) {
     }
 }
 
+/// A job's `jobs` and `sweep_jobs` columns, serialised for [`Store::register`].
 struct RegisteredJob<'a> {
     key: &'a str,
     algorithm: &'static str,

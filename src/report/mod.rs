@@ -108,7 +108,6 @@ pub fn group<'a>(jobs: &'a [JobRow], dims: &[String]) -> Vec<Group<'a>> {
     ordered
 }
 
-/// A dimension value as a person reads it: strings bare, `null` as `-`.
 /// Jobs finished per second lately: over the last [`RATE_WINDOW`] finish times (seconds
 /// since the epoch, any order). Not over the sweep's whole life: a sweep paused for a day,
 /// or sharing jobs done long ago by another sweep, would otherwise promise days for what
@@ -124,6 +123,7 @@ pub fn recent_job_rate(finished_at: &[f64]) -> Option<f64> {
 /// How many of the latest finishes [`recent_job_rate`] looks at.
 pub const RATE_WINDOW: usize = 20;
 
+/// A dimension value as a person reads it: strings bare, `null` as `-`.
 pub fn value_text(value: &Value) -> String {
     match value {
         Value::String(s) => s.clone(),
