@@ -785,7 +785,7 @@ impl Store {
             "done" => counts.done += n,
             _ => counts.failed += n,
         };
-        if shard.is_some_and(|s| s.by == Partition::Hash) {
+        if let Some(shard) = shard.filter(|s| s.by == Partition::Hash) {
             // A hash shard is a function of the key SQLite cannot compute: every row.
             let rows = self
                 .runtime
@@ -799,7 +799,7 @@ impl Store {
                 .map_err(|e| self.sql(e))?;
             for row in rows {
                 let (key, status): (String, String) = (row.get(0), row.get(1));
-                if shard.is_some_and(|s| s.contains(&key, 0)) {
+                if shard.contains(&key, 0) {
                     add(&status, 1);
                 }
             }
