@@ -395,3 +395,101 @@ fn a_slurm_job_array_of_four_shards_merges_into_the_local_result() {
     }
     assert_eq!(contents(&merged), contents(&run_local(&dir, &manifest)));
 }
+
+/// A good shard and a conflicting one merged together: the conflict is found before the
+/// target takes anything, so the merge is all or nothing across its inputs.
+#[test]
+fn a_merge_with_one_conflicting_input_merges_nothing() {
+    let dir = scratch("all-or-nothing");
+    let manifest = manifest(&dir);
+    let (shards, _) = run_shards(&dir, &manifest, "count:");
+    let tampered = run_local(&dir, &manifest);
+    let status = Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3, sys; db = sqlite3.connect(sys.argv[1]); \
+             db.execute('UPDATE episodes SET episode_return = episode_return + 1'); db.commit()",
+            tampered.to_str().unwrap(),
+        ])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let target = dir.join("target.sqlite");
+    let output = farm(&[
+        "merge",
+        "--into",
+        target.to_str().unwrap(),
+        shards[0].to_str().unwrap(),
+        tampered.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("nothing was merged into"), "{stderr}");
+    let store = Store::open_read_only(&target).unwrap();
+    assert!(
+        store.sweeps().unwrap().is_empty(),
+        "the target took a sweep"
+    );
+    assert_eq!(store.counts("sweep", None).unwrap().done, 0);
+    // No staging store is left beside the target.
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".merge-"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
+
+/// Another program's SQLite database is neither a merge target nor an input: farm's
+/// tables are never written into it, and it keeps every byte.
+#[test]
+fn merging_into_or_from_a_foreign_database_is_refused() {
+    let dir = scratch("foreign");
+    let manifest = manifest(&dir);
+    let (shards, _) = run_shards(&dir, &manifest, "count:");
+    let foreign = dir.join("theirs.sqlite");
+    let status = Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3, sys; db = sqlite3.connect(sys.argv[1]); \
+             db.execute('CREATE TABLE notes (body TEXT)'); db.execute(\"INSERT INTO notes VALUES ('mine')\"); db.commit()",
+            foreign.to_str().unwrap(),
+        ])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let before = std::fs::read(&foreign).unwrap();
+    for args in [
+        vec![
+            "merge",
+            "--into",
+            foreign.to_str().unwrap(),
+            shards[0].to_str().unwrap(),
+        ],
+        vec![
+            "merge",
+            "--into",
+            shards[1].to_str().unwrap(),
+            foreign.to_str().unwrap(),
+        ],
+        vec![
+            "run",
+            manifest.to_str().unwrap(),
+            "--db",
+            foreign.to_str().unwrap(),
+        ],
+    ] {
+        let output = farm(&args);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(
+            stderr.contains("another program") || stderr.contains("not a farm store"),
+            "{stderr}"
+        );
+        assert_eq!(
+            std::fs::read(&foreign).unwrap(),
+            before,
+            "{args:?} changed it"
+        );
+    }
+}

@@ -200,10 +200,10 @@ fn damaged_or_foreign_checkpoint_bytes_are_refused_with_the_reason() {
         Err(CheckpointError::Corrupt("checksum mismatch".into()))
     );
     let mut future = bytes.clone();
-    future[8] = 2;
+    future[8] = 3;
     assert_eq!(
         checkpoint::decode(&future, KEY),
-        Err(CheckpointError::Format { found: 2 })
+        Err(CheckpointError::Format { found: 3 })
     );
     let other = "f".repeat(32);
     assert!(matches!(

@@ -195,6 +195,113 @@ fn two_concurrent_runs_on_one_store_run_every_job_exactly_once() {
     );
 }
 
+/// What docs/STORE.md invites: an analysis script polling the store through ordinary
+/// read-write connections (Python's sqlite3) while two `farm run`s write it. Each close
+/// of such a connection tries to checkpoint and delete the WAL, which SQLite's locks must
+/// prevent; when farm dropped its own fcntl locks (it opened and closed the database file
+/// to flock it) the WAL went from under the writers and a sweep could vanish silently.
+#[test]
+fn readers_polling_with_read_write_connections_never_corrupt_a_running_sweep() {
+    let dir = scratch("polling-readers");
+    let first = manifest(&dir, 20_000);
+    let second = dir.join("second.json");
+    std::fs::write(
+        &second,
+        std::fs::read_to_string(&first)
+            .unwrap()
+            .replace(r#""name": "tiny""#, r#""name": "tiny2""#)
+            .replace(r#"[0, 3]"#, r#"[3, 6]"#),
+    )
+    .unwrap();
+    let db = dir.join("polled.sqlite");
+    let stop = dir.join("stop");
+    let reader = Command::new("python3")
+        .arg("-c")
+        .arg(
+            r#"
+import os, sqlite3, sys, time
+db, stop = sys.argv[1], sys.argv[2]
+while not os.path.exists(db):
+    time.sleep(0.005)
+opened = 0
+while not os.path.exists(stop):
+    try:
+        con = sqlite3.connect(db, timeout=60)
+        con.execute("SELECT COUNT(*) FROM episodes").fetchone()
+        con.close()
+        opened += 1
+    except sqlite3.Error:
+        pass
+    time.sleep(0.005)
+print(opened)
+"#,
+        )
+        .arg(&db)
+        .arg(&stop)
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("python3 runs");
+    let (a, b) = (
+        run_command(&first, &db, "1")
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+        run_command(&second, &db, "1")
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    // While they write, SQLite's fcntl locks of the writers are on the database file.
+    std::thread::sleep(Duration::from_millis(1500));
+    let inode = {
+        use std::os::unix::fs::MetadataExt;
+        std::fs::metadata(&db).unwrap().ino()
+    };
+    let locks = std::fs::read_to_string("/proc/locks").unwrap();
+    let posix_locks_on_store = locks
+        .lines()
+        .filter(|l| {
+            l.contains("POSIX")
+                && l.split_whitespace()
+                    .any(|f| f.ends_with(&format!(":{inode}")))
+        })
+        .count();
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    std::fs::write(&stop, "").unwrap();
+    let reader = reader.wait_with_output().unwrap();
+    let opened: u64 = String::from_utf8_lossy(&reader.stdout)
+        .trim()
+        .parse()
+        .unwrap();
+    assert!(opened > 20, "the reader opened only {opened} connections");
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+    assert!(b.status.success(), "{}", String::from_utf8_lossy(&b.stderr));
+    assert!(
+        posix_locks_on_store > 0,
+        "no POSIX lock on the store while farm runs wrote it"
+    );
+    let integrity = Command::new("python3")
+        .arg("-c")
+        .arg("import sqlite3, sys; print(sqlite3.connect(sys.argv[1]).execute('PRAGMA integrity_check').fetchone()[0])")
+        .arg(&db)
+        .output()
+        .unwrap();
+    assert_eq!(String::from_utf8_lossy(&integrity.stdout).trim(), "ok");
+    for manifest in [&first, &second] {
+        for (key, status, attempts, episodes) in contents(manifest, &db) {
+            assert_eq!((status.as_str(), attempts), ("done", 1), "job {key}");
+            // 20,000 steps of 200-step Pendulum episodes.
+            assert_eq!(episodes.len(), 100, "job {key}");
+            assert!(
+                episodes
+                    .iter()
+                    .enumerate()
+                    .all(|(i, e)| e.index == i as u64)
+            );
+        }
+    }
+}
+
 /// Many `farm run`s started together on a store that does not exist yet: creating the
 /// schema is serialised, every process exits 0 and every job runs exactly once.
 #[test]
@@ -803,6 +910,51 @@ fn checkpoint_files(db: &Path) -> usize {
             .count()
         })
         .unwrap_or(0)
+}
+
+/// A name planted where checkpoints are written (a symlink to a file elsewhere, at the
+/// temporary name farm once used) is never followed: the file it points to keeps its
+/// bytes, and the sweep's checkpoints are still written and used.
+#[test]
+fn a_planted_symlink_in_the_checkpoint_directory_is_never_written_through() {
+    let dir = scratch("checkpoint-symlink");
+    let manifest = long_jobs_manifest(&dir);
+    let db = dir.join("store.sqlite");
+    let victim = dir.join("precious.txt");
+    std::fs::write(&victim, "not a checkpoint").unwrap();
+    let checkpoints = db.with_file_name("checkpoints");
+    std::fs::create_dir_all(&checkpoints).unwrap();
+    for job in jobs_of(&manifest) {
+        for name in [
+            format!("{}.ckpt.tmp", job.key),
+            format!("{}.ckpt.{}.0.tmp", job.key, std::process::id() + 1),
+        ] {
+            std::os::unix::fs::symlink(&victim, checkpoints.join(name)).unwrap();
+        }
+    }
+    let mut child = run_command(&manifest, &db, "2")
+        .args(["--checkpoint-every", "100ms"])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for(&db, |_| Ok(checkpoint_files(&db) > 0));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert_eq!(
+        std::fs::read_to_string(&victim).unwrap(),
+        "not a checkpoint"
+    );
+    let resumed = run_command(&manifest, &db, "2")
+        .args(["--checkpoint-every", "100ms"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&resumed.stderr);
+    assert!(resumed.status.success(), "{stderr}");
+    assert!(stderr.contains("continues from its checkpoint"), "{stderr}");
+    assert_eq!(
+        std::fs::read_to_string(&victim).unwrap(),
+        "not a checkpoint"
+    );
 }
 
 #[test]

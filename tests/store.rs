@@ -324,7 +324,8 @@ fn stores_before_schema_5_get_the_same_best_windows() {
     let old = sqlite_with_python(
         &path,
         "ALTER TABLE summaries DROP COLUMN best100_success;
-         DELETE FROM _sqlx_migrations WHERE version = 5;",
+         ALTER TABLE jobs DROP COLUMN numerics;
+         DELETE FROM _sqlx_migrations WHERE version >= 5;",
     );
     assert!(old.success(), "sqlite3 failed");
     let reader = Store::open_read_only(&path).unwrap();

@@ -21,45 +21,95 @@ pub struct MergeArgs {
 }
 
 pub fn merge(args: &MergeArgs) -> Result<()> {
-    for shard in &args.shards {
-        if !shard.exists() {
-            bail!(UsageError(format!("no store at {}", shard.display())));
-        }
-    }
     merge_into(&args.into, &args.shards)?;
     Ok(())
 }
 
-/// Folds `shards` into `into`, one transaction each, and says what each brought.
+/// Folds `shards` into `into`, all or nothing: every input is checked first (it exists,
+/// is a farm store, is not the target), and several inputs are first folded into a
+/// staging store beside the target, where a conflict between two of them is found before
+/// the target is touched; the target then takes everything in one transaction.
 fn merge_into(into: &Path, shards: &[PathBuf]) -> Result<MergeStats> {
-    if let Some(dir) = into.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("failed to create {}", dir.display()))?;
-    }
-    let target = Store::open(into).with_context(|| format!("failed to open {}", into.display()))?;
-    let mut total = MergeStats::default();
     for shard in shards {
+        if !shard.exists() {
+            bail!(UsageError(format!("no store at {}", shard.display())));
+        }
         if std::fs::canonicalize(shard).ok() == std::fs::canonicalize(into).ok() {
             bail!(UsageError(format!(
                 "{} is the store being merged into",
                 shard.display()
             )));
         }
-        let stats = target.merge_from(shard)?;
-        eprintln!(
-            "farm: merged {}: {} new jobs, {} completed here, {} already identical, {} unfinished there",
-            shard.display(),
-            stats.added,
-            stats.completed,
-            stats.identical,
-            stats.unfinished
-        );
-        total.added += stats.added;
-        total.completed += stats.completed;
-        total.identical += stats.identical;
-        total.unfinished += stats.unfinished;
+        // Refuses a file that is not a farm store before anything is written anywhere.
+        super::report_cmd::open_existing(shard)?;
     }
-    Ok(total)
+    if let Some(dir) = into.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("failed to create {}", dir.display()))?;
+    }
+    let target = super::open_for_writing(into)?;
+    let stats = if let [shard] = shards {
+        target.merge_from(shard)?
+    } else {
+        let staging = Staging::beside(into);
+        let store = Store::open(&staging.path)?;
+        for shard in shards {
+            store.merge_from(shard).map_err(|e| {
+                anyhow::Error::new(e).context(format!(
+                    "nothing was merged into {}: the inputs conflict",
+                    into.display()
+                ))
+            })?;
+        }
+        drop(store);
+        target
+            .merge_from(&staging.path)
+            .with_context(|| format!("nothing was merged into {}", into.display()))?
+    };
+    eprintln!(
+        "farm: merged {} store{} into {}: {} new jobs, {} completed here, {} already identical, {} unfinished there",
+        shards.len(),
+        if shards.len() == 1 { "" } else { "s" },
+        into.display(),
+        stats.added,
+        stats.completed,
+        stats.identical,
+        stats.unfinished
+    );
+    Ok(stats)
+}
+
+/// A scratch store beside the merge target, removed (with its side files) when dropped.
+struct Staging {
+    path: PathBuf,
+}
+
+impl Staging {
+    fn beside(into: &Path) -> Staging {
+        let name = into
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let path = into.with_file_name(format!(".{name}.merge-{}.sqlite", std::process::id()));
+        let staging = Staging { path };
+        staging.remove();
+        staging
+    }
+
+    fn remove(&self) {
+        let _ = std::fs::remove_file(&self.path);
+        for suffix in ["-wal", "-shm", "-journal", ".lock"] {
+            let mut side = self.path.as_os_str().to_os_string();
+            side.push(suffix);
+            let _ = std::fs::remove_file(PathBuf::from(side));
+        }
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        self.remove();
+    }
 }
 
 #[derive(Debug, Args)]
@@ -142,8 +192,7 @@ pub fn slurm(args: &SlurmArgs) -> Result<()> {
             .with_context(|| format!("failed to create {}", dir.display()))?;
     }
     let script = array.logs_dir.join(format!("{}.sbatch", manifest.name));
-    std::fs::write(&script, array.script())
-        .with_context(|| format!("failed to write {}", script.display()))?;
+    super::output::write_output(&script, array.script().as_bytes(), None)?;
     let shard = |index| Shard {
         index,
         count: args.shards,

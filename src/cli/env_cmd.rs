@@ -267,7 +267,7 @@ fn toward_target(env: &dyn Env, observation: &[f32], action: &mut [f32]) {
     let spec = env.spec();
     let bearing = observation[spec.observation_dim() - 2] as f64 * std::f64::consts::PI;
     let (v_max, omega_max) = (spec.action_high[0] as f64, spec.action_high[1] as f64);
-    action[0] = (v_max * bearing.cos().max(0.0)) as f32;
+    action[0] = (v_max * crate::math::cos(bearing).max(0.0)) as f32;
     action[1] = (2.0 * bearing).clamp(-omega_max, omega_max) as f32;
 }
 
@@ -404,6 +404,7 @@ fn write_step(
 }
 
 fn render(args: &RenderArgs) -> Result<()> {
+    super::output::check_output(&args.out, Some(&args.db))?;
     let (env_config, seed, learned) = match &args.policy_from_job {
         Some(key) => {
             let (key, run, policy) = super::eval_cmd::stored_job(&args.db, key)?;
@@ -459,12 +460,7 @@ fn render(args: &RenderArgs) -> Result<()> {
         };
         scene.title.push_str(&format!(", {name} path: {outcome}"));
     }
-    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("failed to create {}", parent.display()))?;
-    }
-    std::fs::write(&args.out, render_svg(&scene))
-        .with_context(|| format!("failed to write {}", args.out.display()))?;
+    super::output::write_output(&args.out, render_svg(&scene).as_bytes(), Some(&args.db))?;
     eprintln!(
         "farm: wrote {} (heading {:.1}°)",
         args.out.display(),

@@ -7,6 +7,7 @@
 mod cluster_cmd;
 mod env_cmd;
 mod eval_cmd;
+mod output;
 pub mod plan_cmd;
 pub mod plot_cmd;
 pub mod report_cmd;
@@ -83,9 +84,23 @@ pub(crate) fn read_json(path: &std::path::Path, what: &str) -> anyhow::Result<se
         .map_err(|e| UsageError(format!("{what} {}: {e}", path.display())).into())
 }
 
+/// Opens (creating if needed) the store at `db` for writing: a file that is not a farm
+/// store — another program's database, not SQLite at all — is the user's to fix (exit 2).
+pub(crate) fn open_for_writing(db: &std::path::Path) -> anyhow::Result<crate::farm::store::Store> {
+    use crate::farm::store::{Store, StoreError};
+    Store::open(db).map_err(|e| match e {
+        StoreError::NotAStore { .. } => UsageError(format!("refusing to write into {e}")).into(),
+        e => anyhow::Error::new(e).context(format!("failed to open the store {}", db.display())),
+    })
+}
+
 /// Runs the command line and returns the process exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Err(message) = crate::nn::simd::selected() {
+        eprintln!("farm: {message}");
+        return ExitCode::from(2);
+    }
     let result = match cli.command {
         Command::Env(command) => env_cmd::run(command),
         Command::Train(args) => train_cmd::run(&args),

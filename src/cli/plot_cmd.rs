@@ -54,14 +54,12 @@ pub fn run(args: &PlotArgs) -> Result<()> {
             .with_context(|| format!("failed to create {}", dir.display()))?;
         for figure in &figures {
             let svg_path = dir.join(format!("{}.svg", figure.name));
-            std::fs::write(&svg_path, &figure.svg)
-                .with_context(|| format!("failed to write {}", svg_path.display()))?;
+            super::output::write_output(&svg_path, figure.svg.as_bytes(), Some(&args.db))?;
             let png = plot::png::render(&figure.svg)
                 .map_err(anyhow::Error::msg)
                 .with_context(|| format!("failed to render {} as PNG", figure.name))?;
             let png_path = svg_path.with_extension("png");
-            std::fs::write(&png_path, png)
-                .with_context(|| format!("failed to write {}", png_path.display()))?;
+            super::output::write_output(&png_path, &png, Some(&args.db))?;
             writeln!(out, "wrote {} and .png", svg_path.display())?;
         }
         for note in skipped {

@@ -7,7 +7,7 @@ use crate::plot::{self, FigureOptions};
 use crate::report::bandit::RunPulls;
 use crate::report::stats::{Bootstrap, Interval};
 use crate::report::{self, Statistics};
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Args, ValueEnum};
 use serde_json::{Value, json};
 use std::io::Write;
@@ -419,6 +419,9 @@ pub(crate) fn statistics_rows(sweep: &str, statistics: &Statistics) -> (Vec<Valu
 }
 
 pub fn report(args: &ReportArgs) -> Result<()> {
+    if let Some(path) = &args.html {
+        super::output::check_output(path, Some(&args.db))?;
+    }
     let store = open_existing(&args.db)?;
     let bootstrap = args.bootstrap.bootstrap()?;
     let mut rows: Vec<Value> = Vec::new();
@@ -550,12 +553,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         }
     }
     if let Some(path) = &args.html {
-        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent)
-                .with_context(|| format!("failed to create {}", parent.display()))?;
-        }
-        std::fs::write(path, page::render(&sections))
-            .with_context(|| format!("failed to write the report {}", path.display()))?;
+        super::output::write_output(path, page::render(&sections).as_bytes(), Some(&args.db))?;
         writeln!(out, "wrote {}", path.display())?;
     }
     Ok(())

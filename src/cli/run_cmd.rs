@@ -27,6 +27,10 @@ pub struct RunArgs {
     /// Also redo jobs that failed in an earlier run.
     #[arg(long)]
     retry_failed: bool,
+    /// Recompute the sweep's jobs that an older farm finished with other numerics (their
+    /// rows are deleted first); without it such a store is refused.
+    #[arg(long)]
+    recompute_stale: bool,
     /// No progress lines; only a line per finished job.
     #[arg(long)]
     quiet: bool,
@@ -104,12 +108,30 @@ pub fn run(args: &RunArgs) -> Result<()> {
         bail!(super::UsageError("--jobs must be at least 1".into()));
     }
     let (manifest, jobs, text) = super::plan_cmd::load(&args.manifest)?;
-    let store = Store::open(&args.db)
-        .with_context(|| format!("failed to open the store {}", args.db.display()))?;
+    let store = super::open_for_writing(&args.db)?;
     init_logging(&args.db)?;
     tracing::info!(sweep = %manifest.name, jobs = jobs.len(), db = %args.db.display(), "run started");
     let registering = Instant::now();
     store.register(&manifest, &text, &jobs)?;
+    let stale = store.stale_jobs(&manifest.name)?;
+    if !stale.is_empty() {
+        if !args.recompute_stale {
+            let (key, revision) = &stale[0];
+            bail!(super::UsageError(format!(
+                "{} of sweep {}'s jobs in {} were computed by an older farm (numerics revision {revision}, e.g. job {key}); this farm computes revision {}, and one store never mixes two numerics under one key: run with --recompute-stale to recompute them, or use another --db",
+                stale.len(),
+                manifest.name,
+                args.db.display(),
+                crate::NUMERICS_REVISION
+            )));
+        }
+        let reset = store.reset_stale(&manifest.name)?;
+        eprintln!(
+            "farm: {reset} jobs of numerics revision {} will be recomputed with revision {}",
+            stale[0].1,
+            crate::NUMERICS_REVISION
+        );
+    }
     tracing::info!(
         jobs = jobs.len(),
         seconds = registering.elapsed().as_secs_f64(),
@@ -475,6 +497,7 @@ fn init_logging(db: &std::path::Path) -> Result<()> {
     use tracing_subscriber::prelude::*;
     use tracing_subscriber::{EnvFilter, fmt};
     let path = db.with_file_name("farm.log");
+    super::output::check_output(&path, Some(db))?;
     let file = std::fs::OpenOptions::new()
         .create(true)
         .append(true)

@@ -163,7 +163,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("failed to create {}", out.display()))?;
     let write = |name: &str, text: String| {
         let path = out.join(name);
-        std::fs::write(&path, text).with_context(|| format!("failed to write {}", path.display()))
+        super::output::write_output(&path, text.as_bytes(), None)
     };
     write("config.json", serde_json::to_string_pretty(&config)?)?;
     write("policy.json", serde_json::to_string(&outcome.policy)?)?;

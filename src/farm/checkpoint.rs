@@ -10,7 +10,7 @@
 //! | 12–43 | the job key (32 ASCII hex digits) |
 //! | 44–51 | payload length, u64 little-endian |
 //! | 52–55 | CRC-32 (IEEE) of the payload, u32 little-endian |
-//! | 56– | payload: the [`Checkpoint`] as CBOR |
+//! | 56– | payload: CBOR of (numerics revision, [`Checkpoint`]) |
 //!
 //! Files are written to a temporary name, fsynced and renamed, so a reader sees an old
 //! checkpoint or a new one, never a torn one; a file that is short, corrupt, of another
@@ -24,8 +24,8 @@ use std::path::{Path, PathBuf};
 
 /// The file's first eight bytes.
 pub const MAGIC: &[u8; 8] = b"FARMCKP\0";
-/// The format this build writes and reads.
-pub const FORMAT: u32 = 1;
+/// The format this build writes and reads (2: the payload carries the numerics revision).
+pub const FORMAT: u32 = 2;
 const HEADER: usize = 56;
 
 /// What a resumed job needs: the learner's state, and every event the run had sent
@@ -62,6 +62,15 @@ pub enum CheckpointError {
         /// The key in the file.
         found: String,
     },
+    /// Made by a farm of other numerics: continuing it would mix two numerics in one run.
+    #[error(
+        "made with numerics revision {found}, this farm computes revision {}",
+        crate::NUMERICS_REVISION
+    )]
+    Numerics {
+        /// The file's revision.
+        found: u32,
+    },
     /// The payload does not match its checksum or does not decode.
     #[error("corrupt: {0}")]
     Corrupt(String),
@@ -71,7 +80,8 @@ pub enum CheckpointError {
 pub fn encode(key: &str, checkpoint: &Checkpoint) -> Vec<u8> {
     assert_eq!(key.len(), 32, "job keys are 32 hex digits");
     let mut payload = Vec::new();
-    ciborium::into_writer(checkpoint, &mut payload).expect("checkpoints serialise");
+    ciborium::into_writer(&(crate::NUMERICS_REVISION, checkpoint), &mut payload)
+        .expect("checkpoints serialise");
     let mut bytes = Vec::with_capacity(HEADER + payload.len());
     bytes.extend_from_slice(MAGIC);
     bytes.extend_from_slice(&FORMAT.to_le_bytes());
@@ -113,7 +123,12 @@ pub fn decode(bytes: &[u8], key: &str) -> Result<Checkpoint, CheckpointError> {
     if crc32fast::hash(payload) != u32_at(52) {
         return Err(CheckpointError::Corrupt("checksum mismatch".into()));
     }
-    ciborium::from_reader(payload).map_err(|e| CheckpointError::Corrupt(e.to_string()))
+    let (numerics, checkpoint): (u32, Checkpoint) =
+        ciborium::from_reader(payload).map_err(|e| CheckpointError::Corrupt(e.to_string()))?;
+    if numerics != crate::NUMERICS_REVISION {
+        return Err(CheckpointError::Numerics { found: numerics });
+    }
+    Ok(checkpoint)
 }
 
 /// Where job `key`'s checkpoint lives under `dir`.
@@ -123,16 +138,43 @@ pub fn path(dir: &Path, key: &str) -> PathBuf {
 
 /// Writes job `key`'s checkpoint into `dir` atomically: a temporary file, fsynced, then
 /// renamed over the old one (and the directory fsynced, so the rename survives a crash).
+///
+/// The temporary file is created under a fresh name with `O_CREAT | O_EXCL`, which fails
+/// on any existing name, a symlink included: a name planted in the directory (a link to a
+/// file elsewhere) is never followed and never written through. `rename` replaces the
+/// target name itself, never what a link there points to.
 pub fn write(dir: &Path, key: &str, checkpoint: &Checkpoint) -> std::io::Result<PathBuf> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(0);
     fs::create_dir_all(dir)?;
     let target = path(dir, key);
-    let temporary = dir.join(format!("{key}.ckpt.tmp"));
-    {
-        let mut file = fs::File::create(&temporary)?;
-        file.write_all(&encode(key, checkpoint))?;
-        file.sync_all()?;
+    let bytes = encode(key, checkpoint);
+    let (temporary, mut file) = loop {
+        let name = format!(
+            "{key}.ckpt.{}.{}.tmp",
+            std::process::id(),
+            NEXT.fetch_add(1, Ordering::Relaxed)
+        );
+        let temporary = dir.join(name);
+        match fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&temporary)
+        {
+            Ok(file) => break (temporary, file),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e),
+        }
+    };
+    let written = file
+        .write_all(&bytes)
+        .and_then(|()| file.sync_all())
+        .and_then(|()| fs::rename(&temporary, &target));
+    drop(file);
+    if let Err(e) = written {
+        let _ = fs::remove_file(&temporary);
+        return Err(e);
     }
-    fs::rename(&temporary, &target)?;
     fs::File::open(dir)?.sync_all()?;
     Ok(target)
 }

@@ -283,6 +283,58 @@ fn owner_is_gone(owner: &str) -> bool {
         && !Path::new(&format!("/proc/{pid}")).exists()
 }
 
+/// Refuses to make a store of a file that is something else: an SQLite database of
+/// another program (it would get farm's tables, and WAL mode, written into it) or a file
+/// that is not SQLite at all. A missing or empty file is a new store. The probe is a
+/// read-only SQLite connection, closed before the writer's connection opens.
+fn refuse_foreign(runtime: &tokio::runtime::Runtime, path: &Path) -> Result<(), StoreError> {
+    let refuse = |reason: String| StoreError::NotAStore {
+        path: path.to_path_buf(),
+        reason,
+    };
+    match std::fs::metadata(path) {
+        Err(_) => return Ok(()),
+        Ok(meta) if meta.is_dir() => return Err(refuse("is a directory".into())),
+        Ok(meta) if meta.len() == 0 => return Ok(()),
+        Ok(_) => {}
+    }
+    let options = SqliteConnectOptions::new()
+        .filename(path)
+        .read_only(true)
+        .create_if_missing(false)
+        .busy_timeout(Duration::from_secs(60));
+    runtime.block_on(async {
+        use sqlx::{ConnectOptions, Connection};
+        let mut conn = options
+            .connect()
+            .await
+            .map_err(|e| refuse(format!("cannot be opened as an SQLite database ({e})")))?;
+        let counts: Result<(i64, i64), sqlx::Error> = sqlx::query_as(
+            "SELECT COUNT(*), COUNT(*) FILTER (WHERE name IN ('_sqlx_migrations', 'sweeps', 'jobs',
+                 'sweep_jobs', 'episodes', 'summaries'))
+             FROM sqlite_master WHERE type = 'table'",
+        )
+        .fetch_one(&mut conn)
+        .await;
+        let _ = conn.close().await;
+        match counts {
+            Err(e) => Err(refuse(format!("not an SQLite database ({e})"))),
+            Ok((0, _)) => Ok(()),
+            Ok((_, 6)) => Ok(()),
+            Ok(_) => Err(refuse(
+                "an SQLite database of another program (it lacks farm's tables); farm writes only into its own stores".into(),
+            )),
+        }
+    })
+}
+
+/// The file whose flock serialises schema creation: `<store>.lock` beside the store.
+pub fn lock_file_path(store: &Path) -> PathBuf {
+    let mut name = store.as_os_str().to_os_string();
+    name.push(".lock");
+    PathBuf::from(name)
+}
+
 impl Store {
     /// Opens (creating if needed) the store at `path`: WAL, a busy timeout, migrations.
     pub fn open(path: &Path) -> Result<Store, StoreError> {
@@ -299,19 +351,25 @@ impl Store {
         let runtime = store_runtime(path)?;
         // Creating the schema is serialised across processes: two `farm run`s started
         // together on a new store both saw no tables and both created them ("table
-        // sweeps already exists"). An advisory lock on the file itself (flock, which
-        // SQLite's own fcntl locks do not see) is held until the migrations are done.
+        // sweeps already exists"). The lock is an flock on a sibling file, never on the
+        // database itself: on POSIX, closing *any* descriptor of the database file drops
+        // every fcntl lock this process holds on it, SQLite's own included, after which
+        // another process's closing connection deletes the WAL from under this one
+        // (issue 20). Nothing outside SQLite opens the database file.
+        let schema_lock = lock_file_path(path);
         let schema_lock = std::fs::OpenOptions::new()
             .read(true)
             .write(true)
             .create(true)
             .truncate(false)
-            .open(path)
+            .open(&schema_lock)
             .and_then(|file| file.lock().map(|()| file))
             .map_err(|e| StoreError::Other {
                 path: path.to_path_buf(),
-                message: format!("failed to open and lock the store file: {e}"),
+                message: format!("failed to open and lock {}: {e}", schema_lock.display()),
             })?;
+        // Under the lock: a store another process is creating has its tables half made.
+        refuse_foreign(&runtime, path)?;
         let options = SqliteConnectOptions::new()
             .filename(path)
             .create_if_missing(true)
@@ -698,12 +756,14 @@ impl Store {
                 .execute(&mut *tx)
                 .await?;
                 sqlx::query(
-                    "UPDATE jobs SET status = 'done', finished_at = ?, env_steps = ?, episodes = ?, owner = NULL
+                    "UPDATE jobs SET status = 'done', finished_at = ?, env_steps = ?, episodes = ?, owner = NULL,
+                         numerics = ?
                      WHERE key = ?",
                 )
                 .bind(now())
                 .bind(summary.env_steps as i64)
                 .bind(summary.episodes as i64)
+                .bind(crate::NUMERICS_REVISION as i64)
                 .bind(key)
                 .execute(&mut *tx)
                 .await?;
@@ -774,6 +834,54 @@ impl Store {
                 tx.commit().await
             })
             .map_err(|e| self.sql(e))
+    }
+
+    /// The done jobs of `sweep` computed by another numerics revision than this farm's
+    /// ([`crate::NUMERICS_REVISION`]), with theirs (1 for jobs stored before schema 6
+    /// recorded it), in key order.
+    pub fn stale_jobs(&self, sweep: &str) -> Result<Vec<(String, u32)>, StoreError> {
+        let query = if self.schema >= 6 {
+            "SELECT j.key, COALESCE(j.numerics, 1) FROM jobs j JOIN sweep_jobs s ON s.key = j.key
+             WHERE s.sweep = ? AND j.status = 'done' AND COALESCE(j.numerics, 1) != ? ORDER BY j.key"
+        } else {
+            "SELECT j.key, 1 FROM jobs j JOIN sweep_jobs s ON s.key = j.key
+             WHERE s.sweep = ? AND j.status = 'done' AND ? IS NOT NULL ORDER BY j.key"
+        };
+        self.runtime
+            .block_on(
+                sqlx::query_as::<_, (String, i64)>(query)
+                    .bind(sweep)
+                    .bind(crate::NUMERICS_REVISION as i64)
+                    .fetch_all(&self.pool),
+            )
+            .map(|rows| rows.into_iter().map(|(k, r)| (k, r as u32)).collect())
+            .map_err(|e| self.sql(e))
+    }
+
+    /// Makes the stale jobs of `sweep` ([`Store::stale_jobs`]) pending again, their rows
+    /// deleted, so that `farm run` recomputes them with this farm's numerics. Returns how
+    /// many. One transaction: all of them or none.
+    pub fn reset_stale(&self, sweep: &str) -> Result<usize, StoreError> {
+        let stale = self.stale_jobs(sweep)?;
+        self.runtime
+            .block_on(async {
+                let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+                for (key, _) in &stale {
+                    discard_partial(&mut tx, key).await?;
+                    sqlx::query(
+                        "UPDATE jobs SET status = 'pending', owner = NULL, heartbeat = NULL, error = NULL,
+                             started_at = NULL, finished_at = NULL, env_steps = NULL, episodes = NULL,
+                             numerics = NULL, attempts = 0
+                         WHERE key = ?",
+                    )
+                    .bind(key)
+                    .execute(&mut *tx)
+                    .await?;
+                }
+                tx.commit().await
+            })
+            .map_err(|e| self.sql(e))?;
+        Ok(stale.len())
     }
 
     /// Jobs of `sweep` (of `shard`'s only, if given) by status.
@@ -1326,6 +1434,21 @@ async fn merge_attached(
                 stats.added += 1;
             }
             ("done", Some("done")) => {
+                let (theirs, ours): (Option<i64>, Option<i64>) = sqlx::query_as(
+                    "SELECT s.numerics, m.numerics FROM source.jobs s, main.jobs m
+                     WHERE s.key = ?1 AND m.key = ?1",
+                )
+                .bind(&key)
+                .fetch_one(&mut *tx)
+                .await?;
+                if theirs != ours {
+                    let name = |r: Option<i64>| r.unwrap_or(1).to_string();
+                    return Ok(Err(format!(
+                        "job {key} is done in both stores under different numerics revisions ({} there, {} here): results of two numerics never share a key; recompute the older one (`farm run --recompute-stale`) before merging",
+                        name(theirs),
+                        name(ours)
+                    )));
+                }
                 if let Some(table) = first_difference(&mut tx, &key).await? {
                     return Ok(Err(format!(
                         "job {key} is done in both stores with different results (table `{table}` differs); the two runs did not compute the same thing — check the farm versions and CPU types, then keep one store's copy"
@@ -1337,9 +1460,9 @@ async fn merge_attached(
                 discard_partial(&mut tx, &key).await?;
                 sqlx::query(
                     "UPDATE main.jobs SET (status, attempts, owner, heartbeat, error, started_at,
-                         finished_at, env_steps, episodes, farm_version) =
+                         finished_at, env_steps, episodes, farm_version, numerics) =
                      (SELECT status, attempts, owner, heartbeat, error, started_at, finished_at,
-                         env_steps, episodes, farm_version FROM source.jobs WHERE key = ?1)
+                         env_steps, episodes, farm_version, numerics FROM source.jobs WHERE key = ?1)
                      WHERE key = ?1",
                 )
                 .bind(&key)
