@@ -32,7 +32,11 @@ fn one_step_matches_gymnasium() {
     assert!(close(reward, -1.02725), "{reward}");
     assert_eq!(
         obs,
-        [theta.cos() as f32, theta.sin() as f32, theta_dot as f32]
+        [
+            farm::math::cos(theta) as f32,
+            farm::math::sin(theta) as f32,
+            theta_dot as f32
+        ]
     );
 }
 

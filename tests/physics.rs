@@ -117,7 +117,10 @@ fn j_is_a_rotation() {
         assert!((j.determinant() - 1.0).abs() < 1e-12);
         // Surge along the heading moves the vehicle along (cos ψ, sin ψ).
         let world = j * Vector3::new(1.0, 0.0, 0.0);
-        assert!((world[0] - psi.cos()).abs() < 1e-12 && (world[1] - psi.sin()).abs() < 1e-12);
+        assert!(
+            (world[0] - farm::math::cos(psi)).abs() < 1e-12
+                && (world[1] - farm::math::sin(psi)).abs() < 1e-12
+        );
     }
 }
 
@@ -130,7 +133,7 @@ fn constant_surge_moves_the_vehicle_along_its_heading() {
     let tau = vehicle.passive_forces(&Vector3::new(speed, 0.0, 0.0));
     let mut state: State = [10.0, 10.0, psi, speed, 0.0, 0.0];
     vehicle.integrate(&mut state, &tau, 2.0, 80);
-    assert!((state[0] - (10.0 + speed * 2.0 * psi.cos())).abs() < 1e-9);
-    assert!((state[1] - (10.0 + speed * 2.0 * psi.sin())).abs() < 1e-9);
+    assert!((state[0] - (10.0 + speed * 2.0 * farm::math::cos(psi))).abs() < 1e-9);
+    assert!((state[1] - (10.0 + speed * 2.0 * farm::math::sin(psi))).abs() < 1e-9);
     assert!((state[3] - speed).abs() < 1e-12);
 }

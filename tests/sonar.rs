@@ -50,6 +50,8 @@ fn a_second_hand_computed_set() {
 }
 
 #[test]
+// The platform's libm as an independent reference, compared to 1e-12.
+#[allow(clippy::disallowed_methods)]
 fn stojanovic_noise_is_a_power_sum() {
     // At 1 kHz the four terms are 17, 40 + 0 + 0 − 60 log 1.03, 50 + 7.5√5 − 40 log 1.4, −15.
     let lg = f64::log10;

@@ -191,7 +191,7 @@ fn a_large_groups_band_is_the_normal_interval_and_agrees_with_the_bootstrap() {
     let runs: Vec<f64> = (0..BOOTSTRAP_RUNS_MAX + 50)
         .map(|_| {
             let u: f64 = rng.random_range(0.0..1.0);
-            -1000.0 * (1.0 - u).ln() // exponential: skewed, as returns are
+            -1000.0 * farm::math::ln(1.0 - u) // exponential: skewed, as returns are
         })
         .collect();
     let b = Bootstrap {

@@ -279,7 +279,7 @@ impl UcbBandit {
                 let count = self.bonus_count(i) + self.config.eps;
                 let spread = match self.config.bonus {
                     Bonus::Paper => (total / count).sqrt(),
-                    Bonus::Ucb1 => (total.max(1.0).ln() / count).sqrt(),
+                    Bonus::Ucb1 => (crate::math::ln(total.max(1.0)) / count).sqrt(),
                 };
                 value + self.config.lambda * scale * spread
             })
@@ -311,7 +311,7 @@ impl UcbBandit {
         let discount = self.config.discount;
         match self.config.estimator {
             Estimator::DiscountedSum => {
-                self.sums[arm] += discount.powf(self.counts[arm] as f64) * reward;
+                self.sums[arm] += crate::math::powf(discount, self.counts[arm] as f64) * reward;
                 self.weights[arm] += 1.0;
             }
             Estimator::SampleMean => {

@@ -228,7 +228,7 @@ pub fn clipped_surrogate(
     let (mut loss, mut kl, mut clipped) = (0.0f64, 0.0f64, 0usize);
     for i in 0..new_log_prob.len() {
         let log_ratio = new_log_prob[i] - old_log_prob[i];
-        let ratio = log_ratio.exp();
+        let ratio = crate::math::expf(log_ratio);
         let a = advantages[i];
         let pg_loss1 = -a * ratio;
         let pg_loss2 = -a * ratio.clamp(1.0 - clip, 1.0 + clip);

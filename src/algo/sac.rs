@@ -383,7 +383,7 @@ impl Sac {
             actor_opt: Adam::new(actor.num_params(), config.policy_lr, eps),
             qf1_opt: Adam::new(qf1.num_params(), config.q_lr, eps),
             qf2_opt: Adam::new(qf2.num_params(), config.q_lr, eps),
-            log_alpha: [config.alpha.ln()],
+            log_alpha: [crate::math::lnf(config.alpha)],
             alpha_opt: Adam::new(1, config.q_lr, eps),
             target_entropy: config.target_entropy.unwrap_or(-(a as f32)),
             buffer: ReplayBuffer::new(capacity, d, a),
@@ -429,7 +429,7 @@ impl Sac {
     }
 
     fn alpha(&self) -> f32 {
-        self.log_alpha[0].exp()
+        crate::math::expf(self.log_alpha[0])
     }
 
     /// Draws the standard-normal noise of `rows` reparameterised samples.
@@ -858,7 +858,7 @@ mod tests {
         for y in &mut sac.targets {
             *y = 3.0 * normal();
         }
-        sac.log_alpha[0] = 0.3f32.ln();
+        sac.log_alpha[0] = crate::math::lnf(0.3f32);
         sac.draw_noise(16);
         sac
     }
@@ -892,7 +892,7 @@ mod tests {
         // A small α and steep critics (output layers ×50), so the Q path, not α log π,
         // dominates ∂L/∂actor: a wrong route through the twins or the action columns of
         // their input then fails the check.
-        sac.log_alpha[0] = 0.05f32.ln();
+        sac.log_alpha[0] = crate::math::lnf(0.05f32);
         for q in [&mut sac.qf1, &mut sac.qf2] {
             let n = q.params.len();
             q.params[n - 9..].iter_mut().for_each(|w| *w *= 50.0);

@@ -118,8 +118,8 @@ impl Pendulum {
 
     fn observe(&self, observation: &mut [f32]) {
         let [theta, theta_dot] = self.state;
-        observation[0] = theta.cos() as f32;
-        observation[1] = theta.sin() as f32;
+        observation[0] = crate::math::cos(theta) as f32;
+        observation[1] = crate::math::sin(theta) as f32;
         observation[2] = theta_dot as f32;
     }
 }
@@ -152,7 +152,7 @@ impl Env for Pendulum {
         let torque_cost = 0.001 * u.powi(2);
 
         let new_theta_dot = (theta_dot
-            + (3.0 * c.gravity / (2.0 * c.length) * theta.sin()
+            + (3.0 * c.gravity / (2.0 * c.length) * crate::math::sin(theta)
                 + 3.0 / (c.mass * c.length.powi(2)) * u)
                 * c.dt)
             .clamp(-c.max_speed, c.max_speed);
@@ -175,7 +175,10 @@ impl Env for Pendulum {
                     Outcome::Running
                 },
                 reward_terms,
-                position: [c.length * new_theta.sin(), c.length * new_theta.cos()],
+                position: [
+                    c.length * crate::math::sin(new_theta),
+                    c.length * crate::math::cos(new_theta),
+                ],
                 targets_reached: 0,
             },
         }

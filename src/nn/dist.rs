@@ -15,7 +15,7 @@ pub mod gaussian {
     pub fn log_prob(mean: &[f32], log_std: &[f32], action: &[f32]) -> f32 {
         let mut total = 0.0;
         for i in 0..mean.len() {
-            let z = (action[i] - mean[i]) * (-log_std[i]).exp();
+            let z = (action[i] - mean[i]) * crate::math::expf(-log_std[i]);
             total += -0.5 * z * z - log_std[i] - HALF_LOG_2PI;
         }
         total
@@ -32,7 +32,7 @@ pub mod gaussian {
         d_log_std: &mut [f32],
     ) {
         for i in 0..mean.len() {
-            let inv_std = (-log_std[i]).exp();
+            let inv_std = crate::math::expf(-log_std[i]);
             let z = (action[i] - mean[i]) * inv_std;
             d_mean[i] += scale * z * inv_std;
             d_log_std[i] += scale * (z * z - 1.0);
@@ -47,7 +47,7 @@ pub mod gaussian {
     /// μ + σ·ε for a standard-normal `noise` ε.
     pub fn sample(mean: &[f32], log_std: &[f32], noise: &[f32], action: &mut [f32]) {
         for i in 0..mean.len() {
-            action[i] = mean[i] + log_std[i].exp() * noise[i];
+            action[i] = mean[i] + crate::math::expf(log_std[i]) * noise[i];
         }
     }
 }
@@ -104,14 +104,14 @@ pub mod squashed {
         for i in 0..dim {
             let t = tanh(out[dim + i]);
             let log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (t + 1.0);
-            let std = log_std.exp();
+            let std = crate::math::expf(log_std);
             let u = out[i] + std * noise[i];
             let y = tanh(u);
             action[i] = scale[i] * y + bias[i];
             log_prob += -0.5 * noise[i] * noise[i]
                 - log_std
                 - HALF_LOG_2PI
-                - (scale[i] * (1.0 - y * y) + JACOBIAN_EPS).ln();
+                - crate::math::lnf(scale[i] * (1.0 - y * y) + JACOBIAN_EPS);
             cache[i] = SampleCache {
                 t,
                 std,

@@ -1,27 +1,38 @@
-//! Dense products on row-major f32 matrices, through the `gemm` crate.
+//! Dense products on row-major f32 matrices with one fixed arithmetic on every CPU.
 //!
 //! Three shapes cover an MLP's forward and backward passes without copying a transpose:
 //! `C = A·B` (forward), `C = Aᵀ·B` (weight gradients) and `C = A·Bᵀ` (input gradients);
-//! the transposes are expressed as strides. Single-threaded (`Parallelism::None`):
-//! parallelism is across runs, never inside one.
+//! the transposes are expressed as strides. Single-threaded: parallelism is across runs,
+//! never inside one.
+//!
+//! **Numerics invariant** (what makes a run's bits independent of the CPU): every output
+//! element is one chain of fused multiply-adds in increasing k,
+//!
+//! ```text
+//! c ← (accumulate ? C[i,j] : 0);   for p in 0..k { c ← fma(A[i,p], B[p,j], c) };   C[i,j] ← c
+//! ```
+//!
+//! Vector code runs this chain for 16 adjacent output columns at once, one column per
+//! lane; no sum is ever split across lanes, blocks or threads. An IEEE fma is correctly
+//! rounded, so the scalar, AVX2, AVX-512 and NEON copies of the one generic body below
+//! (compiled with different target features) give the same bits, whatever their width
+//! or blocking — `tests/numerics.rs` checks it on every path the machine has.
+
+use super::simd::{self, SimdPath};
+use std::cell::RefCell;
+
+/// Output columns per micro-kernel: one AVX-512 register, two AVX2, four NEON.
+const NR: usize = 16;
+/// Output rows per micro-kernel: 12 AVX2 accumulators, leaving registers for B and A.
+const MR: usize = 6;
+/// Below this many rows, a row-major B is read in place, row by row, instead of packed
+/// (packing copies all of B, which at one row costs as much as the product).
+const PACK_MIN_ROWS: usize = 8;
 
 /// C (m×n) = A (m×k) · B (k×n), or C += … when `accumulate`.
 pub fn matmul(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32], accumulate: bool) {
     assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
-    // SAFETY: the asserts bound every index the strides reach.
-    unsafe {
-        raw(
-            m,
-            k,
-            n,
-            a,
-            (k as isize, 1),
-            b,
-            (n as isize, 1),
-            c,
-            accumulate,
-        )
-    }
+    product(m, k, n, a, (k, 1), b, (n, 1), c, accumulate);
 }
 
 /// C (m×n) = Aᵀ · B where A is stored k×m and B is k×n, or C += … when `accumulate`.
@@ -35,20 +46,8 @@ pub fn matmul_at_b(
     accumulate: bool,
 ) {
     assert!(a.len() >= k * m && b.len() >= k * n && c.len() >= m * n);
-    // SAFETY: as above; element (i, j) of Aᵀ is a[j·m + i].
-    unsafe {
-        raw(
-            m,
-            k,
-            n,
-            a,
-            (1, m as isize),
-            b,
-            (n as isize, 1),
-            c,
-            accumulate,
-        )
-    }
+    // Element (i, p) of Aᵀ is a[p·m + i].
+    product(m, k, n, a, (1, m), b, (n, 1), c, accumulate);
 }
 
 /// C (m×n) = A · Bᵀ where A is m×k and B is stored n×k, or C += … when `accumulate`.
@@ -62,32 +61,41 @@ pub fn matmul_a_bt(
     accumulate: bool,
 ) {
     assert!(a.len() >= m * k && b.len() >= n * k && c.len() >= m * n);
-    // SAFETY: as above; element (i, j) of Bᵀ is b[j·k + i].
-    unsafe {
-        raw(
-            m,
-            k,
-            n,
-            a,
-            (k as isize, 1),
-            b,
-            (1, k as isize),
-            c,
-            accumulate,
-        )
+    // Element (p, j) of Bᵀ is b[j·k + p].
+    product(m, k, n, a, (k, 1), b, (1, k), c, accumulate);
+}
+
+/// A matrix operand: element (r, c) is `data[r·strides.0 + c·strides.1]`.
+#[derive(Clone, Copy)]
+struct Operand<'a> {
+    data: &'a [f32],
+    strides: (usize, usize),
+}
+
+impl Operand<'_> {
+    #[inline(always)]
+    fn at(&self, row: usize, col: usize) -> f32 {
+        self.data[row * self.strides.0 + col * self.strides.1]
     }
 }
 
-/// `a_strides` and `b_strides` are (row stride, column stride).
+thread_local! {
+    /// Packed operands: A's rows in blocks of MR (k×MR each, zero-padded) and one panel of
+    /// B (k×NR, zero-padded). Grown once per thread, then reused, so a warm product
+    /// allocates nothing.
+    static SCRATCH: RefCell<(Vec<f32>, Vec<f32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// Dispatches to the copy of [`product_body`] compiled for the selected [`SimdPath`].
 #[allow(clippy::too_many_arguments)]
-unsafe fn raw(
+fn product(
     m: usize,
     k: usize,
     n: usize,
     a: &[f32],
-    a_strides: (isize, isize),
+    a_strides: (usize, usize),
     b: &[f32],
-    b_strides: (isize, isize),
+    b_strides: (usize, usize),
     c: &mut [f32],
     accumulate: bool,
 ) {
@@ -100,29 +108,317 @@ unsafe fn raw(
         }
         return;
     }
-    // gemm computes dst := alpha·dst + beta·lhs·rhs, reading dst only if asked to.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            accumulate,
-            a.as_ptr(),
-            a_strides.1,
-            a_strides.0,
-            b.as_ptr(),
-            b_strides.1,
-            b_strides.0,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        )
+    let mut a = Operand {
+        data: a,
+        strides: a_strides,
+    };
+    let mut b = Operand {
+        data: b,
+        strides: b_strides,
+    };
+    let (mut m, mut n, mut c_strides) = (m, n, (n, 1));
+    if n < NR / 2 && m > n {
+        // A narrow C (a value head, one action) would fill one of NR lanes: compute
+        // Cᵀ = Bᵀ·Aᵀ instead, lanes across C's rows. The chains are the same, since
+        // fma(a, b, c) = fma(b, a, c) exactly.
+        (a, b) = (
+            Operand {
+                data: b.data,
+                strides: (b.strides.1, b.strides.0),
+            },
+            Operand {
+                data: a.data,
+                strides: (a.strides.1, a.strides.0),
+            },
+        );
+        (m, n, c_strides) = (n, m, (1, n));
+    }
+    SCRATCH.with_borrow_mut(|(a_packed, panel)| {
+        let blocks = m.div_ceil(MR);
+        if a_packed.len() < blocks * MR * k {
+            a_packed.resize(blocks * MR * k, 0.0);
+        }
+        let panels = n.div_ceil(NR);
+        if panel.len() < panels * k * NR {
+            panel.resize(panels * k * NR, 0.0);
+        }
+        let (a_packed, panel) = (
+            &mut a_packed[..blocks * MR * k],
+            &mut panel[..panels * k * NR],
+        );
+        match simd::path() {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `simd::path` selects AVX-512 only where the CPU has it.
+            SimdPath::Avx512 => unsafe {
+                product_avx512(m, k, n, a, b, c, c_strides, accumulate, a_packed, panel)
+            },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `simd::path` selects AVX2 only where the CPU has AVX2 and FMA.
+            SimdPath::Avx2 => unsafe {
+                product_avx2(m, k, n, a, b, c, c_strides, accumulate, a_packed, panel)
+            },
+            // NEON and FMA are baseline on aarch64: the plain build is the NEON copy.
+            SimdPath::Neon => product_body::<HardwareFma>(
+                m, k, n, a, b, c, c_strides, accumulate, a_packed, panel,
+            ),
+            _ => product_body::<SoftwareFma>(
+                m, k, n, a, b, c, c_strides, accumulate, a_packed, panel,
+            ),
+        }
+    });
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn product_avx512(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: Operand,
+    b: Operand,
+    c: &mut [f32],
+    c_strides: (usize, usize),
+    accumulate: bool,
+    a_packed: &mut [f32],
+    panel: &mut [f32],
+) {
+    product_body::<HardwareFma>(m, k, n, a, b, c, c_strides, accumulate, a_packed, panel)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn product_avx2(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: Operand,
+    b: Operand,
+    c: &mut [f32],
+    c_strides: (usize, usize),
+    accumulate: bool,
+    a_packed: &mut [f32],
+    panel: &mut [f32],
+) {
+    product_body::<HardwareFma>(m, k, n, a, b, c, c_strides, accumulate, a_packed, panel)
+}
+
+/// How a fused multiply-add is computed; both give the correctly rounded a·b + c.
+trait Fma {
+    fn fma(a: f32, b: f32, c: f32) -> f32;
+}
+
+/// The instruction (`vfmadd`, `fmla`), in copies compiled with FMA enabled.
+struct HardwareFma;
+impl Fma for HardwareFma {
+    #[inline(always)]
+    #[allow(clippy::disallowed_methods)] // an instruction here, never a libm call
+    fn fma(a: f32, b: f32, c: f32) -> f32 {
+        a.mul_add(b, c)
+    }
+}
+
+/// Pure-Rust fma for CPUs without the instruction (never the platform's libm).
+struct SoftwareFma;
+impl Fma for SoftwareFma {
+    #[inline(always)]
+    fn fma(a: f32, b: f32, c: f32) -> f32 {
+        libm::fmaf(a, b, c)
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn product_body<F: Fma>(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: Operand,
+    b: Operand,
+    c: &mut [f32],
+    c_strides: (usize, usize),
+    accumulate: bool,
+    a_packed: &mut [f32],
+    panel: &mut [f32],
+) {
+    if m < PACK_MIN_ROWS && b.strides.1 == 1 && c_strides.1 == 1 {
+        // Few rows (acting on one observation): the same chains, computed row by row in
+        // axpy order — each k step updates the whole output row, so the row's n/16
+        // independent chains keep the FMA units busy where one 16-column block would wait
+        // on its own latency.
+        for i in 0..m {
+            let row = &mut c[i * c_strides.0..i * c_strides.0 + n];
+            if !accumulate {
+                row.fill(0.0);
+            }
+            for p in 0..k {
+                let x = a.at(i, p);
+                let weights = &b.data[p * b.strides.0..p * b.strides.0 + n];
+                for (value, &w) in row.iter_mut().zip(weights) {
+                    *value = F::fma(x, w, *value);
+                }
+            }
+        }
+        return;
+    }
+    // A in blocks of MR rows, each k×MR: the kernel reads MR values per k step, adjacent.
+    for (block, packed) in a_packed.chunks_exact_mut(MR * k).enumerate() {
+        let i0 = block * MR;
+        if i0 + MR <= m && a.strides.1 == 1 {
+            // Row-major A: MR rows of memory, each cut to exactly k (no bounds checks).
+            let rows: [&[f32]; MR] =
+                std::array::from_fn(|r| &a.data[(i0 + r) * a.strides.0..][..k]);
+            for (p, column) in packed.chunks_exact_mut(MR).enumerate() {
+                for (value, row) in column.iter_mut().zip(&rows) {
+                    *value = row[p];
+                }
+            }
+        } else if i0 + MR <= m && a.strides.0 == 1 {
+            // Aᵀ stored row-major (a weight gradient's inputs): MR adjacent values per k.
+            for (p, column) in packed.chunks_exact_mut(MR).enumerate() {
+                let from = p * a.strides.1 + i0;
+                column.copy_from_slice(<&[f32; MR]>::try_from(&a.data[from..from + MR]).unwrap());
+            }
+        } else {
+            for p in 0..k {
+                for r in 0..MR {
+                    let i = i0 + r;
+                    packed[p * MR + r] = if i < m { a.at(i, p) } else { 0.0 };
+                }
+            }
+        }
+    }
+    // B in panels of NR columns, each k×NR (zero-padded past n), packed with reads that run
+    // along B's memory. Read in place, B's rows lie a power-of-two stride apart and fall
+    // into a few L1 sets; packed, each panel streams through in order.
+    for (index, packed) in panel.chunks_exact_mut(NR * k).enumerate() {
+        let j0 = index * NR;
+        let width = NR.min(n - j0);
+        if width < NR {
+            packed.fill(0.0);
+        }
+        if b.strides.1 == 1 && width == NR {
+            // Fixed-size copies: a runtime length would make each a call to memcpy.
+            for p in 0..k {
+                let from = p * b.strides.0 + j0;
+                let row: &[f32; NR] = b.data[from..from + NR].try_into().unwrap();
+                packed[p * NR..(p + 1) * NR].copy_from_slice(row);
+            }
+        } else if b.strides.1 == 1 {
+            for p in 0..k {
+                let from = p * b.strides.0 + j0;
+                packed[p * NR..p * NR + width].copy_from_slice(&b.data[from..from + width]);
+            }
+        } else if b.strides.0 == 1 && width == NR {
+            // Bᵀ stored row-major (an input gradient's weights): the panel's NR columns are
+            // NR rows of memory, each cut to exactly k so the reads need no bounds checks.
+            let columns: [&[f32]; NR] =
+                std::array::from_fn(|col| &b.data[(j0 + col) * b.strides.1..][..k]);
+            for (p, row) in packed.chunks_exact_mut(NR).enumerate() {
+                for (value, column) in row.iter_mut().zip(&columns) {
+                    *value = column[p];
+                }
+            }
+        } else {
+            for col in 0..width {
+                let column = &b.data[(j0 + col) * b.strides.1..];
+                for p in 0..k {
+                    packed[p * NR + col] = column[p * b.strides.0];
+                }
+            }
+        }
+    }
+    // Each block of A (k×MR, in L1) against every panel of B in turn.
+    for (block, a_block) in a_packed.chunks_exact(MR * k).enumerate() {
+        let i0 = block * MR;
+        let rows = MR.min(m - i0);
+        for (index, b_panel) in panel.chunks_exact(NR * k).enumerate() {
+            let j0 = index * NR;
+            let out = &mut c[i0 * c_strides.0 + j0 * c_strides.1..];
+            let block = Block {
+                a: a_block,
+                b: b_panel,
+                b_stride: NR,
+                k,
+                width: NR.min(n - j0),
+            };
+            match rows {
+                6 => block.run::<F, 6>(out, c_strides, accumulate),
+                5 => block.run::<F, 5>(out, c_strides, accumulate),
+                4 => block.run::<F, 4>(out, c_strides, accumulate),
+                3 => block.run::<F, 3>(out, c_strides, accumulate),
+                2 => block.run::<F, 2>(out, c_strides, accumulate),
+                _ => block.run::<F, 1>(out, c_strides, accumulate),
+            }
+        }
+    }
+}
+
+/// A ROWS×NR block of C: a packed block of A (k×MR) against `width` columns of B, read
+/// as rows of NR values `b_stride` apart (a packed panel, or B itself when row-major).
+struct Block<'a> {
+    a: &'a [f32],
+    b: &'a [f32],
+    b_stride: usize,
+    k: usize,
+    width: usize,
+}
+
+impl Block<'_> {
+    #[inline(always)]
+    fn run<F: Fma, const ROWS: usize>(
+        &self,
+        c: &mut [f32],
+        (row_stride, col_stride): (usize, usize),
+        accumulate: bool,
+    ) {
+        assert!(ROWS <= MR && self.a.len() >= self.k * MR);
+        assert!(c.len() > (ROWS - 1) * row_stride + (self.width - 1) * col_stride);
+        let mut acc = [[0.0f32; NR]; ROWS];
+        if accumulate && col_stride == 1 && self.width == NR {
+            for (r, row) in acc.iter_mut().enumerate() {
+                let start = r * row_stride;
+                *row = c[start..start + NR].try_into().unwrap();
+            }
+        } else if accumulate {
+            for (r, row) in acc.iter_mut().enumerate() {
+                for (col, value) in row[..self.width].iter_mut().enumerate() {
+                    *value = c[r * row_stride + col * col_stride];
+                }
+            }
+        }
+        let (a, b) = (self.a.as_ptr(), self.b.as_ptr());
+        for p in 0..self.k {
+            // SAFETY: `product_body` asserts B holds k rows of NR at `b_stride`, and the
+            // packed A block k×MR (asserted above).
+            let b_row: [f32; NR] = unsafe {
+                b.add(p * self.b_stride)
+                    .cast::<[f32; NR]>()
+                    .read_unaligned()
+            };
+            for (r, row) in acc.iter_mut().enumerate() {
+                // SAFETY: r < ROWS ≤ MR and p < k.
+                let a = unsafe { *a.add(p * MR + r) };
+                for (value, &b) in row.iter_mut().zip(&b_row) {
+                    *value = F::fma(a, b, *value);
+                }
+            }
+        }
+        for (r, row) in acc.iter().enumerate() {
+            if col_stride == 1 && self.width == NR {
+                let start = r * row_stride;
+                let out: &mut [f32; NR] = (&mut c[start..start + NR]).try_into().unwrap();
+                *out = *row;
+            } else if col_stride == 1 {
+                let start = r * row_stride;
+                c[start..start + self.width].copy_from_slice(&row[..self.width]);
+            } else {
+                for (col, &value) in row[..self.width].iter().enumerate() {
+                    c[r * row_stride + col * col_stride] = value;
+                }
+            }
+        }
     }
 }
 
@@ -140,44 +436,54 @@ mod tests {
         let mut c = vec![0.0; m * n];
         for i in 0..m {
             for j in 0..n {
-                c[i * n + j] = (0..k).map(|p| a(i, p) * b(p, j)).sum();
+                c[i * n + j] = (0..k).fold(0.0f32, |acc, p| libm::fmaf(a(i, p), b(p, j), acc));
             }
         }
         c
     }
 
-    fn close(x: &[f32], y: &[f32]) -> bool {
-        x.iter()
-            .zip(y)
-            .all(|(a, b)| (a - b).abs() < 1e-4 * (1.0 + b.abs()))
+    fn wave(len: usize, step: f32) -> Vec<f32> {
+        (0..len).map(|i| libm::sinf(i as f32 * step)).collect()
     }
 
     #[test]
-    fn the_three_products_agree_with_the_definition() {
-        let (m, k, n) = (5, 7, 3);
-        let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
-        let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.11).cos()).collect();
-        let mut c = vec![0.0; m * n];
-        matmul(m, k, n, &a, &b, &mut c, false);
-        assert!(close(
-            &c,
-            &naive(m, k, n, |i, p| a[i * k + p], |p, j| b[p * n + j])
-        ));
+    fn the_three_products_are_the_definitions_fma_chain_bit_for_bit() {
+        // Shapes on both sides of the block sizes, one-row and packed, with remainders.
+        for (m, k, n) in [
+            (5, 7, 3),
+            (1, 33, 40),
+            (7, 5, 17),
+            (13, 64, 35),
+            (64, 9, 16),
+            (64, 20, 1),
+            (37, 11, 5),
+            (3, 4, 1),
+        ] {
+            let a = wave(m * k, 0.37);
+            let b = wave(k * n, 0.11);
+            let mut c = vec![0.0; m * n];
+            matmul(m, k, n, &a, &b, &mut c, false);
+            assert_eq!(c, naive(m, k, n, |i, p| a[i * k + p], |p, j| b[p * n + j]));
 
-        // Aᵀ·B with A stored k×m.
-        let at: Vec<f32> = (0..k * m).map(|i| (i as f32 * 0.23).sin()).collect();
-        matmul_at_b(m, k, n, &at, &b, &mut c, false);
-        assert!(close(
-            &c,
-            &naive(m, k, n, |i, p| at[p * m + i], |p, j| b[p * n + j])
-        ));
+            // Aᵀ·B with A stored k×m.
+            let at = wave(k * m, 0.23);
+            matmul_at_b(m, k, n, &at, &b, &mut c, false);
+            assert_eq!(c, naive(m, k, n, |i, p| at[p * m + i], |p, j| b[p * n + j]));
 
-        // A·Bᵀ with B stored n×k, accumulated onto what is there.
-        let bt: Vec<f32> = (0..n * k).map(|i| (i as f32 * 0.71).cos()).collect();
-        let before = c.clone();
-        matmul_a_bt(m, k, n, &a, &bt, &mut c, true);
-        let product = naive(m, k, n, |i, p| a[i * k + p], |p, j| bt[j * k + p]);
-        let expected: Vec<f32> = before.iter().zip(&product).map(|(x, y)| x + y).collect();
-        assert!(close(&c, &expected));
+            // A·Bᵀ with B stored n×k, accumulated onto what is there: the chain starts
+            // from C's value.
+            let bt = wave(n * k, 0.71);
+            let before = c.clone();
+            matmul_a_bt(m, k, n, &a, &bt, &mut c, true);
+            let expected: Vec<f32> = (0..m * n)
+                .map(|e| {
+                    let (i, j) = (e / n, e % n);
+                    (0..k).fold(before[e], |acc, p| {
+                        libm::fmaf(a[i * k + p], bt[j * k + p], acc)
+                    })
+                })
+                .collect();
+            assert_eq!(c, expected);
+        }
     }
 }

@@ -233,17 +233,7 @@ impl Mlp {
             for row in y.chunks_exact_mut(n_out) {
                 row.copy_from_slice(bias);
             }
-            if batch == 1 {
-                // A GEMM kernel repacks the weights on every call: at one row a plain
-                // axpy over the weight rows is several times faster.
-                for (i, &xi) in x.iter().enumerate() {
-                    for (yj, &wij) in y.iter_mut().zip(&weights[i * n_out..(i + 1) * n_out]) {
-                        *yj += xi * wij;
-                    }
-                }
-            } else {
-                matmul(batch, n_in, n_out, x, weights, y, true);
-            }
+            matmul(batch, n_in, n_out, x, weights, y, true);
             if l + 1 < layers {
                 match self.activation {
                     Activation::Tanh => y.iter_mut().for_each(|v| *v = tanh(*v)),
@@ -398,7 +388,7 @@ fn orthogonal(n_in: usize, n_out: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
 pub fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
     let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
     let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    (-2.0 * crate::math::ln(u1)).sqrt() * crate::math::cos(2.0 * std::f64::consts::PI * u2)
 }
 
 #[cfg(test)]
@@ -410,7 +400,7 @@ mod tests {
         let mut worst = 0.0f64;
         for i in -200_000..=200_000 {
             let x = i as f32 * 1e-4;
-            worst = worst.max((tanh(x) as f64 - (x as f64).tanh()).abs());
+            worst = worst.max((tanh(x) as f64 - libm::tanh(x as f64)).abs());
         }
         assert!(worst < 3e-7, "max error {worst}");
         // Saturated, within one f32 ulp of ±1, and never beyond.

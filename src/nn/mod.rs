@@ -15,23 +15,17 @@ pub mod dist;
 pub mod linalg;
 pub mod mlp;
 pub mod normalize;
+pub mod simd;
 
 pub use adam::{Adam, clip_grad_norm, polyak};
 
-/// Whether this CPU has AVX2: hot element-wise loops (activations, the one-row forward,
-/// Adam) then run in a copy compiled for it, twice as wide as the crate's SSE2 baseline.
-/// AVX2 without FMA changes no result of ours — every element sees the same IEEE
-/// operations in the same order. (The gemm crate picks its own kernel by CPU.)
+/// Whether the selected [`simd`] path is an AVX2 one: hot element-wise loops (activations,
+/// Adam) then run in a copy compiled for AVX2, twice as wide as the crate's SSE2
+/// baseline. It changes no result — every element sees the same IEEE operations in the
+/// same order, and these loops have no fma to contract (Rust never fuses a·b + c).
 #[inline]
 pub(crate) fn has_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    simd::path().wide_x86()
 }
 
 /// While alive, the thread treats subnormal f32/f64 values as zero (x86 FTZ and DAZ);

@@ -169,7 +169,7 @@ pub fn nice_ticks(lo: f64, hi: f64, count: usize) -> Vec<f64> {
         (lo, hi)
     };
     let rough = (hi - lo) / count.max(1) as f64;
-    let magnitude = 10f64.powf(rough.log10().floor());
+    let magnitude = crate::math::powf(10f64, crate::math::log10(rough).floor());
     let step = [1.0, 2.0, 2.5, 5.0, 10.0]
         .iter()
         .map(|m| m * magnitude)

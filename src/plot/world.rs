@@ -53,7 +53,7 @@ impl Scene {
                 .beam_directions()
                 .iter()
                 .zip(env.beam_readings())
-                .map(|(d, &reading)| (d[1].atan2(d[0]), reading))
+                .map(|(d, &reading)| (crate::math::atan2(d[1], d[0]), reading))
                 .collect(),
             path: Vec::new(),
         }
@@ -170,7 +170,10 @@ pub fn scene_elements(scene: &Scene) -> String {
         );
         for &(angle, reading) in &scene.beams {
             let a = psi + angle;
-            let (ex, ey) = (vx + reading * a.cos(), vy + reading * a.sin());
+            let (ex, ey) = (
+                vx + reading * crate::math::cos(a),
+                vy + reading * crate::math::sin(a),
+            );
             let hit = reading < scene.detection_range - 1e-9;
             let colour = if hit { "#e76f51" } else { "#8ecae6" };
             let _ = writeln!(
@@ -240,9 +243,18 @@ pub fn scene_elements(scene: &Scene) -> String {
     }
 
     // The vehicle: a triangle along its heading, 1.2 m long.
-    let nose = (vx + 0.8 * psi.cos(), vy + 0.8 * psi.sin());
-    let left = (vx + 0.5 * (psi + 2.5).cos(), vy + 0.5 * (psi + 2.5).sin());
-    let right = (vx + 0.5 * (psi - 2.5).cos(), vy + 0.5 * (psi - 2.5).sin());
+    let nose = (
+        vx + 0.8 * crate::math::cos(psi),
+        vy + 0.8 * crate::math::sin(psi),
+    );
+    let left = (
+        vx + 0.5 * crate::math::cos(psi + 2.5),
+        vy + 0.5 * crate::math::sin(psi + 2.5),
+    );
+    let right = (
+        vx + 0.5 * crate::math::cos(psi - 2.5),
+        vy + 0.5 * crate::math::sin(psi - 2.5),
+    );
     let _ = writeln!(
         out,
         r##"<polygon points="{:.1},{:.1} {:.1},{:.1} {:.1},{:.1}" fill="#1d3557" stroke="white" stroke-width="1"/>"##,

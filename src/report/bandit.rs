@@ -54,7 +54,7 @@ pub fn concentration(clips: &[f64]) -> Option<Concentration> {
         .iter()
         .map(|&(_, k)| {
             let p = k as f64 / n;
-            p * p.log2()
+            p * crate::math::log2(p)
         })
         .sum::<f64>();
     Some(Concentration {
@@ -130,7 +130,7 @@ mod tests {
         let c = concentration(&clips).unwrap();
         assert_eq!((c.pulls, c.top_clip), (4, 0.2));
         assert!((c.top_share - 0.75).abs() < 1e-12);
-        let h = -(0.75f64 * 0.75f64.log2() + 0.25 * 0.25f64.log2());
+        let h = -(0.75f64 * crate::math::log2(0.75f64) + 0.25 * crate::math::log2(0.25f64));
         assert!((c.entropy_bits - h).abs() < 1e-12);
         let uniform = concentration(&[0.1, 0.2, 0.3, 0.4, 0.1, 0.2, 0.3, 0.4]).unwrap();
         assert!((uniform.entropy_bits - 2.0).abs() < 1e-12);

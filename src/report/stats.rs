@@ -335,9 +335,9 @@ pub fn normal_quantile(p: f64) -> f64 {
     } else if p >= 1.0 {
         f64::INFINITY
     } else if p < 0.02425 {
-        tail((-2.0 * p.ln()).sqrt())
+        tail((-2.0 * crate::math::ln(p)).sqrt())
     } else if p > 1.0 - 0.02425 {
-        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+        -tail((-2.0 * crate::math::ln(1.0 - p)).sqrt())
     } else {
         let q = p - 0.5;
         let r = q * q;

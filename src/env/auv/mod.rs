@@ -182,7 +182,7 @@ impl AuvEnv {
             .sonar
             .beam_angles()
             .iter()
-            .map(|a| [a.cos(), a.sin()])
+            .map(|&a| [crate::math::cos(a), crate::math::sin(a)])
             .collect();
         let mut env = AuvEnv {
             spec,
@@ -347,7 +347,7 @@ impl AuvEnv {
             }
         }
         let size = [self.config.world.width, self.config.world.height];
-        let (s, c) = psi.sin_cos();
+        let (s, c) = crate::math::sin_cos(psi);
         let mut shortest = f64::INFINITY;
         for (reading, rel) in self.beams.iter_mut().zip(&self.beam_directions) {
             let direction = [c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]];
@@ -373,7 +373,7 @@ impl AuvEnv {
         let (dx, dy) = (target[0] - self.state[0], target[1] - self.state[1]);
         (
             (dx * dx + dy * dy).sqrt(),
-            wrap_angle(dy.atan2(dx) - self.state[2]),
+            wrap_angle(crate::math::atan2(dy, dx) - self.state[2]),
         )
     }
 

@@ -145,14 +145,14 @@ impl SonarConfig {
                     self.frequency_khz,
                     self.noise.shipping,
                     self.noise.wind_speed,
-                ) + 10.0 * self.noise.bandwidth_hz.log10()
+                ) + 10.0 * crate::math::log10(self.noise.bandwidth_hz)
             }
         }
     }
 
     /// Transmission loss TL(f, d), Eq. (8a).
     pub fn transmission_loss_db(&self, distance: f64) -> f64 {
-        20.0 * distance.log10() + distance * self.attenuation_db_per_km() * 1e-3
+        20.0 * crate::math::log10(distance) + distance * self.attenuation_db_per_km() * 1e-3
     }
 
     /// Echo margin EM(d), Eq. (7).
@@ -208,16 +208,16 @@ pub fn thorp_attenuation(f: f64) -> f64 {
 /// Stojanovic's (2006) ambient-noise power spectral density in dB re µPa per Hz, at f kHz,
 /// for shipping activity `s` and wind speed `w` (m/s): the power sum of its four parts.
 pub fn stojanovic_noise_db(f: f64, s: f64, w: f64) -> f64 {
-    let lg = f64::log10;
+    let lg = crate::math::log10;
     let turbulence = 17.0 - 30.0 * lg(f);
     let shipping = 40.0 + 20.0 * (s - 0.5) + 26.0 * lg(f) - 60.0 * lg(f + 0.03);
     let wind = 50.0 + 7.5 * w.sqrt() + 20.0 * lg(f) - 40.0 * lg(f + 0.4);
     let thermal = -15.0 + 20.0 * lg(f);
     let power: f64 = [turbulence, shipping, wind, thermal]
         .iter()
-        .map(|db| 10f64.powf(db / 10.0))
+        .map(|db| crate::math::powf(10f64, db / 10.0))
         .sum();
-    10.0 * power.log10()
+    10.0 * crate::math::log10(power)
 }
 
 /// Distance along the unit ray (`origin`, `direction`) to the circle (`center`, `radius`):

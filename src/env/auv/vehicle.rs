@@ -282,7 +282,7 @@ impl Vehicle {
 
 /// J(ψ) of Eq. (3): body-frame velocity to world-frame pose rate.
 pub fn rotation(psi: f64) -> Matrix3<f64> {
-    let (s, c) = psi.sin_cos();
+    let (s, c) = crate::math::sin_cos(psi);
     Matrix3::new(
         c, -s, 0.0, //
         s, c, 0.0, //
