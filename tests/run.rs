@@ -1110,3 +1110,48 @@ fn sigterm_checkpoints_and_releases_then_a_corrupt_checkpoint_restarts_with_a_wa
     );
     assert!(all_rows(&manifest, &db) == expected);
 }
+
+/// `farm verify` re-runs stored jobs' first episodes: a store this code made passes, a
+/// store with one changed bit in one episode fails naming that episode (exit 1), and a
+/// job from an older numerics revision is reported as not reproducible, never as passed.
+#[test]
+fn verify_passes_on_a_fresh_store_and_names_the_first_changed_episode() {
+    let dir = scratch("verify");
+    let manifest = manifest(&dir, 4_000);
+    let db = dir.join("store.sqlite");
+    assert!(run(&manifest, &db, "2").status.success());
+    let verify = |extra: &[&str]| {
+        let mut args = vec!["verify", "--db", db.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        farm().args(&args).output().unwrap()
+    };
+    let passed = verify(&["--sample", "6"]);
+    let stdout = String::from_utf8_lossy(&passed.stdout);
+    assert!(
+        passed.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&passed.stderr)
+    );
+    assert!(stdout.contains("verified 6 jobs"), "{stdout}");
+    let sql = |statement: &str| {
+        let status = Command::new("python3")
+            .args([
+                "-c",
+                "import sqlite3, sys; c = sqlite3.connect(sys.argv[1]); c.execute(sys.argv[2]); c.commit()",
+            ])
+            .arg(&db)
+            .arg(statement)
+            .status()
+            .unwrap();
+        assert!(status.success());
+    };
+    sql("UPDATE episodes SET episode_return = episode_return + 1e-9 WHERE episode = 3");
+    let failed = verify(&[]);
+    let stderr = String::from_utf8_lossy(&failed.stderr);
+    assert_eq!(failed.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("episode 3 differs"), "{stderr}");
+    sql("UPDATE jobs SET numerics = NULL");
+    let older = verify(&[]);
+    assert_eq!(older.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&older.stdout).contains("made by numerics revision 1"));
+}

@@ -13,6 +13,7 @@ pub mod plot_cmd;
 pub mod report_cmd;
 pub mod run_cmd;
 pub mod train_cmd;
+mod verify_cmd;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -50,6 +51,9 @@ enum Command {
     Slurm(cluster_cmd::SlurmArgs),
     /// Draw the paper's Fig. 3-5 and the bandit's choices from the store (SVG and PNG).
     Plot(plot_cmd::PlotArgs),
+    /// Re-run the first episodes of finished jobs and compare them bit for bit with the
+    /// store (exit 1 at the first difference).
+    Verify(verify_cmd::VerifyArgs),
 }
 
 /// Input the user has to fix (exit code 2), as opposed to a failure while working.
@@ -112,6 +116,7 @@ pub fn main() -> ExitCode {
         Command::Plot(args) => plot_cmd::run(&args),
         Command::Merge(args) => cluster_cmd::merge(&args),
         Command::Slurm(args) => cluster_cmd::slurm(&args),
+        Command::Verify(args) => verify_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -858,6 +858,24 @@ impl Store {
             .map_err(|e| self.sql(e))
     }
 
+    /// The numerics revision job `key` was finished with (1 where the store predates
+    /// schema 6 or the job finished before it), or `None` if it is not done.
+    pub fn job_numerics(&self, key: &str) -> Result<Option<u32>, StoreError> {
+        let query = if self.schema >= 6 {
+            "SELECT COALESCE(numerics, 1) FROM jobs WHERE key = ? AND status = 'done'"
+        } else {
+            "SELECT 1 FROM jobs WHERE key = ? AND status = 'done'"
+        };
+        self.runtime
+            .block_on(
+                sqlx::query_scalar::<_, i64>(query)
+                    .bind(key)
+                    .fetch_optional(&self.pool),
+            )
+            .map(|r| r.map(|r| r as u32))
+            .map_err(|e| self.sql(e))
+    }
+
     /// Makes the stale jobs of `sweep` ([`Store::stale_jobs`]) pending again, their rows
     /// deleted, so that `farm run` recomputes them with this farm's numerics. Returns how
     /// many. One transaction: all of them or none.
