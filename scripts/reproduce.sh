@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The paper's three experiments (Table 1 scale, five seeds) into results/paper.sqlite,
+# The paper's three experiments (Table 1 scale, five seeds) into results/paper.sqlite
+# (or $FARM_PAPER_DB),
 # then their figures, the statistics tables and the HTML report of the whole store.
 # Rerun the same command after any interruption: finished jobs are kept, running ones
 # continue from their checkpoints (results/checkpoints/). Extra arguments go to every
@@ -8,7 +9,8 @@
 #   scripts/reproduce.sh [farm run options]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-db=results/paper.sqlite
+# FARM_PAPER_DB: another store (numerics revision 2 re-derives into results/paper-r2.sqlite).
+db=${FARM_PAPER_DB:-results/paper.sqlite}
 sweeps=(paper_comparison ablation_arms generalization)
 cargo build --release --quiet
 farm=./target/release/farm
