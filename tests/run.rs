@@ -1155,3 +1155,144 @@ fn verify_passes_on_a_fresh_store_and_names_the_first_changed_episode() {
     assert_eq!(older.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&older.stdout).contains("made by numerics revision 1"));
 }
+
+/// No output path may land on the store: a report page, a render or a plot written over
+/// it (directly or through a symlink) would destroy the experiment. Refused with exit 2,
+/// every byte of the store kept.
+#[test]
+fn no_command_writes_its_output_over_the_store() {
+    let dir = scratch("outputs");
+    let manifest = manifest(&dir, 1_000);
+    let db = dir.join("store.sqlite");
+    assert!(run(&manifest, &db, "2").status.success());
+    let link = dir.join("innocent.html");
+    std::os::unix::fs::symlink(&db, &link).unwrap();
+    let before = std::fs::read(&db).unwrap();
+    let db_arg = db.to_str().unwrap();
+    let wal = format!("{db_arg}-wal");
+    for args in [
+        vec!["report", "--db", db_arg, "--html", db_arg],
+        vec!["report", "--db", db_arg, "--html", link.to_str().unwrap()],
+        vec!["report", "--db", db_arg, "--html", &wal],
+        vec!["env", "render", "--db", db_arg, "--out", db_arg],
+        vec!["env", "render", "--out", link.to_str().unwrap()],
+    ] {
+        let output = farm().args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains("refusing to write"), "{args:?}: {stderr}");
+        assert_eq!(
+            std::fs::read(&db).unwrap(),
+            before,
+            "{args:?} changed the store"
+        );
+    }
+}
+
+/// Inputs that used to panic or to give a wrong answer silently: each is now exit 2 with
+/// the name of what is wrong.
+#[test]
+fn hostile_inputs_get_clear_errors_and_csv_cells_stay_in_their_columns() {
+    let dir = scratch("hostile");
+    let manifest = manifest(&dir, 1_000);
+    let db = dir.join("store.sqlite");
+    for (extra, says) in [
+        (
+            vec!["--checkpoint-every", "99999999999999999999h"],
+            "at most a year",
+        ),
+        (
+            vec!["--checkpoint-every", "18446744073709551616s"],
+            "at most a year",
+        ),
+        (vec!["--jobs", "100000"], "at most 1024 worker threads"),
+    ] {
+        let output = farm()
+            .args([
+                "run",
+                manifest.to_str().unwrap(),
+                "--db",
+                db.to_str().unwrap(),
+            ])
+            .args(&extra)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{extra:?}: {stderr}");
+        assert!(stderr.contains(says), "{extra:?}: {stderr}");
+    }
+    // List-valued grid values in CSV.
+    let lists = dir.join("lists.json");
+    std::fs::write(
+        &lists,
+        r#"{"name": "lists", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+            "budget": {"env_steps": 600}},
+            "grid": {"ppo.hidden": [[16, 16], [8]], "seed": {"range": [0, 1]}}}"#,
+    )
+    .unwrap();
+    assert!(run(&lists, &db, "2").status.success());
+    let report = |extra: &[&str]| {
+        let mut args = vec!["report", "--db", db.to_str().unwrap(), "--sweep", "lists"];
+        args.extend_from_slice(extra);
+        farm().args(&args).output().unwrap()
+    };
+    let csv = report(&["--format", "csv"]);
+    assert!(csv.status.success());
+    let parsed = Command::new("python3")
+        .args([
+            "-c",
+            "import csv, sys; rows = list(csv.reader(sys.stdin)); \
+             print(len(rows), sorted({len(r) for r in rows}), rows[1][rows[0].index('ppo.hidden')])",
+        ])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .and_then(|mut child| {
+            use std::io::Write;
+            child.stdin.take().unwrap().write_all(&csv.stdout)?;
+            child.wait_with_output()
+        })
+        .unwrap();
+    let parsed = String::from_utf8_lossy(&parsed.stdout);
+    // Header and two groups, every row as wide as the header, the list in one cell.
+    assert!(parsed.starts_with("3 ["), "{parsed}");
+    assert!(!parsed.contains(", "), "rows of different widths: {parsed}");
+    assert!(
+        parsed.trim_end().ends_with("[16,16]") || parsed.trim_end().ends_with("[8]"),
+        "{parsed}"
+    );
+    // A typo in --group-by.
+    let typo = report(&["--group-by", "algoritm"]);
+    let stderr = String::from_utf8_lossy(&typo.stderr);
+    assert_eq!(typo.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("--group-by algoritm: no such field") && stderr.contains("algorithm"),
+        "{stderr}"
+    );
+}
+
+/// `farm run M 2>&1 | head -1`: the reader closes the pipe after one line. The run must
+/// neither panic nor leave a job `running`: it finishes the sweep and exits 0.
+#[test]
+fn a_closed_stderr_never_kills_a_run() {
+    use std::io::BufRead;
+    let dir = scratch("closed-pipe");
+    let manifest = manifest(&dir, 2_000);
+    let db = dir.join("store.sqlite");
+    let mut child = run_command(&manifest, &db, "2")
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    {
+        let mut first = String::new();
+        std::io::BufReader::new(child.stderr.take().unwrap())
+            .read_line(&mut first)
+            .unwrap();
+        assert!(!first.is_empty());
+    } // the read end closes here
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    for (key, status, _, _) in contents(&manifest, &db) {
+        assert_eq!(status, "done", "job {key}");
+    }
+}

@@ -4,6 +4,16 @@
 //! Errors are printed as `farm: {error:#}` (the whole context chain). Exit codes:
 //! 0 success, 1 a command failed, 2 bad usage or bad input (flags, config files).
 
+/// `eprintln!` that never panics: a closed stderr (`farm run M 2>&1 | head -1`) is the
+/// reader's choice and must not kill a run halfway (it left jobs `running`).
+macro_rules! note {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+pub(crate) use note;
+
 mod cluster_cmd;
 mod env_cmd;
 mod eval_cmd;

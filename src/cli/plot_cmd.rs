@@ -36,7 +36,7 @@ pub fn run(args: &PlotArgs) -> Result<()> {
     for sweep in chosen_sweeps(&store, &args.db, &args.sweep)? {
         let jobs = store.jobs(&sweep)?;
         let options = FigureOptions {
-            group_by: dimensions(&jobs, &args.group_by),
+            group_by: dimensions(&jobs, &args.group_by)?,
             smoothing: args.smoothing.max(1),
             bootstrap,
         };

@@ -259,10 +259,20 @@ pub(crate) fn chosen_sweeps(
 }
 
 /// The grouping asked for, or the default one for `jobs`.
-pub(crate) fn dimensions(jobs: &[JobRow], group_by: &Option<Vec<String>>) -> Vec<String> {
-    group_by
-        .clone()
-        .unwrap_or_else(|| report::default_dimensions(jobs))
+/// A name `--group-by` does not know (a typo pooled every job under `name=null`) is the
+/// user's to fix, with the names it knows.
+pub(crate) fn dimensions(jobs: &[JobRow], group_by: &Option<Vec<String>>) -> Result<Vec<String>> {
+    let Some(dims) = group_by else {
+        return Ok(report::default_dimensions(jobs));
+    };
+    let known = report::known_dimensions(jobs);
+    if let Some(unknown) = dims.iter().find(|d| !known.contains(d)) {
+        bail!(UsageError(format!(
+            "--group-by {unknown}: no such field; the jobs have: {}",
+            known.join(", ")
+        )));
+    }
+    Ok(dims.clone())
 }
 
 /// One row per group of `jobs`: the table behind the paper's Fig. 5.
@@ -432,7 +442,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     let mut sections = Vec::new();
     for sweep in chosen_sweeps(&store, &args.db, &args.sweep)? {
         let jobs = store.jobs(&sweep)?;
-        let dims = dimensions(&jobs, &args.group_by);
+        let dims = dimensions(&jobs, &args.group_by)?;
         let sweep_rows = table_rows(&sweep, &jobs, &dims);
         let statistics = if args.stats || args.html.is_some() {
             report::statistics(&jobs, &dims, &bootstrap)
@@ -614,15 +624,17 @@ fn write_table(
         return Ok(());
     }
     if !markdown {
-        writeln!(out, "{}", columns.join(","))?;
+        // A real CSV writer: grid values such as [16, 16] hold commas and must be quoted.
+        let mut csv = csv::Writer::from_writer(out);
+        csv.write_record(columns)?;
         for row in rows {
-            let cells: Vec<String> = columns
-                .iter()
-                .map(|c| row[c].to_string().trim_matches('"').to_string())
-                .collect();
-            writeln!(out, "{}", cells.join(","))?;
+            csv.write_record(columns.iter().map(|c| match &row[c] {
+                Value::String(text) => text.clone(),
+                Value::Null => String::new(),
+                other => other.to_string(),
+            }))?;
         }
-        return Ok(());
+        return csv.flush();
     }
     writeln!(out, "| {} |", columns.join(" | "))?;
     writeln!(

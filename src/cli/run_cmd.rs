@@ -50,6 +50,14 @@ pub struct RunArgs {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Interval(Option<Duration>);
 
+/// The most worker threads `--jobs` may ask for: far past any core count, below what
+/// creating the pool can fail at (100,000 threads panicked there).
+const MAX_WORKERS: usize = 1024;
+
+/// The longest checkpoint interval: past it, `off` says what is meant (and a timer of
+/// thousands of years overflowed the clock arithmetic).
+const MAX_INTERVAL_SECONDS: u64 = 366 * 24 * 3600;
+
 /// `off`, or a positive number with a unit: `ms`, `s`, `m` or `h`.
 fn parse_interval(text: &str) -> Result<Interval, String> {
     if text == "off" {
@@ -71,9 +79,13 @@ fn parse_interval(text: &str) -> Result<Interval, String> {
         }
     };
     match number.parse::<f64>() {
-        Ok(n) if n > 0.0 && n.is_finite() => {
-            Ok(Interval(Some(Duration::from_secs_f64(n * seconds))))
-        }
+        Ok(n) if n > 0.0 && n.is_finite() => Duration::try_from_secs_f64(n * seconds)
+            .ok()
+            .filter(|d| *d <= Duration::from_secs(MAX_INTERVAL_SECONDS))
+            .map(|d| Interval(Some(d)))
+            .ok_or_else(|| {
+                format!("`{text}`: at most a year ({MAX_INTERVAL_SECONDS} s), or `off`")
+            }),
         _ => Err(format!(
             "`{text}`: expected a positive number and a unit, e.g. 5m, or `off`"
         )),
@@ -88,11 +100,11 @@ fn install_interrupt(stop: Arc<AtomicBool>, checkpoints: bool) {
     let _ = ctrlc::set_handler(move || {
         if presses.fetch_add(1, Ordering::SeqCst) == 0 {
             if checkpoints {
-                eprintln!(
+                super::note!(
                     "\nfarm: stopping: running jobs write a checkpoint and continue from it on resume (Ctrl-C again to quit now)"
                 );
             } else {
-                eprintln!(
+                super::note!(
                     "\nfarm: stopping: running jobs end at their next episode and are redone on resume (Ctrl-C again to quit now)"
                 );
             }
@@ -106,6 +118,12 @@ fn install_interrupt(stop: Arc<AtomicBool>, checkpoints: bool) {
 pub fn run(args: &RunArgs) -> Result<()> {
     if args.jobs == Some(0) {
         bail!(super::UsageError("--jobs must be at least 1".into()));
+    }
+    if let Some(jobs) = args.jobs.filter(|&j| j > MAX_WORKERS) {
+        bail!(super::UsageError(format!(
+            "--jobs {jobs}: at most {MAX_WORKERS} worker threads (each trains one job; this machine has {} cores)",
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        )));
     }
     let (manifest, jobs, text) = super::plan_cmd::load(&args.manifest)?;
     let store = super::open_for_writing(&args.db)?;
@@ -126,7 +144,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
             )));
         }
         let reset = store.reset_stale(&manifest.name)?;
-        eprintln!(
+        super::note!(
             "farm: {reset} jobs of numerics revision {} will be recomputed with revision {}",
             stale[0].1,
             crate::NUMERICS_REVISION
@@ -149,7 +167,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         .shard
         .map(|s| format!(" in shard {s} (of {} in all)", jobs.len()))
         .unwrap_or_default();
-    eprintln!(
+    super::note!(
         "farm: sweep {}: {} jobs{shard_note}, {} already done, store {}",
         manifest.name,
         total,
@@ -186,7 +204,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     reporter.finish();
     let after = store.counts(&manifest.name, args.shard)?;
     let wall = started.elapsed().as_secs_f64();
-    eprintln!(
+    super::note!(
         "farm: sweep {}: {} done, {} failed, {} pending, {} running elsewhere ({:.1} s; store {:.3} s = {:.2} %)",
         manifest.name,
         after.done,
@@ -257,7 +275,7 @@ fn fit_in_memory(
         .unwrap_or(usize::MAX)
         .max(1);
     if fit < workers {
-        eprintln!(
+        super::note!(
             "farm: running {fit} job(s) at a time instead of {workers}: the largest needs at least {} and {} is available",
             gib(bytes),
             gib(available)
@@ -344,7 +362,7 @@ impl Reporter {
             Some((multi, _)) => {
                 let _ = multi.println(text);
             }
-            None => eprintln!("{text}"),
+            None => super::note!("{text}"),
         }
     }
 

@@ -42,6 +42,24 @@ pub fn dimension(job: &JobRow, name: &str) -> Value {
     }
 }
 
+/// The names [`dimension`] knows for `jobs`: the job columns and every grid axis.
+pub fn known_dimensions(jobs: &[JobRow]) -> Vec<String> {
+    let mut names: Vec<String> = ["variant", "algorithm", "env", "difficulty", "arms", "seed"]
+        .into_iter()
+        .chain(["env.difficulty", "appo.arms"])
+        .map(String::from)
+        .collect();
+    let mut axes: Vec<String> = jobs.iter().flat_map(|j| j.axes.keys().cloned()).collect();
+    axes.sort();
+    axes.dedup();
+    for axis in axes {
+        if !names.contains(&axis) {
+            names.push(axis);
+        }
+    }
+    names
+}
+
 /// The default grouping: the variant, the algorithm and every grid axis except `seed`.
 pub fn default_dimensions(jobs: &[JobRow]) -> Vec<String> {
     let mut dims = vec!["variant".to_string(), "algorithm".to_string()];
