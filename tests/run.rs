@@ -1296,3 +1296,86 @@ fn a_closed_stderr_never_kills_a_run() {
         assert_eq!(status, "done", "job {key}");
     }
 }
+
+/// A config an older farm stored (its bandit section of another shape) no longer parses
+/// as a whole; `farm eval` still evaluates the job's policy from its env and seed, and
+/// says so.
+#[test]
+fn eval_reads_a_job_an_older_farm_stored() {
+    let db = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/learning.sqlite");
+    let output = farm()
+        .args([
+            "eval",
+            "--db",
+            db.to_str().unwrap(),
+            "--job",
+            "c493212a",
+            "--episodes",
+            "2",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(stderr.contains("comes from an older farm"), "{stderr}");
+    let summary: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(summary["algorithm"], "ppo");
+    assert_eq!(summary["episodes"], 2);
+}
+
+/// `farm eval --difficulty hard` evaluates on hard's layouts (one per episode), not on
+/// layout 0 with a label that says hard.
+#[test]
+fn eval_difficulty_changes_the_layouts() {
+    let db = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/learning.sqlite");
+    let eval = |difficulty: &str, episodes: &str| {
+        let output = farm()
+            .args([
+                "eval",
+                "--db",
+                db.to_str().unwrap(),
+                "--job",
+                "b12e74a90f32",
+            ])
+            .args(["--episodes", episodes, "--difficulty", difficulty])
+            .output()
+            .unwrap();
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&output.stdout).unwrap()
+    };
+    let (easy, hard) = (eval("easy", "6"), eval("hard", "6"));
+    assert_eq!(hard["difficulty"], "hard");
+    assert_ne!(easy["mean_return"], hard["mean_return"]);
+    assert_ne!(easy["eval_steps"], hard["eval_steps"]);
+}
+
+/// `farm env render --policy-from-job K --difficulty D` draws the job's policy on D's
+/// layouts (the title said the job's own difficulty whatever was asked).
+#[test]
+fn render_from_a_job_follows_the_difficulty_asked_for() {
+    let db = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/learning.sqlite");
+    let dir = scratch("render-difficulty");
+    for difficulty in ["easy", "hard"] {
+        let out = dir.join(format!("{difficulty}.svg"));
+        let output = farm()
+            .args(["env", "render", "--db", db.to_str().unwrap()])
+            .args(["--policy-from-job", "b12e74a90f32", "--episode", "15"])
+            .args(["--difficulty", difficulty, "--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let svg = std::fs::read_to_string(&out).unwrap();
+        assert!(
+            svg.contains(&format!("{difficulty} difficulty")),
+            "{difficulty}"
+        );
+    }
+}

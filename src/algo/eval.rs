@@ -57,6 +57,21 @@ impl Evaluator {
         (&self.returns, result)
     }
 
+    /// Like [`Evaluator::run`], but env i plays the layout of schedule position
+    /// `first + i·stride` (a layout of its own on `medium` and `hard` for a stride of a
+    /// redraw period or more; `easy` has one layout).
+    pub fn run_on_layouts(
+        &mut self,
+        policy: PolicyRef<'_>,
+        first: u64,
+        stride: u64,
+    ) -> (&[f64], u64) {
+        let mut starts = self.rng.clone();
+        let result = self.run_episodes(policy, &mut starts, Some((first, stride)), None);
+        self.rng = starts;
+        (&self.returns, result)
+    }
+
     /// Draws the starts of one comparison: every [`Evaluator::run_from`] given the same
     /// starts resets its episodes to the same poses and targets (common random numbers).
     pub fn next_starts(&mut self) -> ChaCha8Rng {
@@ -74,7 +89,7 @@ impl Evaluator {
         horizon: Option<u32>,
     ) -> (&[f64], u64) {
         let mut starts = starts.clone();
-        let steps = self.run_episodes(policy, &mut starts, Some(schedule_position), horizon);
+        let steps = self.run_episodes(policy, &mut starts, Some((schedule_position, 0)), horizon);
         (&self.returns, steps)
     }
 
@@ -82,7 +97,7 @@ impl Evaluator {
         &mut self,
         policy: PolicyRef<'_>,
         starts: &mut ChaCha8Rng,
-        schedule_position: Option<u64>,
+        schedule: Option<(u64, u64)>,
         horizon: Option<u32>,
     ) -> u64 {
         let _flush = crate::nn::FlushSubnormals::new();
@@ -90,8 +105,8 @@ impl Evaluator {
         let obs_dim = self.envs[0].spec().observation_dim();
         let act_dim = self.envs[0].spec().action_dim();
         for (i, env) in self.envs.iter_mut().enumerate() {
-            if let Some(episode) = schedule_position {
-                env.set_schedule_position(episode);
+            if let Some((first, stride)) = schedule {
+                env.set_schedule_position(first + i as u64 * stride);
             }
             env.reset(
                 starts,

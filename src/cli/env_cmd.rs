@@ -407,7 +407,13 @@ fn render(args: &RenderArgs) -> Result<()> {
     super::output::check_output(&args.out, Some(&args.db))?;
     let (env_config, seed, learned) = match &args.policy_from_job {
         Some(key) => {
-            let (key, run, policy) = super::eval_cmd::stored_job(&args.db, key)?;
+            let (key, mut run, policy) = super::eval_cmd::stored_job(&args.db, key)?;
+            // --difficulty draws the job's policy on another schedule's layouts.
+            if let (EnvConfig::Auv(auv), Some(difficulty)) =
+                (&mut run.env, args.selection.difficulty)
+            {
+                auv.difficulty = difficulty;
+            }
             (run.env, args.seed.unwrap_or(run.seed), Some((key, policy)))
         }
         None => (resolve(&args.selection)?, args.seed.unwrap_or(0), None),

@@ -28,6 +28,35 @@ pub struct EvalArgs {
     difficulty: Option<Difficulty>,
 }
 
+/// A job's stored config. One an older farm stored may no longer parse as a whole (a
+/// learner section changed shape); evaluating and drawing need only its algorithm, env
+/// and seed — the policy blob carries the rest — so those are read on their own, with a
+/// note, and the learner sections take today's defaults.
+fn stored_config(key: &str, text: &str) -> Result<RunConfig> {
+    #[derive(serde::Deserialize)]
+    struct Acting {
+        algorithm: crate::algo::Algorithm,
+        env: EnvConfig,
+        seed: u64,
+    }
+    let whole = match serde_json::from_str::<RunConfig>(text) {
+        Ok(config) => return Ok(config),
+        Err(e) => e,
+    };
+    let acting: Acting = serde_json::from_str(text).map_err(|e| {
+        anyhow::anyhow!(
+            "job {key}: its stored config comes from an older farm and does not parse ({whole}; its env: {e}); rerun the sweep with this farm (`farm run MANIFEST --db … --recompute-stale`)"
+        )
+    })?;
+    super::note!(
+        "farm: job {key}'s config comes from an older farm ({whole}); using its algorithm, env and seed, which is all acting needs"
+    );
+    let mut config = RunConfig::defaults(acting.algorithm, acting.env.kind());
+    config.env = acting.env;
+    config.seed = acting.seed;
+    Ok(config)
+}
+
 /// The config and final policy of the job `key` (or unique key prefix) in `db`.
 pub(crate) fn stored_job(db: &Path, key: &str) -> Result<(String, RunConfig, Policy)> {
     let store = open_existing(db)?;
@@ -45,8 +74,7 @@ pub(crate) fn stored_job(db: &Path, key: &str) -> Result<(String, RunConfig, Pol
             db.display()
         ))),
     };
-    let config: RunConfig = serde_json::from_str(&config)
-        .with_context(|| format!("job {key}: its stored config does not parse"))?;
+    let config = stored_config(&key, &config)?;
     let Some(blob) = store.policy(&key)? else {
         bail!(UsageError(format!(
             "job {key} has no stored policy: it is not done, or it finished before farm kept policies (store schema 3); run it again with `farm run`"
@@ -71,22 +99,37 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         auv.difficulty = difficulty;
     }
     // Layouts from the run's seed (for `easy`, the site it trained on); starts from an
-    // evaluation substream no training run or APPO evaluation uses.
+    // evaluation substream no training run or APPO evaluation uses. In batches, so that
+    // 100,000 episodes need no 100,000 envs at once; on `medium` and `hard` every episode
+    // gets a layout of its own (schedule positions EVAL_STRIDE apart, past any redraw
+    // period), as the difficulty promises.
+    const BATCH: usize = 100;
+    const EVAL_STRIDE: u64 = 1000;
+    let varied = matches!(&config.env, EnvConfig::Auv(auv) if auv.difficulty != Difficulty::Easy);
     let mut evaluator = Evaluator::new(
         &config.env,
         config.seed,
-        args.episodes,
+        args.episodes.min(BATCH),
         rng::substream(config.seed, Purpose::Evaluation, 2),
     )?;
-    let (returns, eval_steps) = evaluator.run(policy.as_ref());
-    let (mean, std) = mean_std(returns);
+    let mut returns = Vec::with_capacity(args.episodes);
+    let mut outcomes = Vec::with_capacity(args.episodes);
+    let mut eval_steps = 0;
+    while returns.len() < args.episodes {
+        let first = returns.len() as u64 * EVAL_STRIDE;
+        let (batch, steps) = if varied {
+            evaluator.run_on_layouts(policy.as_ref(), first, EVAL_STRIDE)
+        } else {
+            evaluator.run(policy.as_ref())
+        };
+        let take = (args.episodes - returns.len()).min(batch.len());
+        returns.extend_from_slice(&batch[..take]);
+        outcomes.extend_from_slice(&evaluator.outcomes()[..take]);
+        eval_steps += steps;
+    }
+    let (mean, std) = mean_std(&returns);
     let share = |outcome: Outcome| {
-        evaluator
-            .outcomes()
-            .iter()
-            .filter(|&&o| o == outcome)
-            .count() as f64
-            / args.episodes as f64
+        outcomes.iter().filter(|&&o| o == outcome).count() as f64 / args.episodes as f64
     };
     let summary = json!({
         "job": key,
