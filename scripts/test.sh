@@ -30,7 +30,7 @@ if [[ -z "${SLURM_CONF:-}" ]]; then
     export SLURM_CONF="$FARM_SLURM_STATE/slurm.conf"
 fi
 
-cargo test --release -- --include-ignored
+cargo test --release --no-fail-fast -- --include-ignored
 
 # The Python package: built as a user builds it, then its tests against this build's
 # farm binary.

@@ -1379,3 +1379,63 @@ fn render_from_a_job_follows_the_difficulty_asked_for() {
         );
     }
 }
+
+/// A stored policy whose vectors do not fit its env (an empty `action_bias`, a
+/// normaliser of the wrong width) is refused with the reason — it panicked, or
+/// evaluated silently wrong.
+#[test]
+fn a_stored_policy_that_does_not_fit_its_env_is_refused() {
+    let dir = scratch("misfit-policy");
+    let manifest = manifest(&dir, 1_000);
+    let db = dir.join("store.sqlite");
+    assert!(run(&manifest, &db, "2").status.success());
+    let key = jobs_of(&manifest)[0].key.clone();
+    for (field, says) in [
+        ("h['action_bias'] = []", "action_bias has 0 components"),
+        (
+            "h['obs_norm']['mean'] = h['obs_norm']['mean'][:2]",
+            "obs_norm.mean has 2 components",
+        ),
+    ] {
+        let script = format!(
+            "import json, sqlite3, struct, sys\n\
+             c = sqlite3.connect(sys.argv[1])\n\
+             blob = c.execute('SELECT policy FROM policies WHERE job = ?', (sys.argv[2],)).fetchone()[0]\n\
+             fmt, n = struct.unpack_from('<II', blob, 8)\n\
+             h = json.loads(blob[16:16 + n])\n\
+             {field}\n\
+             head = json.dumps(h).encode()\n\
+             new = blob[:8] + struct.pack('<II', fmt, len(head)) + head + blob[16 + n:]\n\
+             c.execute('UPDATE policies SET policy = ? WHERE job = ?', (new, sys.argv[2]))\n\
+             c.commit()\n"
+        );
+        let copy = dir.join("copy.sqlite");
+        std::fs::copy(&db, &copy).unwrap();
+        let status = Command::new("python3")
+            .arg("-c")
+            .arg(&script)
+            .arg(&copy)
+            .arg(&key)
+            .status()
+            .unwrap();
+        assert!(status.success());
+        let output = farm()
+            .args([
+                "eval",
+                "--db",
+                copy.to_str().unwrap(),
+                "--job",
+                &key,
+                "--episodes",
+                "2",
+            ])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(1), "{field}: {stderr}");
+        assert!(
+            stderr.contains("does not fit its env") && stderr.contains(says),
+            "{stderr}"
+        );
+    }
+}

@@ -145,6 +145,51 @@ impl Policy {
         Ok(policy)
     }
 
+    /// Whether the policy can act on an env with these observation and action widths:
+    /// every vector it holds has the width it must have. A stored policy is checked
+    /// before it acts — an empty `action_bias` panicked, a normaliser of the wrong width
+    /// evaluated silently wrong.
+    pub fn check_fits(&self, obs_dim: usize, act_dim: usize) -> Result<(), String> {
+        let width = |what: &str, got: usize, want: usize| {
+            if got == want {
+                Ok(())
+            } else {
+                Err(format!("{what} has {got} components, the env needs {want}"))
+            }
+        };
+        match self {
+            Policy::Gaussian {
+                actor,
+                action_scale,
+                action_bias,
+                log_std,
+                obs_norm,
+                ..
+            } => {
+                width("the actor's input", actor.input_dim(), obs_dim)?;
+                width("the actor's output", actor.output_dim(), act_dim)?;
+                width("action_scale", action_scale.len(), act_dim)?;
+                width("action_bias", action_bias.len(), act_dim)?;
+                width("log_std", log_std.len(), act_dim)?;
+                if let Some(norm) = obs_norm {
+                    width("obs_norm.mean", norm.mean.len(), obs_dim)?;
+                    width("obs_norm.var", norm.var.len(), obs_dim)?;
+                }
+            }
+            Policy::Squashed {
+                actor,
+                action_scale,
+                action_bias,
+            } => {
+                width("the actor's input", actor.input_dim(), obs_dim)?;
+                width("the actor's output", actor.output_dim(), 2 * act_dim)?;
+                width("action_scale", action_scale.len(), act_dim)?;
+                width("action_bias", action_bias.len(), act_dim)?;
+            }
+        }
+        Ok(())
+    }
+
     fn actor_mut(&mut self) -> &mut Mlp {
         match self {
             Policy::Gaussian { actor, .. } | Policy::Squashed { actor, .. } => actor,

@@ -81,6 +81,14 @@ pub(crate) fn stored_job(db: &Path, key: &str) -> Result<(String, RunConfig, Pol
         )));
     };
     let policy = Policy::from_blob(&blob).with_context(|| format!("job {key}"))?;
+    let env = config
+        .env
+        .build(config.seed)
+        .with_context(|| format!("job {key}: its env config"))?;
+    let spec = env.spec();
+    policy
+        .check_fits(spec.observation_dim(), spec.action_dim())
+        .map_err(|e| anyhow::anyhow!("job {key}: its stored policy does not fit its env: {e}"))?;
     Ok((key, config, policy))
 }
 
