@@ -1439,3 +1439,38 @@ fn a_stored_policy_that_does_not_fit_its_env_is_refused() {
         );
     }
 }
+
+/// Under an address-space limit (`ulimit -v`), a job that needs more than the limit
+/// leaves is refused before anything is claimed (it aborted the process mid-sweep when
+/// only MemAvailable was read).
+#[test]
+fn a_job_past_the_address_space_limit_is_refused_before_it_starts() {
+    let dir = scratch("ulimit");
+    let manifest = dir.join("big.json");
+    std::fs::write(
+        &manifest,
+        r#"{"name": "big", "base": {"algorithm": "sac", "env": {"kind": "auv"},
+            "budget": {"episodes": 5000}, "sac": {"buffer_size": 10000000}}}"#,
+    )
+    .unwrap();
+    let db = dir.join("store.sqlite");
+    let output = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "ulimit -v 1000000 && exec {} run {} --db {} --jobs 1",
+            env!("CARGO_BIN_EXE_farm"),
+            manifest.display(),
+            db.display()
+        ))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("address-space limit"), "{stderr}");
+    let store = Store::open_read_only(&db).unwrap();
+    assert_eq!(
+        store.counts("big", None).unwrap().pending,
+        1,
+        "the job stays pending"
+    );
+}

@@ -204,16 +204,25 @@ pub fn run(args: &RunArgs) -> Result<()> {
     reporter.finish();
     let after = store.counts(&manifest.name, args.shard)?;
     let wall = started.elapsed().as_secs_f64();
+    // The store's share of the wall time says something only when jobs trained; a
+    // re-run of a finished sweep printed "store 0.004 s = 88.95 %".
+    let overhead = if stats.finished + stats.failed + stats.released > 0 {
+        format!(
+            "; store {:.3} s = {:.2} %",
+            stats.store_seconds,
+            100.0 * stats.store_seconds / wall.max(1e-9)
+        )
+    } else {
+        String::new()
+    };
     super::note!(
-        "farm: sweep {}: {} done, {} failed, {} pending, {} running elsewhere ({:.1} s; store {:.3} s = {:.2} %)",
+        "farm: sweep {}: {} done, {} failed, {} pending, {} running elsewhere ({:.1} s{overhead})",
         manifest.name,
         after.done,
         after.failed,
         after.pending,
         after.running,
         wall,
-        stats.store_seconds,
-        100.0 * stats.store_seconds / wall.max(1e-9)
     );
     if stop.load(Ordering::SeqCst) {
         std::process::exit(130);
@@ -228,11 +237,52 @@ pub fn run(args: &RunArgs) -> Result<()> {
 }
 
 /// The machine's available memory in bytes (Linux's `MemAvailable`), if it says.
+/// The memory this process may still take: the least of the machine's available
+/// memory, what its address-space limit (`ulimit -v`, RLIMIT_AS) leaves beyond what it
+/// has mapped, and what its cgroup's `memory.max` leaves beyond `memory.current`. (With
+/// MemAvailable alone, a job past `ulimit -v` aborted the process mid-sweep.)
 fn available_memory() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
+    let kib_field = |text: &str, name: &str| -> Option<u64> {
+        let line = text.lines().find(|l| l.starts_with(name))?;
+        line.split_whitespace()
+            .nth(1)?
+            .parse::<u64>()
+            .ok()
+            .map(|k| k * 1024)
+    };
+    let meminfo = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let mut available = kib_field(&meminfo, "MemAvailable:")?;
+    if let (Ok(limits), Ok(status)) = (
+        std::fs::read_to_string("/proc/self/limits"),
+        std::fs::read_to_string("/proc/self/status"),
+    ) {
+        let soft = limits
+            .lines()
+            .find(|l| l.starts_with("Max address space"))
+            .and_then(|l| l.split_whitespace().nth(3))
+            .and_then(|v| v.parse::<u64>().ok());
+        if let (Some(limit), Some(mapped)) = (soft, kib_field(&status, "VmSize:")) {
+            available = available.min(limit.saturating_sub(mapped));
+        }
+    }
+    if let Some(dir) = std::fs::read_to_string("/proc/self/cgroup")
+        .ok()
+        .and_then(|text| {
+            text.lines()
+                .find_map(|l| l.strip_prefix("0::").map(str::to_string))
+        })
+    {
+        let dir = std::path::Path::new("/sys/fs/cgroup").join(dir.trim_start_matches('/'));
+        let read = |name: &str| {
+            std::fs::read_to_string(dir.join(name))
+                .ok()
+                .and_then(|v| v.trim().parse::<u64>().ok())
+        };
+        if let (Some(max), Some(current)) = (read("memory.max"), read("memory.current")) {
+            available = available.min(max.saturating_sub(current));
+        }
+    }
+    Some(available)
 }
 
 fn gib(bytes: u64) -> String {
@@ -264,7 +314,7 @@ fn fit_in_memory(
         let mut axes: Vec<String> = job.variant.iter().map(|v| format!("variant={v}")).collect();
         axes.extend(job.axes.iter().map(|(k, v)| format!("{k}={v}")));
         bail!(super::UsageError(format!(
-            "job {} ({}) needs at least {} of memory (rollout or replay storage, networks and their batch buffers), more than the {} this machine has available: shrink ppo.rollout, sac.buffer_size or the hidden widths, or run it on a bigger machine",
+            "job {} ({}) needs at least {} of memory (rollout or replay storage, networks and their batch buffers), more than the {} this process may still take (free memory, its address-space limit, its cgroup's memory.max): shrink ppo.rollout, sac.buffer_size or the hidden widths, or run it on a bigger machine",
             &job.key[..12],
             axes.join(" "),
             gib(bytes),

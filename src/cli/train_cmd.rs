@@ -204,9 +204,11 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     if args.json {
         writeln!(stdout, "{summary}")?;
     } else {
+        // The summary's window is the last 100 episodes, or all of them if fewer.
+        let window = format!("last-{}", outcome.episodes.min(100));
         let outcomes = match args.env {
             EnvKind::Auv => format!(
-                "\n  last-100 outcomes: {:.0} % success, {:.0} % collisions, {:.0} % timeouts",
+                "\n  {window} outcomes: {:.0} % success, {:.0} % collisions, {:.0} % timeouts",
                 100.0 * last100.success_rate,
                 100.0 * last100.collision_rate,
                 100.0 * (1.0 - last100.success_rate - last100.collision_rate)
@@ -215,7 +217,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         };
         writeln!(
             stdout,
-            "{} on {} (seed {}): {} episodes, {} env steps in {:.1} s\n  last-100 return: mean {:.2}, variance {:.2}{outcomes}\n  evaluation ({} episodes, deterministic): {:.2} ± {:.2}\n  wrote {}",
+            "{} on {} (seed {}): {} episodes, {} env steps in {:.1} s\n  {window} return: mean {:.2}, variance {:.2}{outcomes}\n  evaluation ({} episodes, deterministic): {:.2} ± {:.2}\n  wrote {}",
             config.algorithm.as_str(),
             args.env.as_str(),
             config.seed,
