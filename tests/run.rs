@@ -1474,3 +1474,65 @@ fn a_job_past_the_address_space_limit_is_refused_before_it_starts() {
         "the job stays pending"
     );
 }
+
+/// Jobs a manifest no longer names and checkpoints no job can use: `farm status` lists
+/// the jobs, `farm gc --dry-run` lists both and changes nothing, `farm gc` removes them
+/// and keeps a checkpoint of a key the store does not know (another store's, perhaps).
+#[test]
+fn gc_removes_jobs_in_no_sweep_and_useless_checkpoints() {
+    let dir = scratch("gc");
+    let manifest = manifest(&dir, 1_000);
+    let db = dir.join("store.sqlite");
+    assert!(run(&manifest, &db, "2").status.success());
+    let done_key = jobs_of(&manifest)[0].key.clone();
+    // The manifest shrinks to seed 0: the seed 1 and 2 jobs leave the sweep.
+    std::fs::write(
+        &manifest,
+        std::fs::read_to_string(&manifest)
+            .unwrap()
+            .replace("[0, 3]", "[0, 1]"),
+    )
+    .unwrap();
+    assert!(run(&manifest, &db, "2").status.success());
+    let checkpoints = db.with_file_name("checkpoints");
+    std::fs::create_dir_all(&checkpoints).unwrap();
+    let useless = checkpoints.join(format!("{done_key}.ckpt"));
+    let stale_tmp = checkpoints.join(format!("{done_key}.ckpt.999999999.0.tmp"));
+    let foreign = checkpoints.join(format!("{}.ckpt", "f".repeat(32)));
+    for path in [&useless, &stale_tmp, &foreign] {
+        std::fs::write(path, "x").unwrap();
+    }
+    let status = farm()
+        .args(["status", "--db", db.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&status.stdout).contains("4 jobs belong to no sweep"));
+    let dry = farm()
+        .args(["gc", "--db", db.to_str().unwrap(), "--dry-run"])
+        .output()
+        .unwrap();
+    let printed = String::from_utf8_lossy(&dry.stdout);
+    assert!(
+        dry.status.success(),
+        "{}",
+        String::from_utf8_lossy(&dry.stderr)
+    );
+    assert!(
+        printed.contains("would remove 4 jobs in no sweep and 2 checkpoint files"),
+        "{printed}"
+    );
+    assert!(useless.exists() && stale_tmp.exists());
+    let gc = farm()
+        .args(["gc", "--db", db.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(gc.status.success());
+    assert!(!useless.exists() && !stale_tmp.exists() && foreign.exists());
+    let store = Store::open_read_only(&db).unwrap();
+    assert!(store.orphan_jobs().unwrap().is_empty());
+    assert_eq!(
+        store.counts("tiny", None).unwrap().done,
+        2,
+        "the sweep keeps its jobs"
+    );
+}

@@ -17,6 +17,7 @@ pub(crate) use note;
 mod cluster_cmd;
 mod env_cmd;
 mod eval_cmd;
+mod gc_cmd;
 mod output;
 pub mod plan_cmd;
 pub mod plot_cmd;
@@ -64,6 +65,8 @@ enum Command {
     /// Re-run the first episodes of finished jobs and compare them bit for bit with the
     /// store (exit 1 at the first difference).
     Verify(verify_cmd::VerifyArgs),
+    /// Remove jobs that belong to no sweep and checkpoint files no job can use.
+    Gc(gc_cmd::GcArgs),
 }
 
 /// Input the user has to fix (exit code 2), as opposed to a failure while working.
@@ -127,6 +130,7 @@ pub fn main() -> ExitCode {
         Command::Merge(args) => cluster_cmd::merge(&args),
         Command::Slurm(args) => cluster_cmd::slurm(&args),
         Command::Verify(args) => verify_cmd::run(&args),
+        Command::Gc(args) => gc_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -216,6 +216,15 @@ pub fn status(args: &StatusArgs) -> Result<()> {
             )?;
         }
     }
+    let orphans = store.orphan_jobs()?;
+    if !orphans.is_empty() {
+        writeln!(
+            out,
+            "{} jobs belong to no sweep (left when a manifest changed; `farm gc --db {}` removes them)",
+            orphans.len(),
+            args.db.display()
+        )?;
+    }
     Ok(())
 }
 

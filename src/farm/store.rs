@@ -876,6 +876,43 @@ impl Store {
             .map_err(|e| self.sql(e))
     }
 
+    /// Keys of the jobs that belong to no sweep (left when a manifest was edited: rows are
+    /// kept by design until `farm gc`), in key order.
+    pub fn orphan_jobs(&self) -> Result<Vec<String>, StoreError> {
+        self.runtime
+            .block_on(
+                sqlx::query_scalar::<_, String>(
+                    "SELECT key FROM jobs WHERE key NOT IN (SELECT key FROM sweep_jobs) ORDER BY key",
+                )
+                .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.sql(e))
+    }
+
+    /// Deletes the jobs that belong to no sweep, with every row they have, in one
+    /// transaction (a job a sweep takes up meanwhile is kept). Returns the keys removed.
+    pub fn remove_orphan_jobs(&self) -> Result<Vec<String>, StoreError> {
+        self.runtime
+            .block_on(async {
+                let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+                let keys: Vec<String> = sqlx::query_scalar(
+                    "SELECT key FROM jobs WHERE key NOT IN (SELECT key FROM sweep_jobs) ORDER BY key",
+                )
+                .fetch_all(&mut *tx)
+                .await?;
+                for key in &keys {
+                    discard_partial(&mut tx, key).await?;
+                    sqlx::query("DELETE FROM jobs WHERE key = ?")
+                        .bind(key)
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                tx.commit().await?;
+                Ok(keys)
+            })
+            .map_err(|e| self.sql(e))
+    }
+
     /// Makes the stale jobs of `sweep` ([`Store::stale_jobs`]) pending again, their rows
     /// deleted, so that `farm run` recomputes them with this farm's numerics. Returns how
     /// many. One transaction: all of them or none.
