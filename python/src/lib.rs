@@ -148,7 +148,7 @@ fn check_action(action: &[f32], spec: &EnvSpec, row: Option<usize>) -> PyResult<
 }
 
 /// One environment, stepped from Python.
-#[pyclass(unsendable, module = "farm_env._native")]
+#[pyclass(module = "farm_env._native")]
 struct Sim {
     config: Resolved,
     env: Built,
@@ -313,7 +313,7 @@ fn outcome_code(outcome: Outcome) -> u8 {
 /// N environments stepped in one call with the GIL released, with Gymnasium 1.x's
 /// default autoreset (next step): the step after an episode ends resets that env, ignores
 /// its action and reports reward 0, not terminated, not truncated.
-#[pyclass(unsendable, module = "farm_env._native")]
+#[pyclass(module = "farm_env._native")]
 struct VecSim {
     config: Resolved,
     envs: Vec<Built>,

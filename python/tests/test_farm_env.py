@@ -256,3 +256,24 @@ def test_rgb_array_render_is_an_image():
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
     assert frame.min() < 100 and frame.max() == 255  # drawn content on a white page
+
+
+def test_an_env_steps_from_another_thread():
+    # The native envs were `unsendable`: touching one from another thread raised
+    # PanicException, which `except Exception` cannot catch. Now any thread may use it.
+    env = farm_env.AuvEnv()
+    env.reset(seed=0)
+    result = {}
+
+    def step():
+        try:
+            result["step"] = env.step(env.action_space.sample())
+        except BaseException as error:  # noqa: BLE001 - the test reports what came
+            result["error"] = repr(error)
+
+    worker = threading.Thread(target=step)
+    worker.start()
+    worker.join()
+    assert "step" in result, result
+    obs, reward, terminated, truncated, info = result["step"]
+    assert obs.shape == env.observation_space.shape
