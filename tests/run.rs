@@ -1536,3 +1536,92 @@ fn gc_removes_jobs_in_no_sweep_and_useless_checkpoints() {
         "the sweep keeps its jobs"
     );
 }
+
+/// Ctrl-C while an analysis script polls the store through read-write connections: the
+/// running jobs are checkpointed and given back (`pending`, each with its checkpoint),
+/// none is left `running`, and the rerun completes the sweep bit for bit. With farm's
+/// SQLite locks dropped (issue 20), the same stop left jobs `running` with partial rows
+/// and no checkpoint.
+#[test]
+fn ctrl_c_while_a_reader_polls_leaves_every_job_resumable() {
+    let dir = scratch("sigint-polled");
+    let manifest = long_jobs_manifest(&dir);
+    let reference = dir.join("reference.sqlite");
+    let output = run_command(&manifest, &reference, "2")
+        .args(["--checkpoint-every", "off"])
+        .output()
+        .unwrap();
+    assert!(output.status.success());
+    let expected = all_rows(&manifest, &reference);
+
+    let db = dir.join("polled.sqlite");
+    let stop = dir.join("stop");
+    // Stops the reader however the test ends (a panic included).
+    struct StopFile(PathBuf);
+    impl Drop for StopFile {
+        fn drop(&mut self) {
+            let _ = std::fs::write(&self.0, "");
+        }
+    }
+    let stop_guard = StopFile(stop.clone());
+    let mut reader = Command::new("python3")
+        .arg("-c")
+        .arg(
+            "import os, sqlite3, sys, time\n\
+             db, stop = sys.argv[1], sys.argv[2]\n\
+             while not os.path.exists(stop):\n\
+             \x20   try:\n\
+             \x20       c = sqlite3.connect(db, timeout=60); c.execute('SELECT COUNT(*) FROM episodes').fetchone(); c.close()\n\
+             \x20   except sqlite3.Error:\n\
+             \x20       pass\n\
+             \x20   time.sleep(0.005)\n",
+        )
+        .arg(&db)
+        .arg(&stop)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let child = run_command(&manifest, &db, "2")
+        .args(["--checkpoint-every", "100ms"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for(&db, |store| {
+        let counts = store.counts("long", None)?;
+        assert!(
+            counts.done < 3,
+            "the sweep ended before the stop: make the jobs longer"
+        );
+        Ok(counts.running >= 2 && checkpoint_files(&db) >= 2)
+    });
+    stop_with(child, "-INT");
+    let store = Store::open_read_only(&db).unwrap();
+    let counts = store.counts("long", None).unwrap();
+    assert_eq!(counts.running, 0, "a job was left running: {counts:?}");
+    for job in store.jobs("long").unwrap() {
+        // A job given back (it had started); one never claimed has nothing to resume.
+        if job.status == "pending" && job.attempts > 0 {
+            assert!(
+                db.with_file_name("checkpoints")
+                    .join(format!("{}.ckpt", job.key))
+                    .exists(),
+                "pending job {} has no checkpoint",
+                job.key
+            );
+        }
+    }
+    drop(store);
+    let resumed = run_command(&manifest, &db, "2").output().unwrap();
+    drop(stop_guard);
+    reader.wait().unwrap();
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    assert!(
+        all_rows(&manifest, &db) == expected,
+        "the resumed sweep differs"
+    );
+}
