@@ -608,6 +608,13 @@ fn ctrl_c_stops_at_an_episode_boundary_and_the_rerun_completes_the_sweep() {
         .unwrap();
     std::thread::sleep(Duration::from_millis(400));
     stop_with(child, "-INT");
+    // A stopped sweep's .sqlite alone holds everything: the WAL was folded at exit.
+    let wal = db.with_file_name("interrupted.sqlite-wal");
+    assert!(
+        std::fs::metadata(&wal).map_or(true, |m| m.len() == 0),
+        "Ctrl-C left a WAL of {} bytes beside the store",
+        std::fs::metadata(&wal).map_or(0, |m| m.len())
+    );
     let stopped = contents(&manifest, &db);
     assert!(
         stopped

@@ -225,6 +225,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
         wall,
     );
     if stop.load(Ordering::SeqCst) {
+        // exit() runs no destructors: close the store first, so that its WAL is folded
+        // into the .sqlite file (a stopped sweep's file alone then holds everything).
+        drop(store);
         std::process::exit(130);
     }
     if stats.failed > 0 || after.failed > 0 {
