@@ -1632,3 +1632,34 @@ fn ctrl_c_while_a_reader_polls_leaves_every_job_resumable() {
         "the resumed sweep differs"
     );
 }
+
+/// A resolved config an older farm stored, given to `farm train --config`, is refused
+/// with a message that says where it comes from and what to do (exit 2).
+#[test]
+fn train_explains_an_older_farms_stored_config() {
+    let dir = scratch("old-config");
+    let db = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/learning.sqlite");
+    let config = dir.join("config.json");
+    let status = Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3, sys; c = sqlite3.connect('file:' + sys.argv[1] + '?mode=ro', uri=True); \
+             open(sys.argv[2], 'w').write(c.execute(\"SELECT config FROM jobs WHERE key LIKE 'c493212a%'\").fetchone()[0])",
+        ])
+        .arg(&db)
+        .arg(&config)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let output = farm()
+        .args(["train", "--config", config.to_str().unwrap(), "--out"])
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("older farm stored") && stderr.contains("appo.bandit.estimator"),
+        "{stderr}"
+    );
+}

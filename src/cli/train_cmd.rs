@@ -75,7 +75,21 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     if args.eval_episodes == 0 {
         bail!(UsageError("--eval-episodes must be at least 1".into()));
     }
-    let config = RunConfig::resolve(&overrides).context("invalid run config")?;
+    let config = RunConfig::resolve(&overrides).map_err(|e| {
+        // A whole resolved config (as a store holds it) that no longer resolves comes
+        // from an older farm whose config shapes differed: say so, and what to do.
+        let resolved = ["algorithm", "env", "seed", "budget"]
+            .iter()
+            .all(|k| overrides.get(k).is_some());
+        let error = anyhow::Error::new(e).context("invalid run config");
+        if resolved && args.config.is_some() {
+            error.context(
+                "this looks like a resolved config an older farm stored (its shapes have changed since): take only the fields you mean to set into a new file, or rerun the job's sweep with this farm",
+            )
+        } else {
+            error
+        }
+    })?;
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
             "results/train/{}-{}-seed{}",
