@@ -19,7 +19,7 @@ use farm::plot::world::{Scene, render_svg};
 use farm::rng::{self, ChaCha8Rng, Purpose};
 use numpy::prelude::*;
 use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyMemoryError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -272,7 +272,7 @@ impl Sim {
         };
         let scene = Scene::from_env(env, format!("episode {}", env.episodes_started()));
         let pixmap = farm::plot::png::rasterise(&render_svg(&scene), scale)
-            .map_err(PyRuntimeError::new_err)?;
+            .map_err(PyValueError::new_err)?;
         let (width, height) = (pixmap.width() as usize, pixmap.height() as usize);
         // The drawing paints an opaque white background, so dropping alpha is exact.
         let rgb: Vec<u8> = pixmap
@@ -282,6 +282,17 @@ impl Sim {
             .collect();
         PyArray1::from_vec(py, rgb).reshape([height, width, 3])
     }
+}
+
+/// MemAvailable, where the OS says it.
+fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    line.split_whitespace()
+        .nth(1)?
+        .parse::<u64>()
+        .ok()
+        .map(|k| k * 1024)
 }
 
 /// A step's info: the reward terms by name, the outcome, targets reached, position.
@@ -346,6 +357,27 @@ impl VecSim {
             )));
         }
         let config = Resolved::parse(kind, config_json, difficulty)?;
+        // Each AUV env keeps a reachability grid of its site (a u32 label per cell and a
+        // search queue of up to one index per cell): 4096 envs of a 2 km site asked for
+        // far more than the machine has and aborted the interpreter. Refuse first.
+        if let Resolved::Auv(auv) = &config {
+            let w = &auv.world;
+            let cells =
+                (w.width / w.grid_resolution).ceil() * (w.height / w.grid_resolution).ceil();
+            let needed = num_envs as f64 * cells * 12.0;
+            if let Some(available) = available_memory()
+                && needed > available as f64
+            {
+                return Err(PyMemoryError::new_err(format!(
+                    "{num_envs} envs of a {} x {} m site at grid_resolution {} need about {:.1} GiB for their reachability grids, more than the {:.1} GiB available: use fewer envs, a smaller site or a coarser world.grid_resolution",
+                    w.width,
+                    w.height,
+                    w.grid_resolution,
+                    needed / (1u64 << 30) as f64,
+                    available as f64 / (1u64 << 30) as f64
+                )));
+            }
+        }
         let envs = (0..num_envs as u64)
             .map(|i| config.build(i))
             .collect::<PyResult<Vec<_>>>()?;

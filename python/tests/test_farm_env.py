@@ -277,3 +277,18 @@ def test_an_env_steps_from_another_thread():
     assert "step" in result, result
     obs, reward, terminated, truncated, info = result["step"]
     assert obs.shape == env.observation_space.shape
+
+
+def test_too_many_envs_of_a_large_site_raise_memory_error_before_allocating():
+    # 4096 envs of a 2 km site with a fine reachability grid: about 180 GiB of grids.
+    config = json.dumps({"world": {"width": 2000.0, "height": 2000.0, "grid_resolution": 1.0}})
+    with pytest.raises(MemoryError, match="reachability grids"):
+        farm_env._native.VecSim("auv", 4096, config, None)
+
+
+def test_rendering_a_huge_site_raises_value_error():
+    config = json.dumps({"world": {"width": 10000.0, "height": 10000.0, "grid_resolution": 5.0}})
+    env = farm_env._native.Sim("auv", config, None)
+    env.reset()
+    with pytest.raises(ValueError, match="too large to render"):
+        env.render_rgb(1.0)

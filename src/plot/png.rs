@@ -30,6 +30,9 @@ pub fn render(svg: &str) -> Result<Vec<u8>, String> {
         .map_err(|e| format!("PNG encoding failed: {e}"))
 }
 
+/// The most pixels a figure is rasterised to: 64 M (256 MiB of RGBA).
+pub const MAX_PIXELS: u64 = 64_000_000;
+
 /// Rasterises `svg` at `scale` pixels per SVG pixel into premultiplied RGBA (what the
 /// Python package hands Gymnasium's `rgb_array` render mode).
 pub fn rasterise(svg: &str, scale: f32) -> Result<tiny_skia::Pixmap, String> {
@@ -44,6 +47,17 @@ pub fn rasterise(svg: &str, scale: f32) -> Result<tiny_skia::Pixmap, String> {
         .to_int_size()
         .scale_by(scale)
         .ok_or("empty SVG")?;
+    // A 10 km site drawn at its natural scale asked for a pixmap of many GiB, and the
+    // allocation aborted the process (the Python interpreter with it).
+    let pixels = size.width() as u64 * size.height() as u64;
+    if pixels > MAX_PIXELS {
+        return Err(format!(
+            "a {} x {} pixel image (at scale {scale}) is too large to render, at most {} M pixels: lower the scale",
+            size.width(),
+            size.height(),
+            MAX_PIXELS / 1_000_000
+        ));
+    }
     let mut pixmap =
         tiny_skia::Pixmap::new(size.width(), size.height()).ok_or("SVG too large to render")?;
     resvg::render(
