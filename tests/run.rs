@@ -195,6 +195,39 @@ fn two_concurrent_runs_on_one_store_run_every_job_exactly_once() {
     );
 }
 
+/// An analysis script as docs/STORE.md shows one: Python's sqlite3 opening a read-write
+/// connection to `db`, counting episodes and closing it, every 5 ms until `stop` exists;
+/// it prints how many connections it opened.
+fn spawn_poller(db: &Path, stop: &Path) -> std::process::Child {
+    Command::new("python3")
+        .arg("-c")
+        .arg(
+            r#"
+import os, sqlite3, sys, time
+db, stop = sys.argv[1], sys.argv[2]
+while not os.path.exists(db) and not os.path.exists(stop):
+    time.sleep(0.005)
+opened = 0
+while not os.path.exists(stop):
+    try:
+        con = sqlite3.connect(db, timeout=60)
+        con.execute("SELECT COUNT(*) FROM episodes").fetchone()
+        con.close()
+        opened += 1
+    except sqlite3.Error:
+        pass
+    time.sleep(0.005)
+print(opened)
+"#,
+        )
+        .arg(db)
+        .arg(stop)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("python3 runs")
+}
+
 /// What docs/STORE.md invites: an analysis script polling the store through ordinary
 /// read-write connections (Python's sqlite3) while two `farm run`s write it. Each close
 /// of such a connection tries to checkpoint and delete the WAL, which SQLite's locks must
@@ -215,32 +248,7 @@ fn readers_polling_with_read_write_connections_never_corrupt_a_running_sweep() {
     .unwrap();
     let db = dir.join("polled.sqlite");
     let stop = dir.join("stop");
-    let reader = Command::new("python3")
-        .arg("-c")
-        .arg(
-            r#"
-import os, sqlite3, sys, time
-db, stop = sys.argv[1], sys.argv[2]
-while not os.path.exists(db):
-    time.sleep(0.005)
-opened = 0
-while not os.path.exists(stop):
-    try:
-        con = sqlite3.connect(db, timeout=60)
-        con.execute("SELECT COUNT(*) FROM episodes").fetchone()
-        con.close()
-        opened += 1
-    except sqlite3.Error:
-        pass
-    time.sleep(0.005)
-print(opened)
-"#,
-        )
-        .arg(&db)
-        .arg(&stop)
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("python3 runs");
+    let reader = spawn_poller(&db, &stop);
     let (a, b) = (
         run_command(&first, &db, "1")
             .stderr(Stdio::piped())
@@ -1571,24 +1579,7 @@ fn ctrl_c_while_a_reader_polls_leaves_every_job_resumable() {
         }
     }
     let stop_guard = StopFile(stop.clone());
-    let mut reader = Command::new("python3")
-        .arg("-c")
-        .arg(
-            "import os, sqlite3, sys, time\n\
-             db, stop = sys.argv[1], sys.argv[2]\n\
-             while not os.path.exists(stop):\n\
-             \x20   try:\n\
-             \x20       c = sqlite3.connect(db, timeout=60); c.execute('SELECT COUNT(*) FROM episodes').fetchone(); c.close()\n\
-             \x20   except sqlite3.Error:\n\
-             \x20       pass\n\
-             \x20   time.sleep(0.005)\n",
-        )
-        .arg(&db)
-        .arg(&stop)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut reader = spawn_poller(&db, &stop);
     let child = run_command(&manifest, &db, "2")
         .args(["--checkpoint-every", "100ms"])
         .stderr(Stdio::piped())

@@ -284,17 +284,6 @@ impl Sim {
     }
 }
 
-/// MemAvailable, where the OS says it.
-fn available_memory() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    line.split_whitespace()
-        .nth(1)?
-        .parse::<u64>()
-        .ok()
-        .map(|k| k * 1024)
-}
-
 /// A step's info: the reward terms by name, the outcome, targets reached, position.
 fn step_info<'py>(py: Python<'py>, spec: &EnvSpec, step: &Step) -> PyResult<Bound<'py, PyDict>> {
     let info = PyDict::new(py);
@@ -365,7 +354,7 @@ impl VecSim {
             let cells =
                 (w.width / w.grid_resolution).ceil() * (w.height / w.grid_resolution).ceil();
             let needed = num_envs as f64 * cells * 12.0;
-            if let Some(available) = available_memory()
+            if let Some(available) = farm::farm::available_memory()
                 && needed > available as f64
             {
                 return Err(PyMemoryError::new_err(format!(

@@ -98,7 +98,7 @@ impl Staging {
 
     fn remove(&self) {
         let _ = std::fs::remove_file(&self.path);
-        for suffix in ["-wal", "-shm", "-journal", ".lock"] {
+        for suffix in crate::farm::store::SIDE_FILES {
             let mut side = self.path.as_os_str().to_os_string();
             side.push(suffix);
             let _ = std::fs::remove_file(PathBuf::from(side));

@@ -5,13 +5,13 @@
 
 use super::UsageError;
 use crate::farm::checkpoint;
+use crate::farm::store::SIDE_FILES;
 use anyhow::{Context, Result};
 use std::io::Read;
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
 
 const SQLITE_MAGIC: &[u8; 16] = b"SQLite format 3\0";
-const SIDE_FILES: [&str; 4] = ["-wal", "-shm", "-journal", ".lock"];
 
 /// Refuses `path` as an output if writing it could destroy an experiment. `store` is the
 /// store the command reads, if any: it is recognised by identity (device and inode, so

@@ -283,6 +283,20 @@ fn owner_is_gone(owner: &str) -> bool {
         && !Path::new(&format!("/proc/{pid}")).exists()
 }
 
+/// (tables, farm's tables) in an SQLite file: what tells a farm store from any other.
+const TABLE_COUNTS: &str = "SELECT COUNT(*), COUNT(*) FILTER (WHERE name IN ('_sqlx_migrations',
+     'sweeps', 'jobs', 'sweep_jobs', 'episodes', 'summaries'))
+     FROM sqlite_master WHERE type = 'table'";
+/// How many of farm's tables [`TABLE_COUNTS`] names.
+const FARM_TABLES: i64 = 6;
+
+/// The files SQLite and farm keep beside a store: `<store><suffix>`.
+pub const SIDE_FILES: [&str; 4] = ["-wal", "-shm", "-journal", ".lock"];
+
+/// Jobs in no sweep, in key order.
+const ORPHAN_JOBS: &str =
+    "SELECT key FROM jobs WHERE key NOT IN (SELECT key FROM sweep_jobs) ORDER BY key";
+
 /// Refuses to make a store of a file that is something else: an SQLite database of
 /// another program (it would get farm's tables, and WAL mode, written into it) or a file
 /// that is not SQLite at all. A missing or empty file is a new store. The probe is a
@@ -309,18 +323,13 @@ fn refuse_foreign(runtime: &tokio::runtime::Runtime, path: &Path) -> Result<(), 
             .connect()
             .await
             .map_err(|e| refuse(format!("cannot be opened as an SQLite database ({e})")))?;
-        let counts: Result<(i64, i64), sqlx::Error> = sqlx::query_as(
-            "SELECT COUNT(*), COUNT(*) FILTER (WHERE name IN ('_sqlx_migrations', 'sweeps', 'jobs',
-                 'sweep_jobs', 'episodes', 'summaries'))
-             FROM sqlite_master WHERE type = 'table'",
-        )
-        .fetch_one(&mut conn)
-        .await;
+        let counts: Result<(i64, i64), sqlx::Error> =
+            sqlx::query_as(TABLE_COUNTS).fetch_one(&mut conn).await;
         let _ = conn.close().await;
         match counts {
             Err(e) => Err(refuse(format!("not an SQLite database ({e})"))),
             Ok((0, _)) => Ok(()),
-            Ok((_, 6)) => Ok(()),
+            Ok((_, FARM_TABLES)) => Ok(()),
             Ok(_) => Err(refuse(
                 "an SQLite database of another program (it lacks farm's tables); farm writes only into its own stores".into(),
             )),
@@ -443,16 +452,10 @@ impl Store {
                     .connect_with(options),
             )
             .map_err(|e| refuse(format!("cannot be opened as an SQLite database ({e})")))?;
-        let farm_tables: i64 = runtime
-            .block_on(
-                sqlx::query_scalar(
-                    "SELECT COUNT(*) FROM sqlite_master WHERE type = 'table'
-                     AND name IN ('_sqlx_migrations', 'sweeps', 'jobs', 'sweep_jobs', 'episodes', 'summaries')",
-                )
-                .fetch_one(&pool),
-            )
+        let (_, farm_tables): (i64, i64) = runtime
+            .block_on(sqlx::query_as(TABLE_COUNTS).fetch_one(&pool))
             .map_err(|e| refuse(format!("not an SQLite database ({e})")))?;
-        if farm_tables < 6 {
+        if farm_tables < FARM_TABLES {
             return Err(refuse(
                 "not a farm store (it lacks farm's tables); `farm run MANIFEST --db PATH` makes one".into(),
             ));
@@ -880,12 +883,7 @@ impl Store {
     /// kept by design until `farm gc`), in key order.
     pub fn orphan_jobs(&self) -> Result<Vec<String>, StoreError> {
         self.runtime
-            .block_on(
-                sqlx::query_scalar::<_, String>(
-                    "SELECT key FROM jobs WHERE key NOT IN (SELECT key FROM sweep_jobs) ORDER BY key",
-                )
-                .fetch_all(&self.pool),
-            )
+            .block_on(sqlx::query_scalar::<_, String>(ORPHAN_JOBS).fetch_all(&self.pool))
             .map_err(|e| self.sql(e))
     }
 
@@ -895,11 +893,7 @@ impl Store {
         self.runtime
             .block_on(async {
                 let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-                let keys: Vec<String> = sqlx::query_scalar(
-                    "SELECT key FROM jobs WHERE key NOT IN (SELECT key FROM sweep_jobs) ORDER BY key",
-                )
-                .fetch_all(&mut *tx)
-                .await?;
+                let keys: Vec<String> = sqlx::query_scalar(ORPHAN_JOBS).fetch_all(&mut *tx).await?;
                 for key in &keys {
                     discard_partial(&mut tx, key).await?;
                     sqlx::query("DELETE FROM jobs WHERE key = ?")
