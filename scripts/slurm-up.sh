@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Starts a one-node Slurm on this machine, as root and without systemd (DESIGN.md §6), for
+# Starts a one-node Slurm on this machine, as root and without systemd (docs/DESIGN.md §6), for
 # the tests and for trying `farm slurm` locally. Installs Debian's slurm-wlm, munge and
 # slurm-client when absent. Everything it writes lives in $FARM_SLURM_STATE (default
 # /tmp/farm-slurm): the config, spool, logs and the PIDs that scripts/slurm-down.sh stops.

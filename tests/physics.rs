@@ -1,4 +1,4 @@
-//! Vehicle dynamics and the velocity controller (paper Eq. 1–6, DESIGN.md §3).
+//! Vehicle dynamics and the velocity controller (paper Eq. 1–6, docs/DESIGN.md §3).
 
 use farm::env::auv::controller::{ControllerConfig, VelocityController};
 use farm::env::auv::vehicle::{State, Vehicle, VehicleParams, rotation};

@@ -63,7 +63,7 @@ impl EnvSpec {
 
     /// Half the range and the midpoint of each action component: a learner's action
     /// u ∈ [−1, 1] commands bias + scale·u, so a policy centred on 0 starts mid-range
-    /// instead of on a bound (DESIGN.md §3, Actions).
+    /// instead of on a bound (docs/DESIGN.md §3, Actions).
     pub fn action_scale_bias(&self) -> (Vec<f32>, Vec<f32>) {
         let low_high = self.action_low.iter().zip(&self.action_high);
         (

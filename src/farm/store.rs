@@ -1,4 +1,4 @@
-//! The SQLite store: sweeps, jobs and everything they produce (DESIGN.md §5).
+//! The SQLite store: sweeps, jobs and everything they produce (docs/DESIGN.md §5).
 //!
 //! **Architecture invariant:** only this module knows SQL. Workers never touch the store;
 //! the farm's single writer calls these methods. The store offers a blocking API over

@@ -326,7 +326,7 @@ impl Mlp {
 
 /// tanh in f32 from 1 − 2/(e^{2x} + 1) with a polynomial exp, max error ≈ 2e-7.
 ///
-/// libm's `tanhf` is a call per element and doubled a PPO update (DESIGN.md §4); this one
+/// libm's `tanhf` is a call per element and doubled a PPO update (docs/DESIGN.md §4); this one
 /// is branch-free and vectorises.
 #[inline]
 pub fn tanh(x: f32) -> f32 {

@@ -39,7 +39,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-/// Everything that defines the AUV task; defaults are the paper's Table 1 and DESIGN.md §3.
+/// Everything that defines the AUV task; defaults are the paper's Table 1 and docs/DESIGN.md §3.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AuvConfig {

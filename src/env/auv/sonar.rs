@@ -21,7 +21,7 @@
 use crate::config::{ConfigError, check_positive, check_range};
 use serde::{Deserialize, Serialize};
 
-/// Sonar parameters; defaults are the decisions in DESIGN.md §3.
+/// Sonar parameters; defaults are the decisions in docs/DESIGN.md §3.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SonarConfig {
