@@ -320,9 +320,6 @@ fn train_rejects_a_bad_config_with_exit_2() {
     assert!(String::from_utf8_lossy(&output.stderr).contains("ppo.clip_coef"));
 }
 
-/// A job that cannot fit in the machine's memory is refused before it is claimed (exit
-/// 2, naming the job and the size), and stays pending: before, `run` allocated it and
-/// aborted the whole process with another job in flight.
 /// `farm run --quiet` of a manifest written to a temp file, into a fresh store beside it.
 fn run_manifest(name: &str, manifest: &str) -> (Output, std::path::PathBuf) {
     let manifest = temp_file(&format!("{name}.json"), manifest);
@@ -338,24 +335,31 @@ fn run_manifest(name: &str, manifest: &str) -> (Output, std::path::PathBuf) {
     (run, db)
 }
 
+/// A job that cannot fit in the machine's memory fails before it allocates anything,
+/// with the reason in the store, while the rest of its sweep trains: before, `run`
+/// allocated it and aborted the whole process with another job in flight (and later
+/// refused the whole sweep).
 #[test]
-fn run_refuses_a_job_larger_than_the_machines_memory_before_claiming_it() {
+fn a_job_larger_than_the_machines_memory_fails_alone_and_the_sweep_goes_on() {
     let (run, db) = run_manifest(
         "huge",
-        r#"{"name": "huge", "base": {"algorithm": "ppo", "env": {"kind": "auv"},
-            "budget": {"episodes": 1},
-            "ppo": {"rollout": {"steps": 1000000}, "hidden": [8192, 8192, 8192]}},
-            "grid": {"seed": [0, 1]}}"#,
+        r#"{"name": "huge", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+            "budget": {"env_steps": 64},
+            "ppo": {"rollout": {"steps": 32}, "num_envs": 1, "minibatch_size": 32, "hidden": [4]}},
+            "grid": {"seed": [0, 1]},
+            "variants": [{"name": "huge", "set": {"ppo.rollout": {"steps": 1000000},
+                "ppo.hidden": [8192, 8192, 8192]}}]}"#,
     );
-    assert_eq!(run.status.code(), Some(2), "{run:?}");
+    assert_eq!(run.status.code(), Some(1), "{run:?}");
     let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(
-        stderr.contains("needs at least") && stderr.contains("GiB of memory"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("2 job(s) failed"), "{stderr}");
     let status = farm(&["status", "--db", db.to_str().unwrap()]);
     let status = String::from_utf8_lossy(&status.stdout);
-    assert!(status.contains("0 running, 2 pending"), "{status}");
+    assert!(status.contains("2 done, 0 running, 0 pending, 2 failed"), "{status}");
+    assert!(
+        status.contains("needs at least") && status.contains("GiB of memory"),
+        "{status}"
+    );
 }
 
 #[test]

@@ -184,6 +184,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     if let Some(available) = crate::farm::available_memory() {
         options.jobs = fit_in_memory(&store, &jobs, args.shard, options.jobs, available)?;
+        options.memory_limit = Some(available);
     }
     options.checkpoints = args.checkpoint_every.0.map(|every| CheckpointOptions {
         dir: checkpoint_dir(&args.db),
@@ -244,10 +245,10 @@ fn gib(bytes: u64) -> String {
     format!("{:.1} GiB", bytes as f64 / (1u64 << 30) as f64)
 }
 
-/// Checks, before anything is claimed, that the jobs this run may start fit in
-/// `available` bytes: a job that alone needs more is refused (exit 2, it stays pending)
-/// instead of aborting the process mid-sweep with other jobs in flight; if `workers` of
-/// the largest would not fit together, fewer run at a time. Returns the worker count.
+/// The worker count at which the jobs this run may start fit in `available` bytes
+/// together: fewer than `workers` if that many of the largest would not. A job that alone
+/// needs more than `available` does not count here: the runner fails it when claimed
+/// ([`RunOptions::memory_limit`]), before it allocates anything.
 fn fit_in_memory(
     store: &Store,
     jobs: &[crate::farm::manifest::Job],
@@ -260,22 +261,12 @@ fn fit_in_memory(
         .zip(jobs)
         .filter(|(p, j)| shard.is_none_or(|s| s.contains(&j.key, *p)))
         .filter(|(_, j)| statuses.get(&j.key).map(String::as_str) != Some("done"))
-        .map(|(_, j)| (crate::algo::memory_estimate(&j.config), j))
-        .max_by_key(|(bytes, _)| *bytes);
-    let Some((bytes, job)) = largest else {
+        .map(|(_, j)| crate::algo::memory_estimate(&j.config))
+        .filter(|&bytes| bytes <= available)
+        .max();
+    let Some(bytes) = largest else {
         return Ok(workers);
     };
-    if bytes > available {
-        let mut axes: Vec<String> = job.variant.iter().map(|v| format!("variant={v}")).collect();
-        axes.extend(job.axes.iter().map(|(k, v)| format!("{k}={v}")));
-        bail!(super::UsageError(format!(
-            "job {} ({}) needs at least {} of memory (rollout or replay storage, networks and their batch buffers), more than the {} this process may still take (free memory, its address-space limit, its cgroup's memory.max): shrink ppo.rollout, sac.buffer_size or the hidden widths, or run it on a bigger machine",
-            &job.key[..12],
-            axes.join(" "),
-            gib(bytes),
-            gib(available)
-        )));
-    }
     let fit = usize::try_from(available / bytes.max(1))
         .unwrap_or(usize::MAX)
         .max(1);

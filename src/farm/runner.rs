@@ -42,6 +42,9 @@ pub struct RunOptions {
     pub batch_size: usize,
     /// Checkpoints of running jobs (`None`: a stopped job starts again from zero).
     pub checkpoints: Option<CheckpointOptions>,
+    /// The bytes a job may take: one whose [`algo::memory_estimate`] is larger fails when
+    /// claimed, with the reason, instead of aborting the process (`None`: no check).
+    pub memory_limit: Option<u64>,
 }
 
 /// Where and how often running jobs write checkpoints.
@@ -63,6 +66,7 @@ impl Default for RunOptions {
             heartbeat_every: Duration::from_secs(10),
             batch_size: 512,
             checkpoints: None,
+            memory_limit: None,
         }
     }
 }
@@ -208,6 +212,13 @@ pub fn run(
                     });
                     running.insert(claim.key.clone());
                     let (sender, stop) = (sender.clone(), stop.clone());
+                    if let Some(error) = too_large(&claim, options.memory_limit) {
+                        let _ = sender.send(WorkerEvent::Failed {
+                            key: claim.key,
+                            error,
+                        });
+                        continue;
+                    }
                     let checkpoints = options.checkpoints.clone();
                     pool.spawn(move || run_job(claim, sender, stop, checkpoints));
                 }
@@ -358,6 +369,20 @@ impl Checkpoints for JobCheckpoints<'_> {
             ControlFlow::Continue(())
         }
     }
+}
+
+/// Why `claim`'s job cannot run within `limit` bytes, if it cannot.
+fn too_large(claim: &Claim, limit: Option<u64>) -> Option<String> {
+    let limit = limit?;
+    let bytes = algo::memory_estimate(&claim.config);
+    let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+    (bytes > limit).then(|| {
+        format!(
+            "needs at least {:.1} GiB of memory (rollout or replay storage, networks and their batch buffers), more than the {:.1} GiB this process may take (free memory, its address-space limit, its cgroup's memory.max): shrink ppo.rollout, sac.buffer_size or the hidden widths, or run it on a bigger machine",
+            gib(bytes),
+            gib(limit)
+        )
+    })
 }
 
 /// One job on a worker thread: train (from its checkpoint, if it has a usable one),
