@@ -355,7 +355,10 @@ fn a_job_larger_than_the_machines_memory_fails_alone_and_the_sweep_goes_on() {
     assert!(stderr.contains("2 job(s) failed"), "{stderr}");
     let status = farm(&["status", "--db", db.to_str().unwrap()]);
     let status = String::from_utf8_lossy(&status.stdout);
-    assert!(status.contains("2 done, 0 running, 0 pending, 2 failed"), "{status}");
+    assert!(
+        status.contains("2 done, 0 running, 0 pending, 2 failed"),
+        "{status}"
+    );
     assert!(
         status.contains("needs at least") && status.contains("GiB of memory"),
         "{status}"

@@ -154,3 +154,64 @@ fn free_space_splits_at_a_wall_of_obstacles() {
     assert_ne!(south, north);
     assert_eq!(free.component_at([2.0, 20.0]), 0, "inside an obstacle");
 }
+
+/// With `medium_obstacles`/`hard_obstacles` set, the difficulty changes the obstacles
+/// themselves (count and size), not only how often they are re-drawn; unset, every
+/// difficulty draws the easy obstacles and the stored config has no such field, so jobs
+/// made before it keep their keys.
+#[test]
+fn a_difficulty_with_obstacles_of_its_own_draws_them() {
+    use farm::env::auv::world::ObstacleConfig;
+    let mut with_own = config(Difficulty::Hard);
+    with_own.world.medium_obstacles = Some(ObstacleConfig {
+        count: 12,
+        ..ObstacleConfig::default()
+    });
+    with_own.world.hard_obstacles = Some(ObstacleConfig {
+        count: 16,
+        radius_min: 1.5,
+        radius_max: 3.0,
+        gap: 1.0,
+    });
+    with_own.validate().unwrap();
+    let hard = layouts(with_own.clone(), 4, 25);
+    assert!(hard.iter().all(|l| l.len() == 16), "{:?}", hard[0].len());
+    assert!(
+        hard.iter()
+            .flatten()
+            .all(|o| (1.5..=3.0).contains(&o.radius))
+    );
+    assert_eq!(change_points(&hard), vec![10, 20]);
+    let medium = layouts(
+        AuvConfig {
+            difficulty: Difficulty::Medium,
+            ..with_own.clone()
+        },
+        4,
+        1,
+    );
+    assert_eq!(medium[0].len(), 12);
+    let easy = layouts(
+        AuvConfig {
+            difficulty: Difficulty::Easy,
+            ..with_own
+        },
+        4,
+        1,
+    );
+    assert_eq!(easy[0].len(), 8);
+    let stored = serde_json::to_value(config(Difficulty::Hard)).unwrap();
+    assert!(stored["world"].get("hard_obstacles").is_none(), "{stored}");
+}
+
+#[test]
+fn obstacles_of_a_difficulty_that_cannot_fit_are_refused_by_name() {
+    use farm::env::auv::world::ObstacleConfig;
+    let mut crowded = config(Difficulty::Hard);
+    crowded.world.hard_obstacles = Some(ObstacleConfig {
+        count: 200,
+        ..ObstacleConfig::default()
+    });
+    let error = crowded.validate().unwrap_err().to_string();
+    assert!(error.contains("world.hard_obstacles"), "{error}");
+}

@@ -713,6 +713,21 @@ fn finished_jobs_keep_their_final_policy_for_eval_and_render() {
         let rates = ["success_rate", "collision_rate", "timeout_rate"]
             .map(|r| summary[r].as_f64().unwrap());
         assert!((rates.iter().sum::<f64>() - 1.0).abs() < 1e-12, "{summary}");
+        assert_eq!(summary["layout_seed"], summary["seed"], "{summary}");
+        // Held-out layouts: another layout seed puts the same starts' episodes on
+        // obstacles the policy never trained among.
+        let held_out = farm()
+            .args(["eval", "--db", db.to_str().unwrap(), "--job", &job.key])
+            .args(["--episodes", "4", "--layout-seed", "12345"])
+            .output()
+            .unwrap();
+        assert!(held_out.status.success());
+        let held_out: serde_json::Value = serde_json::from_slice(&held_out.stdout).unwrap();
+        assert_eq!(held_out["layout_seed"], 12345);
+        assert_ne!(
+            held_out["mean_return"], summary["mean_return"],
+            "{held_out}"
+        );
 
         let svg = dir.join(format!("{}.svg", job.algorithm));
         let render = farm()

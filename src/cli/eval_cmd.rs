@@ -26,6 +26,10 @@ pub struct EvalArgs {
     /// Evaluate on another difficulty than the job trained on (AUV).
     #[arg(long, value_enum)]
     difficulty: Option<Difficulty>,
+    /// Draw the obstacle layouts from this seed instead of the job's (AUV): layouts the
+    /// policy never trained on, for a seed no training run of the sweep used.
+    #[arg(long, value_name = "SEED")]
+    layout_seed: Option<u64>,
 }
 
 /// A job's stored config. One an older farm stored may no longer parse as a whole (a
@@ -106,7 +110,15 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         };
         auv.difficulty = difficulty;
     }
-    // Layouts from the run's seed (for `easy`, the site it trained on); starts from an
+    if args.layout_seed.is_some() && !matches!(config.env, EnvConfig::Auv(_)) {
+        bail!(UsageError(format!(
+            "job {key} trained on {}: --layout-seed is for AUV jobs",
+            config.env.kind().as_str()
+        )));
+    }
+    let layout_seed = args.layout_seed.unwrap_or(config.seed);
+    // Layouts from the run's seed (for `easy`, the site it trained on) unless
+    // --layout-seed says otherwise; starts from an
     // evaluation substream no training run or APPO evaluation uses. In batches, so that
     // 100,000 episodes need no 100,000 envs at once; on `medium` and `hard` every episode
     // gets a layout of its own (schedule positions EVAL_STRIDE apart, past any redraw
@@ -116,7 +128,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     let varied = matches!(&config.env, EnvConfig::Auv(auv) if auv.difficulty != Difficulty::Easy);
     let mut evaluator = Evaluator::new(
         &config.env,
-        config.seed,
+        layout_seed,
         args.episodes.min(BATCH),
         rng::substream(config.seed, Purpose::Evaluation, 2),
     )?;
@@ -148,6 +160,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             EnvConfig::Pendulum(_) => json!(null),
         },
         "seed": config.seed,
+        "layout_seed": layout_seed,
         "episodes": args.episodes,
         "mean_return": mean,
         "std_return": std,

@@ -194,7 +194,7 @@ impl AuvEnv {
             layout_rng: rng::stream(layout_seed, Purpose::EnvLayout),
             layout_epoch: 0,
             episodes_started: 0,
-            obstacles: Vec::with_capacity(config.world.obstacles.count as usize),
+            obstacles: Vec::with_capacity(config.world.max_obstacles()),
             free_space: FreeSpace::default(),
             episode: EpisodeLayout {
                 start: [0.0; 3],
@@ -203,7 +203,7 @@ impl AuvEnv {
             current_target: 0,
             state: [0.0; 6],
             beams: vec![0.0; n],
-            near_obstacles: Vec::with_capacity(config.world.obstacles.count as usize),
+            near_obstacles: Vec::with_capacity(config.world.max_obstacles()),
             steps: 0,
             target_distance: 0.0,
             heading_error: 0.0,
@@ -291,6 +291,7 @@ impl AuvEnv {
             world::draw_obstacles(
                 &mut self.layout_rng,
                 &self.config.world,
+                self.config.difficulty,
                 &mut self.obstacles,
             );
         }
@@ -298,6 +299,7 @@ impl AuvEnv {
             world::draw_obstacles(
                 &mut self.layout_rng,
                 &self.config.world,
+                self.config.difficulty,
                 &mut self.obstacles,
             );
             self.layout_epoch += 1;
@@ -309,6 +311,7 @@ impl AuvEnv {
         world::draw_obstacles(
             &mut self.layout_rng,
             &self.config.world,
+            self.config.difficulty,
             &mut self.obstacles,
         );
         self.rebuild_free_space();

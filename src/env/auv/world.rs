@@ -92,8 +92,17 @@ pub struct WorldConfig {
     pub width: f64,
     /// Site height along y (m), Table 1: 40.
     pub height: f64,
-    /// Obstacles.
+    /// Obstacles (of every layout, unless a difficulty has its own below).
     pub obstacles: ObstacleConfig,
+    /// The obstacles of medium layouts, when the difficulty changes them and not only how
+    /// often the layout is re-drawn (the paper's §5.2: "we changed the environmental
+    /// parameters of obstacles"). `None`: `obstacles`. Left out of the stored config when
+    /// unset, so the configs and job keys of runs without it stay what they were.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub medium_obstacles: Option<ObstacleConfig>,
+    /// The obstacles of hard layouts, as `medium_obstacles`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hard_obstacles: Option<ObstacleConfig>,
     /// Number of targets visited in order per episode.
     pub targets: u32,
     /// Extra clearance beyond l_safe for the start and the targets (m).
@@ -113,6 +122,8 @@ impl Default for WorldConfig {
             width: 40.0,
             height: 40.0,
             obstacles: ObstacleConfig::default(),
+            medium_obstacles: None,
+            hard_obstacles: None,
             targets: 1,
             clearance_margin: 0.5,
             min_target_distance: 10.0,
@@ -123,31 +134,53 @@ impl Default for WorldConfig {
 }
 
 impl WorldConfig {
-    /// Rejects impossible or out-of-range sites, naming the field.
-    pub fn validate(&self, l_safe: f64) -> Result<(), ConfigError> {
-        check_range("width", self.width, 5.0, 10_000.0)?;
-        check_range("height", self.height, 5.0, 10_000.0)?;
-        let o = &self.obstacles;
+    /// The obstacles of `difficulty`'s layouts.
+    pub fn obstacles_for(&self, difficulty: Difficulty) -> &ObstacleConfig {
+        let own = match difficulty {
+            Difficulty::Easy => None,
+            Difficulty::Medium => self.medium_obstacles.as_ref(),
+            Difficulty::Hard => self.hard_obstacles.as_ref(),
+        };
+        own.unwrap_or(&self.obstacles)
+    }
+
+    /// The most obstacles a layout of any difficulty has.
+    pub fn max_obstacles(&self) -> usize {
+        [
+            Some(&self.obstacles),
+            self.medium_obstacles.as_ref(),
+            self.hard_obstacles.as_ref(),
+        ]
+        .into_iter()
+        .flatten()
+        .map(|o| o.count as usize)
+        .max()
+        .unwrap_or(0)
+    }
+
+    /// Rejects obstacles that cannot be placed, naming the field (`field` is its path).
+    fn validate_obstacles(&self, field: &str, o: &ObstacleConfig) -> Result<(), ConfigError> {
+        let name = |leaf: &str| format!("{field}.{leaf}");
         if o.count > 1000 {
             return Err(ConfigError::new(
-                "obstacles.count",
+                name("count"),
                 format!("must be at most 1000, got {}", o.count),
             ));
         }
-        check_positive("obstacles.radius_min", o.radius_min)?;
+        check_positive(&name("radius_min"), o.radius_min)?;
         check_range(
-            "obstacles.radius_max",
+            &name("radius_max"),
             o.radius_max,
             o.radius_min,
             self.width.min(self.height) / 4.0,
         )?;
-        check_range("obstacles.gap", o.gap, 0.0, self.width.min(self.height))?;
+        check_range(&name("gap"), o.gap, 0.0, self.width.min(self.height))?;
         // Rejection sampling of discs stalls well before the packing limit; keep the
         // discs with half their gap under 40 % of the site.
         let footprint = o.count as f64 * PI * (o.radius_max + o.gap / 2.0).powi(2);
         if footprint > 0.4 * self.width * self.height {
             return Err(ConfigError::new(
-                "obstacles",
+                field,
                 format!(
                     "{} obstacles of radius up to {} m with gap {} m cover {:.0} m², more than 40 % of \
                      the {} m² site: use fewer or smaller obstacles",
@@ -158,6 +191,20 @@ impl WorldConfig {
                     self.width * self.height
                 ),
             ));
+        }
+        Ok(())
+    }
+
+    /// Rejects impossible or out-of-range sites, naming the field.
+    pub fn validate(&self, l_safe: f64) -> Result<(), ConfigError> {
+        check_range("width", self.width, 5.0, 10_000.0)?;
+        check_range("height", self.height, 5.0, 10_000.0)?;
+        self.validate_obstacles("obstacles", &self.obstacles)?;
+        if let Some(o) = &self.medium_obstacles {
+            self.validate_obstacles("medium_obstacles", o)?;
+        }
+        if let Some(o) = &self.hard_obstacles {
+            self.validate_obstacles("hard_obstacles", o)?;
         }
         if !(1..=100).contains(&self.targets) {
             return Err(ConfigError::new(
@@ -234,8 +281,13 @@ pub fn clearance(point: [f64; 2], obstacles: &[Obstacle], size: [f64; 2]) -> f64
 ///
 /// Panics with advice if the config is too dense to place (validation keeps the footprint
 /// under 40 %, where this does not happen in practice).
-pub fn draw_obstacles(rng: &mut ChaCha8Rng, config: &WorldConfig, out: &mut Vec<Obstacle>) {
-    let o = &config.obstacles;
+pub fn draw_obstacles(
+    rng: &mut ChaCha8Rng,
+    config: &WorldConfig,
+    difficulty: Difficulty,
+    out: &mut Vec<Obstacle>,
+) {
+    let o = config.obstacles_for(difficulty);
     const RESTARTS: usize = 100;
     for _ in 0..RESTARTS {
         out.clear();
@@ -270,7 +322,7 @@ pub fn draw_obstacles(rng: &mut ChaCha8Rng, config: &WorldConfig, out: &mut Vec<
         }
     }
     panic!(
-        "could not place {} obstacles in a {}×{} m site: lower world.obstacles.count, radius_max or gap",
+        "could not place {} obstacles in a {}×{} m site: lower the obstacles' count, radius_max or gap",
         o.count, config.width, config.height
     );
 }
