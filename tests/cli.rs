@@ -379,3 +379,49 @@ fn a_job_shorter_than_an_episode_says_so_instead_of_a_negative_zero_return() {
     assert!(stderr.contains("no episode finished"), "{stderr}");
     assert!(!stderr.contains("-0.0"), "{stderr}");
 }
+
+/// `farm compare` pairs the runs of two groups by seed, in the windows asked for, with
+/// permutation p-values and Holm's correction across every comparison it prints; bad
+/// windows, an unknown baseline and held-out layouts of an env without layouts are
+/// refused (exit 2).
+#[test]
+fn compare_pairs_runs_by_seed_in_windows_with_corrected_p_values() {
+    let (run, db) = run_manifest(
+        "compare",
+        r#"{"name": "compare", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+            "budget": {"env_steps": 800},
+            "ppo": {"rollout": {"steps": 200}, "num_envs": 1, "minibatch_size": 50, "hidden": [4]}},
+            "grid": {"seed": [0, 1, 2], "ppo.learning_rate": [0.001, 0.01]}}"#,
+    );
+    assert!(run.status.success(), "{run:?}");
+    let db = db.to_str().unwrap();
+    let compare = farm(&[
+        "compare", "--db", db, "--window", "0-1", "--window", "last100", "--format", "json",
+    ]);
+    assert!(compare.status.success(), "{compare:?}");
+    let out: serde_json::Value = serde_json::from_slice(&compare.stdout).unwrap();
+    let comparisons = out["comparisons"].as_array().unwrap();
+    assert_eq!(comparisons.len(), 2, "{out}");
+    assert_eq!(out["levels"].as_array().unwrap().len(), 4, "{out}");
+    for c in comparisons {
+        assert_eq!(c["pairs"], 3, "{c}");
+        let (p, holm) = (c["p"].as_f64().unwrap(), c["p_holm"].as_f64().unwrap());
+        // Three pairs: 2^3 sign patterns, so p is a multiple of 1/8.
+        assert!((p * 8.0).fract() == 0.0 && p > 0.0 && p <= 1.0, "{c}");
+        assert!(holm >= p && holm <= 1.0, "{c}");
+        let d = c["return_diff"].as_f64().unwrap();
+        assert!(c["return_diff_low"].as_f64().unwrap() <= d, "{c}");
+        assert!(d <= c["return_diff_high"].as_f64().unwrap(), "{c}");
+    }
+    for (args, says) in [
+        (vec!["--window", "9-3"], "window `9-3`"),
+        (vec!["--baseline", "nobody"], "no such group"),
+        (vec!["--held-out", "1000"], "has no layouts"),
+        (vec!["--held-out", "2"], "give a number above 2"),
+    ] {
+        let refused = farm(&[&["compare", "--db", db][..], &args].concat());
+        assert_eq!(refused.status.code(), Some(2), "{args:?}: {refused:?}");
+        let stderr = String::from_utf8_lossy(&refused.stderr);
+        assert!(stderr.contains(says), "{args:?}: {stderr}");
+    }
+}

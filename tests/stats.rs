@@ -260,3 +260,58 @@ fn tie_heavy_task(rng: &mut farm::rng::ChaCha8Rng, n: usize) -> Vec<f64> {
         })
         .collect()
 }
+
+/// Worked by hand: differences 1, 2, 3 have sum 6; of the 8 sign patterns only +++ and
+/// −−− reach |Σ| ≥ 6, so p = 2/8. With 2, −1, 3 (sum 4): |Σ| over the patterns is
+/// 4, 0, 2, 6, 6, 2, 0, 4 → four of eight reach 4.
+#[test]
+fn the_paired_permutation_test_counts_sign_patterns() {
+    use farm::report::stats::paired_permutation_p;
+    let p = paired_permutation_p(&[1.0, 2.0, 3.0], 0);
+    assert!(p.exact);
+    assert_eq!(p.p, 0.25);
+    assert_eq!(paired_permutation_p(&[2.0, -1.0, 3.0], 0).p, 0.5);
+    // Five seeds all one way: the smallest two-sided p five pairs allow.
+    assert_eq!(
+        paired_permutation_p(&[5.0, 1.0, 2.0, 9.0, 3.0], 0).p,
+        2.0 / 32.0
+    );
+    // Past 24 pairs it samples, and a consistent difference is tiny but never 0.
+    let many: Vec<f64> = (0..30).map(|i| 1.0 + i as f64).collect();
+    let sampled = paired_permutation_p(&many, 3);
+    assert!(!sampled.exact);
+    assert!(sampled.p > 0.0 && sampled.p < 1e-5, "{sampled:?}");
+}
+
+/// 5 runs against 5, every x above every y: of the C(10, 5) = 252 splits only the
+/// observed one and its mirror are as extreme, p = 2/252 (scipy.stats.permutation_test
+/// with `alternative="two-sided"` gives the same).
+#[test]
+fn the_unpaired_permutation_test_enumerates_splits() {
+    use farm::report::stats::unpaired_permutation_p;
+    let x = [10.0, 11.0, 12.0, 13.0, 14.0];
+    let y = [1.0, 2.0, 3.0, 4.0, 5.0];
+    let p = unpaired_permutation_p(&x, &y, 0);
+    assert!(p.exact);
+    assert!((p.p - 2.0 / 252.0).abs() < 1e-15, "{p:?}");
+    // x = {1, 3}, y = {2}: splits {1,3}|2 (|2 − 2| = 0), {1,2}|3 (1.5), {2,3}|1 (1.5):
+    // all three reach 0.
+    assert_eq!(unpaired_permutation_p(&[1.0, 3.0], &[2.0], 0).p, 1.0);
+    assert_eq!(unpaired_permutation_p(&[1.0, 2.0], &[3.0], 0).p, 2.0 / 3.0);
+}
+
+/// Holm by hand: p = 0.01, 0.04, 0.03 (m = 3) → sorted 0.01·3 = 0.03, 0.03·2 = 0.06,
+/// 0.04·1 = 0.04 → running maximum 0.06; back in the given order 0.03, 0.06, 0.06.
+#[test]
+fn holm_adjusts_step_down_and_keeps_the_order() {
+    use farm::report::stats::holm;
+    let adjusted = holm(&[0.01, 0.04, 0.03]);
+    let expected = [0.03, 0.06, 0.06];
+    for (a, e) in adjusted.iter().zip(expected) {
+        assert!((a - e).abs() < 1e-15, "{adjusted:?}");
+    }
+    assert_eq!(holm(&[0.5, 0.9]), vec![1.0, 1.0]);
+    let with_gap = holm(&[f64::NAN, 0.02]);
+    assert!(with_gap[0].is_nan());
+    assert_eq!(with_gap[1], 0.02);
+}

@@ -155,6 +155,69 @@ impl Evaluator {
     }
 }
 
+/// What [`evaluate_again`] found: one return and outcome per episode, and the steps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reevaluation {
+    /// Undiscounted return of each episode.
+    pub returns: Vec<f64>,
+    /// How each episode ended.
+    pub outcomes: Vec<Outcome>,
+    /// Env steps taken.
+    pub eval_steps: u64,
+}
+
+impl Reevaluation {
+    /// The share of episodes that ended with `outcome`.
+    pub fn share(&self, outcome: Outcome) -> f64 {
+        self.outcomes.iter().filter(|&&o| o == outcome).count() as f64 / self.outcomes.len() as f64
+    }
+}
+
+/// A finished run's policy evaluated again, `episodes` deterministic episodes on `env`
+/// with layouts from `layout_seed` (the run's seed: for `easy`, the site it trained on;
+/// another: layouts it never saw) and starts from an evaluation substream of `run_seed`
+/// that no training run or APPO evaluation uses. In batches of 100, so that 100,000
+/// episodes need no 100,000 envs at once; on `medium` and `hard` every episode gets a
+/// layout of its own (schedule positions 1000 apart, past any redraw period), as the
+/// difficulty promises.
+pub fn evaluate_again(
+    env: &EnvConfig,
+    run_seed: u64,
+    layout_seed: u64,
+    policy: PolicyRef<'_>,
+    episodes: usize,
+) -> Result<Reevaluation, ConfigError> {
+    const BATCH: usize = 100;
+    const STRIDE: u64 = 1000;
+    let varied = matches!(env, EnvConfig::Auv(auv) if auv.difficulty != crate::env::auv::world::Difficulty::Easy);
+    let mut evaluator = Evaluator::new(
+        env,
+        layout_seed,
+        episodes.clamp(1, BATCH),
+        crate::rng::substream(run_seed, crate::rng::Purpose::Evaluation, 2),
+    )?;
+    let mut result = Reevaluation {
+        returns: Vec::with_capacity(episodes),
+        outcomes: Vec::with_capacity(episodes),
+        eval_steps: 0,
+    };
+    while result.returns.len() < episodes {
+        let first = result.returns.len() as u64 * STRIDE;
+        let (batch, steps) = if varied {
+            evaluator.run_on_layouts(policy, first, STRIDE)
+        } else {
+            evaluator.run(policy)
+        };
+        let take = (episodes - result.returns.len()).min(batch.len());
+        result.returns.extend_from_slice(&batch[..take]);
+        result
+            .outcomes
+            .extend_from_slice(&evaluator.outcomes()[..take]);
+        result.eval_steps += steps;
+    }
+    Ok(result)
+}
+
 /// Mean and (population) standard deviation.
 pub fn mean_std(values: &[f64]) -> (f64, f64) {
     if values.is_empty() {

@@ -2,11 +2,11 @@
 
 use super::UsageError;
 use super::report_cmd::open_existing;
-use crate::algo::eval::{Evaluator, mean_std};
+use crate::algo::eval::{evaluate_again, mean_std};
 use crate::algo::{Policy, RunConfig};
 use crate::env::auv::world::Difficulty;
 use crate::env::{EnvConfig, Outcome};
-use crate::rng::{self, Purpose};
+use crate::farm::store::Store;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde_json::json;
@@ -64,6 +64,15 @@ fn stored_config(key: &str, text: &str) -> Result<RunConfig> {
 /// The config and final policy of the job `key` (or unique key prefix) in `db`.
 pub(crate) fn stored_job(db: &Path, key: &str) -> Result<(String, RunConfig, Policy)> {
     let store = open_existing(db)?;
+    stored_job_in(&store, db, key)
+}
+
+/// [`stored_job`] in an open store (`db` its path, for messages).
+pub(crate) fn stored_job_in(
+    store: &Store,
+    db: &Path,
+    key: &str,
+) -> Result<(String, RunConfig, Policy)> {
     let mut found = store.jobs_by_key_prefix(key)?;
     let (key, config) = match found.len() {
         1 => found.remove(0),
@@ -117,40 +126,14 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         )));
     }
     let layout_seed = args.layout_seed.unwrap_or(config.seed);
-    // Layouts from the run's seed (for `easy`, the site it trained on) unless
-    // --layout-seed says otherwise; starts from an
-    // evaluation substream no training run or APPO evaluation uses. In batches, so that
-    // 100,000 episodes need no 100,000 envs at once; on `medium` and `hard` every episode
-    // gets a layout of its own (schedule positions EVAL_STRIDE apart, past any redraw
-    // period), as the difficulty promises.
-    const BATCH: usize = 100;
-    const EVAL_STRIDE: u64 = 1000;
-    let varied = matches!(&config.env, EnvConfig::Auv(auv) if auv.difficulty != Difficulty::Easy);
-    let mut evaluator = Evaluator::new(
+    let again = evaluate_again(
         &config.env,
+        config.seed,
         layout_seed,
-        args.episodes.min(BATCH),
-        rng::substream(config.seed, Purpose::Evaluation, 2),
+        policy.as_ref(),
+        args.episodes,
     )?;
-    let mut returns = Vec::with_capacity(args.episodes);
-    let mut outcomes = Vec::with_capacity(args.episodes);
-    let mut eval_steps = 0;
-    while returns.len() < args.episodes {
-        let first = returns.len() as u64 * EVAL_STRIDE;
-        let (batch, steps) = if varied {
-            evaluator.run_on_layouts(policy.as_ref(), first, EVAL_STRIDE)
-        } else {
-            evaluator.run(policy.as_ref())
-        };
-        let take = (args.episodes - returns.len()).min(batch.len());
-        returns.extend_from_slice(&batch[..take]);
-        outcomes.extend_from_slice(&evaluator.outcomes()[..take]);
-        eval_steps += steps;
-    }
-    let (mean, std) = mean_std(&returns);
-    let share = |outcome: Outcome| {
-        outcomes.iter().filter(|&&o| o == outcome).count() as f64 / args.episodes as f64
-    };
+    let (mean, std) = mean_std(&again.returns);
     let summary = json!({
         "job": key,
         "algorithm": config.algorithm,
@@ -164,10 +147,10 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         "episodes": args.episodes,
         "mean_return": mean,
         "std_return": std,
-        "success_rate": share(Outcome::Goal),
-        "collision_rate": share(Outcome::Collision),
-        "timeout_rate": share(Outcome::Timeout),
-        "eval_steps": eval_steps,
+        "success_rate": again.share(Outcome::Goal),
+        "collision_rate": again.share(Outcome::Collision),
+        "timeout_rate": again.share(Outcome::Timeout),
+        "eval_steps": again.eval_steps,
     });
     println!("{}", serde_json::to_string_pretty(&summary)?);
     Ok(())

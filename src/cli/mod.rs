@@ -15,6 +15,7 @@ macro_rules! note {
 pub(crate) use note;
 
 mod cluster_cmd;
+mod compare_cmd;
 mod env_cmd;
 mod eval_cmd;
 mod gc_cmd;
@@ -60,6 +61,9 @@ enum Command {
     /// Write (and with --submit or --wait, submit) a Slurm job array running a manifest's
     /// shards; --wait then merges them.
     Slurm(cluster_cmd::SlurmArgs),
+    /// Paired comparisons between groups (by task and seed) in windows of episodes or on
+    /// held-out layouts: differences with intervals, permutation p-values, Holm.
+    Compare(compare_cmd::CompareArgs),
     /// Draw the paper's Fig. 3-5 and the bandit's choices from the store (SVG and PNG).
     Plot(plot_cmd::PlotArgs),
     /// Re-run the first episodes of finished jobs and compare them bit for bit with the
@@ -125,6 +129,7 @@ pub fn main() -> ExitCode {
         Command::Plan(args) => plan_cmd::run(&args),
         Command::Run(args) => run_cmd::run(&args),
         Command::Status(args) => report_cmd::status(&args),
+        Command::Compare(args) => compare_cmd::run(&args),
         Command::Report(args) => report_cmd::report(&args),
         Command::Plot(args) => plot_cmd::run(&args),
         Command::Merge(args) => cluster_cmd::merge(&args),

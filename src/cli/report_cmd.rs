@@ -21,7 +21,7 @@ pub struct StatusArgs {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Format {
+pub(crate) enum Format {
     /// A Markdown table.
     Md,
     /// Comma-separated values with a header.
@@ -608,7 +608,7 @@ pub(crate) fn table_columns(rows: &[Value], group_by: &Option<Vec<String>>) -> V
 }
 
 /// `leading` columns, then each interval statistic with its low and high end.
-fn interval_columns(leading: &[&str], intervals: &[&str]) -> Vec<String> {
+pub(crate) fn interval_columns(leading: &[&str], intervals: &[&str]) -> Vec<String> {
     let mut columns: Vec<String> = leading.iter().map(|c| c.to_string()).collect();
     for name in intervals {
         columns.extend([
@@ -622,7 +622,7 @@ fn interval_columns(leading: &[&str], intervals: &[&str]) -> Vec<String> {
 
 /// `rows` as a Markdown or CSV table of `columns`; numbers to two decimals, except in the
 /// `as_written` columns (grouping values: a clip bound of 0.005 is not 0.01).
-fn write_table(
+pub(crate) fn write_table(
     out: &mut impl Write,
     rows: &[Value],
     columns: &[String],

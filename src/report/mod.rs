@@ -4,6 +4,7 @@
 //! Everything here reads the store and never writes it.
 
 pub mod bandit;
+pub mod compare;
 pub mod stats;
 
 use crate::farm::store::JobRow;

@@ -361,3 +361,160 @@ fn percentile_interval(estimate: f64, statistics: &mut [f64], confidence: f64) -
         high: quantile(statistics, 1.0 - tail),
     }
 }
+
+/// A p-value and whether it is exact (every permutation counted) or a Monte-Carlo
+/// estimate over [`PERMUTATIONS_SAMPLED`] random ones.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PValue {
+    /// The probability, under "no difference", of a statistic at least as extreme.
+    pub p: f64,
+    /// Every permutation was enumerated.
+    pub exact: bool,
+}
+
+/// Permutations a Monte-Carlo p-value draws when there are too many to enumerate.
+pub const PERMUTATIONS_SAMPLED: usize = 1 << 20;
+
+/// Differences two statistics may differ by and still count as equally extreme: the
+/// same sum taken in another order differs in its last bits.
+fn at_least(statistic: f64, observed: f64) -> bool {
+    statistic >= observed - 1e-9 * observed.abs().max(1.0)
+}
+
+/// The two-sided paired permutation (sign-flip) test of `differences` (x − y of each
+/// pair, e.g. one seed's two runs): under "no difference" each pair's sign is a fair
+/// coin, and p is the share of the 2ⁿ sign patterns whose |Σ d| is at least the
+/// observed one. Exact up to n = 24 pairs; beyond, a Monte-Carlo estimate from `seed`
+/// ((hits + 1) / (draws + 1), never 0). With n pairs the smallest exact p is 2 / 2ⁿ: five
+/// seeds cannot go below 0.0625.
+pub fn paired_permutation_p(differences: &[f64], seed: u64) -> PValue {
+    let d: Vec<f64> = differences
+        .iter()
+        .copied()
+        .filter(|v| !v.is_nan())
+        .collect();
+    let n = d.len();
+    if n == 0 {
+        return PValue {
+            p: f64::NAN,
+            exact: true,
+        };
+    }
+    let observed = d.iter().sum::<f64>().abs();
+    if n <= 24 {
+        // Gray-code walk: each step flips one sign, so the sum is updated, not recomputed.
+        let mut sum: f64 = d.iter().sum();
+        let mut hits = u64::from(at_least(sum.abs(), observed));
+        let mut signs = vec![1.0f64; n];
+        for step in 1u64..(1 << n) {
+            let i = step.trailing_zeros() as usize;
+            sum -= 2.0 * signs[i] * d[i];
+            signs[i] = -signs[i];
+            hits += u64::from(at_least(sum.abs(), observed));
+        }
+        return PValue {
+            p: hits as f64 / (1u64 << n) as f64,
+            exact: true,
+        };
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let hits = (0..PERMUTATIONS_SAMPLED)
+        .filter(|_| {
+            let sum: f64 = d
+                .iter()
+                .map(|&v| if rng.random_bool(0.5) { v } else { -v })
+                .sum();
+            at_least(sum.abs(), observed)
+        })
+        .count();
+    PValue {
+        p: (hits + 1) as f64 / (PERMUTATIONS_SAMPLED + 1) as f64,
+        exact: false,
+    }
+}
+
+/// The two-sided unpaired permutation test of mean(x) − mean(y): p is the share of the
+/// C(n + m, n) ways to split the pooled runs into groups of n and m whose |difference of
+/// means| is at least the observed one. Exact up to a million splits (10 + 10 runs is
+/// 184,756); beyond, a Monte-Carlo estimate from `seed`, as [`paired_permutation_p`].
+pub fn unpaired_permutation_p(x: &[f64], y: &[f64], seed: u64) -> PValue {
+    let x: Vec<f64> = x.iter().copied().filter(|v| !v.is_nan()).collect();
+    let y: Vec<f64> = y.iter().copied().filter(|v| !v.is_nan()).collect();
+    let (n, m) = (x.len(), y.len());
+    if n == 0 || m == 0 {
+        return PValue {
+            p: f64::NAN,
+            exact: true,
+        };
+    }
+    let pooled: Vec<f64> = x.iter().chain(&y).copied().collect();
+    let total: f64 = pooled.iter().sum();
+    // |mean(A) − mean(B)| from the sum of A alone.
+    let statistic = |sum_a: f64| (sum_a / n as f64 - (total - sum_a) / m as f64).abs();
+    let observed = statistic(x.iter().sum());
+    let splits = binomial(n + m, n);
+    if splits.is_some_and(|s| s <= 1_000_000) {
+        let (mut hits, mut count) = (0u64, 0u64);
+        // Every n-subset of the pooled runs, in lexicographic order.
+        let mut chosen: Vec<usize> = (0..n).collect();
+        loop {
+            let sum: f64 = chosen.iter().map(|&i| pooled[i]).sum();
+            hits += u64::from(at_least(statistic(sum), observed));
+            count += 1;
+            let Some(i) = (0..n).rev().find(|&i| chosen[i] < i + m) else {
+                break;
+            };
+            chosen[i] += 1;
+            for j in i + 1..n {
+                chosen[j] = chosen[j - 1] + 1;
+            }
+        }
+        return PValue {
+            p: hits as f64 / count as f64,
+            exact: true,
+        };
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut shuffled = pooled.clone();
+    let hits = (0..PERMUTATIONS_SAMPLED)
+        .filter(|_| {
+            // A partial Fisher–Yates shuffle draws the n runs of A.
+            for i in 0..n {
+                let j = rng.random_range(i..n + m);
+                shuffled.swap(i, j);
+            }
+            at_least(statistic(shuffled[..n].iter().sum()), observed)
+        })
+        .count();
+    PValue {
+        p: (hits + 1) as f64 / (PERMUTATIONS_SAMPLED + 1) as f64,
+        exact: false,
+    }
+}
+
+/// C(n, k), or `None` past u64.
+fn binomial(n: usize, k: usize) -> Option<u64> {
+    let k = k.min(n - k);
+    let mut c: u64 = 1;
+    for i in 0..k {
+        c = c.checked_mul((n - i) as u64)? / (i as u64 + 1);
+    }
+    Some(c)
+}
+
+/// Holm's step-down adjustment of a family of p-values (same order as given): the i-th
+/// smallest is multiplied by (m − i + 1), the running maximum keeps the order, capped at
+/// one. Rejecting every hypothesis whose adjusted p is below α holds the family-wise error
+/// rate at α. NaN p-values (comparisons without data) are left out of the family.
+pub fn holm(p: &[f64]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..p.len()).filter(|&i| !p[i].is_nan()).collect();
+    order.sort_by(|&a, &b| p[a].total_cmp(&p[b]));
+    let m = order.len();
+    let mut adjusted = vec![f64::NAN; p.len()];
+    let mut running: f64 = 0.0;
+    for (rank, &i) in order.iter().enumerate() {
+        running = running.max(((m - rank) as f64 * p[i]).min(1.0));
+        adjusted[i] = running;
+    }
+    adjusted
+}

@@ -1,0 +1,331 @@
+//! `farm compare`: paired comparisons between a sweep's groups, in windows of training
+//! episodes and on held-out layouts, with permutation p-values and Holm's correction.
+
+use super::UsageError;
+use super::eval_cmd::stored_job_in;
+use super::report_cmd::{
+    BootstrapArgs, Format, chosen_sweeps, dimensions, interval_columns, open_existing, write_table,
+};
+use crate::algo::eval::evaluate_again;
+use crate::env::{EnvConfig, Outcome};
+use crate::farm::store::JobRow;
+use crate::report::compare::{self, Comparison, GroupScores, RunScore, Window};
+use crate::report::{self, stats::Interval};
+use anyhow::{Result, bail};
+use clap::Args;
+use rayon::prelude::*;
+use serde_json::{Value, json};
+use std::io::Write;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// The SQLite store.
+    #[arg(long, default_value = "results/farm.sqlite")]
+    db: PathBuf,
+    /// The sweep (default: every sweep in the store).
+    #[arg(long)]
+    sweep: Option<String>,
+    /// Group by these, comma-separated (as `farm report --group-by`); every other
+    /// non-seed axis is a task, and runs pair by task and seed.
+    #[arg(long, value_delimiter = ',')]
+    group_by: Option<Vec<String>>,
+    /// Compare every group with this one only (a label as `farm report --stats` prints
+    /// it), instead of every pair of groups: a smaller family, a milder correction.
+    #[arg(long, value_name = "LABEL")]
+    baseline: Option<String>,
+    /// Which episodes score a run: `A-B` (0-based, inclusive) or `last100`; give it again
+    /// for more windows (default: last100). Every window's comparisons join one family.
+    #[arg(long = "window", value_name = "A-B|last100")]
+    windows: Vec<String>,
+    /// Also compare on held-out layouts: each final policy evaluated on layouts drawn from
+    /// seed S + the run's seed, which no run of a sweep whose seeds are all below S
+    /// trained on (paired runs share them).
+    #[arg(long, value_name = "S")]
+    held_out: Option<u64>,
+    /// Episodes of each held-out evaluation.
+    #[arg(long, default_value_t = 100)]
+    held_out_episodes: usize,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Md)]
+    format: Format,
+    #[command(flatten)]
+    bootstrap: BootstrapArgs,
+}
+
+/// The score of each finished job of `jobs` in `window`, in job order (`None`: no
+/// episode of the job falls in the window).
+fn window_scores(
+    store: &crate::farm::store::Store,
+    jobs: &[&JobRow],
+    window: Window,
+) -> Result<Vec<Option<(f64, f64)>>> {
+    jobs.iter()
+        .map(|job| {
+            let episodes = store.episodes(&job.key)?;
+            let returns: Vec<f64> = episodes.iter().map(|e| e.episode_return).collect();
+            let successes: Vec<bool> = episodes
+                .iter()
+                .map(|e| e.outcome == Outcome::Goal)
+                .collect();
+            Ok(window.score(&returns, &successes))
+        })
+        .collect()
+}
+
+pub fn run(args: &CompareArgs) -> Result<()> {
+    let bootstrap = args.bootstrap.bootstrap()?;
+    let mut windows: Vec<Window> = args
+        .windows
+        .iter()
+        .map(|w| Window::parse(w).map_err(UsageError))
+        .collect::<Result<_, _>>()?;
+    if windows.is_empty() {
+        windows.push(Window::Last100);
+    }
+    if args.held_out.is_some() && args.held_out_episodes == 0 {
+        bail!(UsageError("--held-out-episodes must be at least 1".into()));
+    }
+    let store = open_existing(&args.db)?;
+    let mut family: Vec<(String, Comparison)> = Vec::new();
+    let mut levels: Vec<(String, compare::Level)> = Vec::new();
+    for sweep in chosen_sweeps(&store, &args.db, &args.sweep)? {
+        let jobs = store.jobs(&sweep)?;
+        let dims = dimensions(&jobs, &args.group_by)?;
+        let task_dimensions: Vec<String> = report::default_dimensions(&jobs)
+            .into_iter()
+            .filter(|d| !dims.contains(d))
+            .collect();
+        let groups = report::group(&jobs, &dims);
+        if let Some(baseline) = &args.baseline
+            && !groups.iter().any(|g| &g.label == baseline)
+        {
+            bail!(UsageError(format!(
+                "--baseline {baseline}: no such group in sweep {sweep}; its groups are: {}",
+                groups
+                    .iter()
+                    .map(|g| g.label.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        let done: Vec<Vec<&JobRow>> = groups
+            .iter()
+            .map(|g| {
+                g.jobs
+                    .iter()
+                    .copied()
+                    .filter(|j| j.summary.is_some())
+                    .collect()
+            })
+            .collect();
+        let task_of = |job: &JobRow| {
+            let task: Vec<Value> = task_dimensions
+                .iter()
+                .map(|d| report::dimension(job, d))
+                .collect();
+            serde_json::to_string(&task).expect("serialises")
+        };
+        // Per window (and held-out), per group: the runs' scores.
+        let mut scored: Vec<(String, Vec<GroupScores>)> = Vec::new();
+        for window in &windows {
+            let mut per_group = Vec::new();
+            for (g, jobs) in groups.iter().zip(&done) {
+                let scores = window_scores(&store, jobs, *window)?;
+                per_group.push(GroupScores {
+                    label: g.label.clone(),
+                    runs: jobs
+                        .iter()
+                        .zip(scores)
+                        .filter_map(|(job, score)| {
+                            let (mean_return, success) = score?;
+                            Some(RunScore {
+                                task: task_of(job),
+                                seed: job.seed,
+                                mean_return,
+                                success,
+                            })
+                        })
+                        .collect(),
+                });
+            }
+            scored.push((window.name(), per_group));
+        }
+        if let Some(offset) = args.held_out {
+            let highest = jobs.iter().map(|j| j.seed).max().unwrap_or(0);
+            if offset as i64 <= highest {
+                bail!(UsageError(format!(
+                    "--held-out {offset}: sweep {sweep} trains on seeds up to {highest}, so layout seeds from {offset} on may be ones it trained on; give a number above {highest}"
+                )));
+            }
+            let mut per_group = Vec::new();
+            for (g, jobs) in groups.iter().zip(&done) {
+                let policies = jobs
+                    .iter()
+                    .map(|job| stored_job_in(&store, &args.db, &job.key))
+                    .collect::<Result<Vec<_>>>()?;
+                if let Some((key, config, _)) = policies
+                    .iter()
+                    .find(|(_, c, _)| !matches!(c.env, EnvConfig::Auv(_)))
+                {
+                    bail!(UsageError(format!(
+                        "--held-out: job {key} trained on {}, which has no layouts",
+                        config.env.kind().as_str()
+                    )));
+                }
+                let runs = policies
+                    .par_iter()
+                    .zip(jobs.par_iter())
+                    .map(|((_, config, policy), job)| {
+                        let again = evaluate_again(
+                            &config.env,
+                            config.seed,
+                            offset + config.seed,
+                            policy.as_ref(),
+                            args.held_out_episodes,
+                        )?;
+                        Ok(RunScore {
+                            task: task_of(job),
+                            seed: job.seed,
+                            mean_return: report::stats::mean(&again.returns),
+                            success: again.share(Outcome::Goal),
+                        })
+                    })
+                    .collect::<Result<Vec<_>, crate::config::ConfigError>>()?;
+                per_group.push(GroupScores {
+                    label: g.label.clone(),
+                    runs,
+                });
+            }
+            scored.push(("held-out".into(), per_group));
+        }
+        for (window, per_group) in &scored {
+            levels.extend(
+                per_group
+                    .iter()
+                    .filter_map(|g| compare::level(window, g, &bootstrap))
+                    .map(|l| (sweep.clone(), l)),
+            );
+            for (i, x) in per_group.iter().enumerate() {
+                for y in &per_group[i + 1..] {
+                    let (x, y) = match &args.baseline {
+                        Some(b) if &y.label == b => (x, y),
+                        Some(b) if &x.label == b => (y, x),
+                        Some(_) => continue,
+                        None => (x, y),
+                    };
+                    if let Some(c) = compare::compare(window, x, y, &bootstrap) {
+                        family.push((sweep.clone(), c));
+                    }
+                }
+            }
+        }
+    }
+    let mut comparisons: Vec<Comparison> = family.iter().map(|(_, c)| c.clone()).collect();
+    compare::adjust(&mut comparisons);
+    let json_output = args.format == Format::Json;
+    let p_cell = |p: f64| {
+        if json_output || p.is_nan() {
+            json!(p)
+        } else {
+            json!(format!("{p:.4}"))
+        }
+    };
+    let interval = |row: &mut serde_json::Map<String, Value>, name: &str, i: &Interval| {
+        row.insert(name.into(), json!(i.estimate));
+        row.insert(format!("{name}_low"), json!(i.low));
+        row.insert(format!("{name}_high"), json!(i.high));
+    };
+    let level_rows: Vec<Value> = levels
+        .iter()
+        .map(|(sweep, l)| {
+            let mut row = serde_json::Map::new();
+            row.insert("sweep".into(), json!(sweep));
+            row.insert("window".into(), json!(l.window));
+            row.insert("group".into(), json!(l.label));
+            row.insert("runs".into(), json!(l.runs));
+            interval(&mut row, "mean_return", &l.mean_return);
+            interval(&mut row, "success", &l.success);
+            Value::Object(row)
+        })
+        .collect();
+    let rows: Vec<Value> = family
+        .iter()
+        .zip(&comparisons)
+        .map(|((sweep, _), c)| {
+            let mut row = serde_json::Map::new();
+            row.insert("sweep".into(), json!(sweep));
+            row.insert("window".into(), json!(c.window));
+            row.insert("x".into(), json!(c.x));
+            row.insert("y".into(), json!(c.y));
+            row.insert("pairs".into(), json!(c.pairs));
+            row.insert("x_wins".into(), json!(c.x_wins));
+            interval(&mut row, "return_diff", &c.return_difference);
+            row.insert("p".into(), p_cell(c.return_p.p));
+            row.insert("p_holm".into(), p_cell(c.return_p_holm));
+            row.insert("p_unpaired".into(), p_cell(c.return_p_unpaired.p));
+            row.insert(
+                "p_exact".into(),
+                json!(c.return_p.exact && c.return_p_unpaired.exact),
+            );
+            interval(&mut row, "success_diff", &c.success_difference);
+            row.insert("success_p".into(), p_cell(c.success_p.p));
+            row.insert("success_p_holm".into(), p_cell(c.success_p_holm));
+            Value::Object(row)
+        })
+        .collect();
+    let mut out = std::io::stdout().lock();
+    if json_output {
+        let object = json!({"levels": level_rows, "comparisons": rows});
+        writeln!(out, "{}", serde_json::to_string_pretty(&object)?)?;
+        return Ok(());
+    }
+    let markdown = args.format == Format::Md;
+    if markdown {
+        writeln!(
+            out,
+            "Per window and group: the runs' mean return and success rate, with {:.0} % stratified bootstrap intervals:\n",
+            100.0 * bootstrap.confidence
+        )?;
+    }
+    let level_columns = interval_columns(
+        &["sweep", "window", "group", "runs"],
+        &["mean_return", "success"],
+    );
+    let level_text: Vec<String> = ["window", "group", "runs"].map(String::from).to_vec();
+    write_table(&mut out, &level_rows, &level_columns, markdown, &level_text)?;
+    writeln!(out)?;
+    if markdown {
+        writeln!(
+            out,
+            "X − Y paired by task and seed: mean difference of the window's mean return and success rate with {:.0} % stratified bootstrap intervals ({} resamples); two-sided permutation p-values, paired (sign flips) and unpaired, exact unless p_exact is false; Holm's correction across all {} comparisons below.\n",
+            100.0 * bootstrap.confidence,
+            bootstrap.resamples,
+            rows.len()
+        )?;
+    }
+    let mut columns = interval_columns(
+        &["sweep", "window", "x", "y", "pairs", "x_wins"],
+        &["return_diff"],
+    );
+    columns.extend(["p", "p_holm", "p_unpaired", "p_exact"].map(String::from));
+    columns.extend(interval_columns(&[], &["success_diff"]));
+    columns.extend(["success_p", "success_p_holm"].map(String::from));
+    let as_written: Vec<String> = [
+        "window",
+        "x",
+        "y",
+        "pairs",
+        "x_wins",
+        "p",
+        "p_holm",
+        "p_unpaired",
+        "p_exact",
+        "success_p",
+        "success_p_holm",
+    ]
+    .map(String::from)
+    .to_vec();
+    write_table(&mut out, &rows, &columns, markdown, &as_written)?;
+    Ok(())
+}

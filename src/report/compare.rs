@@ -1,0 +1,301 @@
+//! Paired comparisons between groups, as a reviewer asks for them: the runs of two groups
+//! are paired by task and seed (one seed gives every algorithm the same sites, starts and
+//! initial layouts), and each comparison gets the mean paired difference with a
+//! stratified bootstrap interval, the exact paired permutation p-value, the unpaired one
+//! beside it, and Holm's correction across the family of comparisons asked for together.
+//!
+//! A *window* says which score of a run is compared: the mean return and success rate
+//! over a range of its training episodes (e.g. 0–149 for "improves faster early"), its
+//! last 100, or an evaluation of its final policy on layouts it never trained on.
+
+use super::stats::{self, Bootstrap, Interval, PValue};
+
+/// One finished run's score in one window.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunScore {
+    /// The task (values of the ungrouped axes), as text.
+    pub task: String,
+    /// The run's seed: runs of two groups with the same task and seed are a pair.
+    pub seed: i64,
+    /// Mean return over the window.
+    pub mean_return: f64,
+    /// Share of the window's episodes that reached the (last) target.
+    pub success: f64,
+}
+
+/// A group's runs in one window.
+#[derive(Debug, Clone)]
+pub struct GroupScores {
+    /// The group's label.
+    pub label: String,
+    /// Its runs.
+    pub runs: Vec<RunScore>,
+}
+
+/// X against Y in one window.
+#[derive(Debug, Clone)]
+pub struct Comparison {
+    /// The window's name (`0-149`, `last100`, `held-out`).
+    pub window: String,
+    /// Label of X.
+    pub x: String,
+    /// Label of Y.
+    pub y: String,
+    /// Pairs (same task and seed, both finished).
+    pub pairs: usize,
+    /// Pairs in which X's return is higher.
+    pub x_wins: usize,
+    /// Mean of X − Y over the pairs (return), with its interval.
+    pub return_difference: Interval,
+    /// Paired permutation p of the return difference.
+    pub return_p: PValue,
+    /// Unpaired permutation p of the same difference (the pairing ignored).
+    pub return_p_unpaired: PValue,
+    /// `return_p` after Holm's correction across the family.
+    pub return_p_holm: f64,
+    /// Mean of X − Y over the pairs (success rate, 0–1), with its interval.
+    pub success_difference: Interval,
+    /// Paired permutation p of the success difference.
+    pub success_p: PValue,
+    /// `success_p` after Holm's correction across the family.
+    pub success_p_holm: f64,
+}
+
+/// Compares group `x` with group `y` in `window`: pairs by (task, seed), the paired
+/// differences resampled within tasks for the intervals. `None` when no pair exists.
+pub fn compare(
+    window: &str,
+    x: &GroupScores,
+    y: &GroupScores,
+    bootstrap: &Bootstrap,
+) -> Option<Comparison> {
+    // Per task, in X's order: the paired differences of return and of success.
+    let mut tasks: Vec<(String, Vec<f64>, Vec<f64>)> = Vec::new();
+    let (mut xs, mut ys) = (Vec::new(), Vec::new());
+    let mut x_wins = 0;
+    for a in &x.runs {
+        let Some(b) = y.runs.iter().find(|b| b.task == a.task && b.seed == a.seed) else {
+            continue;
+        };
+        let index = match tasks.iter().position(|t| t.0 == a.task) {
+            Some(i) => i,
+            None => {
+                tasks.push((a.task.clone(), Vec::new(), Vec::new()));
+                tasks.len() - 1
+            }
+        };
+        tasks[index].1.push(a.mean_return - b.mean_return);
+        tasks[index].2.push(a.success - b.success);
+        xs.push(a.mean_return);
+        ys.push(b.mean_return);
+        x_wins += usize::from(a.mean_return > b.mean_return);
+    }
+    if xs.is_empty() {
+        return None;
+    }
+    let returns: Vec<Vec<f64>> = tasks.iter().map(|t| t.1.clone()).collect();
+    let successes: Vec<Vec<f64>> = tasks.iter().map(|t| t.2.clone()).collect();
+    let flat = |v: &[Vec<f64>]| v.iter().flatten().copied().collect::<Vec<f64>>();
+    Some(Comparison {
+        window: window.to_string(),
+        x: x.label.clone(),
+        y: y.label.clone(),
+        pairs: xs.len(),
+        x_wins,
+        return_difference: stats::aggregate_interval(&returns, stats::mean, bootstrap),
+        return_p: stats::paired_permutation_p(&flat(&returns), bootstrap.seed),
+        return_p_unpaired: stats::unpaired_permutation_p(&xs, &ys, bootstrap.seed),
+        return_p_holm: f64::NAN,
+        success_difference: stats::aggregate_interval(&successes, stats::mean, bootstrap),
+        success_p: stats::paired_permutation_p(&flat(&successes), bootstrap.seed),
+        success_p_holm: f64::NAN,
+    })
+}
+
+/// One group's level in one window: mean return and success rate over its runs, with
+/// stratified bootstrap intervals (runs resampled within tasks).
+#[derive(Debug, Clone)]
+pub struct Level {
+    /// The window's name.
+    pub window: String,
+    /// The group's label.
+    pub label: String,
+    /// Runs scored.
+    pub runs: usize,
+    /// Mean of the runs' mean returns.
+    pub mean_return: Interval,
+    /// Mean of the runs' success rates.
+    pub success: Interval,
+}
+
+/// The level of `group` in `window` (`None` without runs).
+pub fn level(window: &str, group: &GroupScores, bootstrap: &Bootstrap) -> Option<Level> {
+    let mut tasks: Vec<(&str, Vec<f64>, Vec<f64>)> = Vec::new();
+    for run in &group.runs {
+        let index = match tasks.iter().position(|t| t.0 == run.task) {
+            Some(i) => i,
+            None => {
+                tasks.push((&run.task, Vec::new(), Vec::new()));
+                tasks.len() - 1
+            }
+        };
+        tasks[index].1.push(run.mean_return);
+        tasks[index].2.push(run.success);
+    }
+    if tasks.is_empty() {
+        return None;
+    }
+    let returns: Vec<Vec<f64>> = tasks.iter().map(|t| t.1.clone()).collect();
+    let successes: Vec<Vec<f64>> = tasks.iter().map(|t| t.2.clone()).collect();
+    Some(Level {
+        window: window.to_string(),
+        label: group.label.clone(),
+        runs: group.runs.len(),
+        mean_return: stats::aggregate_interval(&returns, stats::mean, bootstrap),
+        success: stats::aggregate_interval(&successes, stats::mean, bootstrap),
+    })
+}
+
+/// Holm's correction across `family` (every comparison asked for together), for the
+/// return and the success p-values separately.
+pub fn adjust(family: &mut [Comparison]) {
+    let returns = stats::holm(&family.iter().map(|c| c.return_p.p).collect::<Vec<_>>());
+    let successes = stats::holm(&family.iter().map(|c| c.success_p.p).collect::<Vec<_>>());
+    for ((c, r), s) in family.iter_mut().zip(returns).zip(successes) {
+        c.return_p_holm = r;
+        c.success_p_holm = s;
+    }
+}
+
+/// A window of training episodes, `first..=last` (0-based), or the last 100.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Window {
+    /// Episodes `first..=last`.
+    Episodes { first: u64, last: u64 },
+    /// The last 100 episodes of each run (its final score).
+    Last100,
+}
+
+impl Window {
+    /// Parses `A-B` (episodes A to B inclusive) or `last100`.
+    pub fn parse(text: &str) -> Result<Window, String> {
+        if text == "last100" {
+            return Ok(Window::Last100);
+        }
+        let parsed = text.split_once('-').and_then(|(a, b)| {
+            Some((a.trim().parse::<u64>().ok()?, b.trim().parse::<u64>().ok()?))
+        });
+        match parsed {
+            Some((first, last)) if first <= last => Ok(Window::Episodes { first, last }),
+            _ => Err(format!(
+                "window `{text}`: give episodes as A-B with A ≤ B (0-based, inclusive, e.g. 0-149), or last100"
+            )),
+        }
+    }
+
+    /// The window's name in tables.
+    pub fn name(&self) -> String {
+        match self {
+            Window::Episodes { first, last } => format!("{first}-{last}"),
+            Window::Last100 => "last100".into(),
+        }
+    }
+
+    /// Mean return and success share of the episodes in the window, from a run's
+    /// episodes in order (`None` if the window holds none of them).
+    pub fn score(&self, returns: &[f64], successes: &[bool]) -> Option<(f64, f64)> {
+        let n = returns.len() as u64;
+        let (first, end) = match *self {
+            Window::Episodes { first, last } => (first, (last + 1).min(n)),
+            Window::Last100 => (n.saturating_sub(100), n),
+        };
+        if first >= end {
+            return None;
+        }
+        let range = first as usize..end as usize;
+        let count = range.len() as f64;
+        let mean = returns[range.clone()].iter().sum::<f64>() / count;
+        let success = successes[range].iter().filter(|&&s| s).count() as f64 / count;
+        Some((mean, success))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(task: &str, seed: i64, mean_return: f64, success: f64) -> RunScore {
+        RunScore {
+            task: task.into(),
+            seed,
+            mean_return,
+            success,
+        }
+    }
+
+    #[test]
+    fn runs_pair_by_task_and_seed_and_unpaired_runs_are_left_out() {
+        let x = GroupScores {
+            label: "X".into(),
+            runs: vec![
+                run("easy", 0, 10.0, 1.0),
+                run("easy", 1, 12.0, 0.5),
+                run("hard", 0, 5.0, 0.0),
+                run("hard", 7, 99.0, 1.0),
+            ],
+        };
+        let y = GroupScores {
+            label: "Y".into(),
+            runs: vec![
+                run("hard", 0, 6.0, 0.5),
+                run("easy", 1, 10.0, 0.5),
+                run("easy", 0, 7.0, 0.0),
+            ],
+        };
+        let c = compare("last100", &x, &y, &Bootstrap::default()).unwrap();
+        assert_eq!(c.pairs, 3);
+        assert_eq!(c.x_wins, 2);
+        // Differences 3, 2, −1.
+        assert!((c.return_difference.estimate - 4.0 / 3.0).abs() < 1e-12);
+        assert!((c.success_difference.estimate - (1.0 + 0.0 - 0.5) / 3.0).abs() < 1e-12);
+        // |Σ| = 4 over patterns of (3, 2, −1): 4, 6, 0, 2 and their mirrors → 4 of 8.
+        assert_eq!(c.return_p.p, 0.5);
+        let none = GroupScores {
+            label: "Z".into(),
+            runs: vec![run("medium", 0, 1.0, 1.0)],
+        };
+        assert!(compare("last100", &x, &none, &Bootstrap::default()).is_none());
+    }
+
+    #[test]
+    fn windows_parse_and_score_the_episodes_they_name() {
+        assert_eq!(
+            Window::parse("0-149"),
+            Ok(Window::Episodes {
+                first: 0,
+                last: 149
+            })
+        );
+        assert_eq!(Window::parse("last100"), Ok(Window::Last100));
+        for bad in ["149-0", "0_149", "a-b", ""] {
+            assert!(Window::parse(bad).is_err(), "{bad}");
+        }
+        let returns: Vec<f64> = (0..300).map(f64::from).collect();
+        let successes: Vec<bool> = (0..300).map(|i| i % 2 == 0).collect();
+        let early = Window::parse("0-149").unwrap();
+        assert_eq!(early.score(&returns, &successes), Some((74.5, 0.5)));
+        assert_eq!(
+            Window::Last100.score(&returns, &successes),
+            Some((249.5, 0.5))
+        );
+        // A window past the run's end holds what the run has of it, or nothing.
+        let late = Window::parse("250-400").unwrap();
+        assert_eq!(late.score(&returns, &successes).unwrap().0, 274.5);
+        assert_eq!(
+            Window::parse("300-400")
+                .unwrap()
+                .score(&returns, &successes),
+            None
+        );
+    }
+}
