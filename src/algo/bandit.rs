@@ -77,6 +77,11 @@ pub enum Scale {
     Range,
     /// Raw values; the bonus is multiplied by σ̂, the pooled within-arm standard deviation.
     Noise,
+    /// Raw values; the bonus is multiplied by the spread of the tried arms' values
+    /// (max U − min U), so Eq. (23)'s λ is a share of the differences the bandit is
+    /// choosing between, whatever the estimator's units (a discounted sum's grow with
+    /// the pulls). 1 until two arms differ.
+    Spread,
 }
 
 /// The order of the first round, in which every arm is tried once.
@@ -258,12 +263,24 @@ impl UcbBandit {
         1.0
     }
 
+    /// max U − min U over the tried arms, or 1 while fewer than two differ.
+    pub fn value_spread(&self) -> f64 {
+        let (low, high) = (0..self.arms.len())
+            .filter(|&i| self.counts[i] > 0)
+            .map(|i| self.value(i))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+        if high > low { high - low } else { 1.0 }
+    }
+
     /// The UCB score U + Û of each arm (Eq. 22); meaningful for tried arms.
     pub fn scores(&self) -> Vec<f64> {
         let total: f64 = (0..self.arms.len()).map(|i| self.bonus_count(i)).sum();
         let range = self.reward_max - self.reward_min;
         let scale = match self.config.scale {
             Scale::Noise => self.noise_scale(),
+            Scale::Spread => self.value_spread(),
             Scale::None | Scale::Range => 1.0,
         };
         (0..self.arms.len())
@@ -406,6 +423,38 @@ mod tests {
             })
             .sum::<f64>()
             / seeds as f64
+    }
+
+    /// Eq. (23) as written on returns in the thousands: λ = 0.2 adds ≈ 0.2·√3 to values
+    /// hundreds apart, so the bandit never leaves the arm that looked best first. Scaled
+    /// by the values' spread, the same λ is a share of the differences, and the bonus
+    /// is λ·(max U − min U)·√(N / Nᵢ) exactly.
+    #[test]
+    fn the_spread_scale_puts_the_papers_bonus_on_the_values_scale() {
+        let config = |scale| BanditConfig {
+            scale,
+            ..BanditConfig::as_written()
+        };
+        let mut spread = UcbBandit::new(vec![0.1, 0.2, 0.3], config(Scale::Spread), 0);
+        for (arm, reward) in [(0, 1000.0), (1, 1300.0), (2, 1100.0)] {
+            spread.update(arm, reward);
+        }
+        assert_eq!(spread.value_spread(), 300.0);
+        let scores = spread.scores();
+        let bonus = 0.2 * 300.0 * (3.0f64 / (1.0 + 1e-6)).sqrt();
+        for (score, value) in scores.iter().zip([1000.0, 1300.0, 1100.0]) {
+            assert!((score - value - bonus).abs() < 1e-9, "{scores:?}");
+        }
+        let mut raw = UcbBandit::new(vec![0.1, 0.2, 0.3], config(Scale::None), 0);
+        for (arm, reward) in [(0, 1000.0), (1, 1300.0), (2, 1100.0)] {
+            raw.update(arm, reward);
+        }
+        let bonus = raw.scores()[0] - 1000.0;
+        assert!(bonus < 0.5, "{bonus}");
+        // One arm tried, or all equal: no spread to scale by.
+        let mut one = UcbBandit::new(vec![0.1, 0.2], config(Scale::Spread), 0);
+        one.update(0, 5.0);
+        assert_eq!(one.value_spread(), 1.0);
     }
 
     #[test]
