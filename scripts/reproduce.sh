@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # The paper's three experiments (Table 1 scale, five seeds) into results/paper.sqlite
-# (or $FARM_PAPER_DB),
-# then their figures, the statistics tables and the HTML report of the whole store.
+# (or $FARM_PAPER_DB), then their figures, the statistics tables and the HTML report of
+# the whole store; then the other readings of the paper (experiments/reading_*.json,
+# experiments/paper_faithful_*.json) into results/readings.sqlite (or $FARM_READINGS_DB)
+# and their paired comparisons (results/readings_tables.md). FARM_SKIP_READINGS=1 stops
+# after the first part.
 # Rerun the same command after any interruption: finished jobs are kept, running ones
 # continue from their checkpoints (results/checkpoints/). Extra arguments go to every
 # `farm run` (e.g. --jobs 4).
@@ -26,3 +29,14 @@ for sweep in paper_comparison ablation_arms; do
 done >> results/reproduction_tables.md
 "$farm" report --db "$db" --html results/report.html > /dev/null
 echo "wrote results/figures/, results/reproduction_tables.md and results/report.html"
+[[ ${FARM_SKIP_READINGS:-} == 1 ]] && exit 0
+
+readings_db=${FARM_READINGS_DB:-results/readings.sqlite}
+readings=(reading_targets reading_episode_updates reading_no_target_kl reading_bandit_bonus
+    reading_obstacles paper_faithful_comparison paper_faithful_ablation
+    paper_faithful_generalization)
+for sweep in "${readings[@]}"; do
+    "$farm" run "experiments/$sweep.json" --db "$readings_db" "$@"
+done
+scripts/readings_tables.sh "$readings_db" > results/readings_tables.md
+echo "wrote results/readings_tables.md"
