@@ -193,3 +193,24 @@ fn an_unknown_or_unsupported_simd_path_is_refused() {
         assert!(stderr.contains(&format!("FARM_SIMD={name}")), "{stderr}");
     }
 }
+
+/// Subnormals are flushed, inputs and results, on every architecture farm runs on (x86
+/// FTZ + DAZ, aarch64 FPCR.FZ), and the previous mode comes back: a CPU that kept them
+/// would compute other bits wherever a gradient underflows.
+#[test]
+fn subnormals_are_flushed_while_the_guard_lives() {
+    use std::hint::black_box;
+    let subnormal = black_box(1.0e-40f32);
+    assert!(subnormal.is_subnormal());
+    assert_ne!(black_box(subnormal) * black_box(1.0f32), 0.0, "kept without the guard");
+    {
+        let _flush = farm::nn::FlushSubnormals::new();
+        // An input flushed (DAZ, FZ): a subnormal times one is zero.
+        assert_eq!(black_box(subnormal) * black_box(1.0f32), 0.0);
+        // A result flushed (FTZ, FZ): 1e-20 · 1e-20 underflows to a subnormal, then zero.
+        assert_eq!(black_box(1.0e-20f32) * black_box(1.0e-20f32), 0.0);
+        let tiny = black_box(1.0e-310f64);
+        assert_eq!(tiny * black_box(1.0f64), 0.0);
+    }
+    assert_ne!(black_box(subnormal) * black_box(1.0f32), 0.0, "restored on drop");
+}

@@ -28,20 +28,24 @@ pub(crate) fn has_avx2() -> bool {
     simd::path().wide_x86()
 }
 
-/// While alive, the thread treats subnormal f32/f64 values as zero (x86 FTZ and DAZ);
-/// dropping it restores the previous mode.
+/// While alive, the thread treats subnormal f32/f64 values as zero, inputs and results
+/// (x86: MXCSR's FTZ and DAZ; aarch64: FPCR.FZ, which flushes both); dropping it restores
+/// the previous mode.
 ///
 /// Gradients of ReLU networks and Adam's moments drift into subnormal numbers, which cost
 /// ~100 cycles per operation on x86: measured on SAC (256-256, batch 256), setting this
 /// took a gradient step from 7.9 ms to 5.7 ms. The mode is part of the numerics of every
-/// run (set by `algo::train` and evaluations), so results stay deterministic.
+/// run (set by `algo::train` and evaluations): a CPU that kept subnormals would compute
+/// other bits, so both architectures flush, inputs and outputs alike.
 pub struct FlushSubnormals {
     #[cfg(target_arch = "x86_64")]
     previous: u32,
+    #[cfg(target_arch = "aarch64")]
+    previous: u64,
 }
 
 impl FlushSubnormals {
-    /// Sets FTZ and DAZ on this thread.
+    /// Sets flush-to-zero (and denormals-are-zero) on this thread.
     #[allow(deprecated)] // _mm_getcsr/_mm_setcsr: the only stable way to reach MXCSR
     pub fn new() -> Self {
         #[cfg(target_arch = "x86_64")]
@@ -53,7 +57,20 @@ impl FlushSubnormals {
             unsafe { _mm_setcsr(previous | FTZ_DAZ) };
             FlushSubnormals { previous }
         }
-        #[cfg(not(target_arch = "x86_64"))]
+        #[cfg(target_arch = "aarch64")]
+        {
+            // FPCR.FZ, bit 24: subnormal inputs and results of single- and
+            // double-precision operations, NEON's included, become zero.
+            const FZ: u64 = 1 << 24;
+            let previous: u64;
+            // SAFETY: reads and writes the FP control register; only FZ changes.
+            unsafe {
+                std::arch::asm!("mrs {}, fpcr", out(reg) previous, options(nomem, nostack, preserves_flags));
+                std::arch::asm!("msr fpcr, {}", in(reg) previous | FZ, options(nomem, nostack, preserves_flags));
+            }
+            FlushSubnormals { previous }
+        }
+        #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
         FlushSubnormals {}
     }
 }
@@ -71,6 +88,11 @@ impl Drop for FlushSubnormals {
         // SAFETY: restores the mode saved in `new`.
         unsafe {
             std::arch::x86_64::_mm_setcsr(self.previous)
+        };
+        #[cfg(target_arch = "aarch64")]
+        // SAFETY: restores the FP control register saved in `new`.
+        unsafe {
+            std::arch::asm!("msr fpcr, {}", in(reg) self.previous, options(nomem, nostack, preserves_flags))
         };
     }
 }
