@@ -398,3 +398,52 @@ fn png_text_is_drawn_with_the_bundled_font_and_intervals_carry_their_confidence(
         "the band is labelled with another confidence"
     );
 }
+
+/// The bandit strips' update axis: the tick labelled v sits where update v's strip
+/// starts. The axis used to be laid out on a range widened to round ticks (0–300 for
+/// 269 updates) while the strips filled the true one, so every update read off the
+/// axis was ~11 % too high.
+#[test]
+fn the_bandit_axis_ticks_sit_where_their_updates_strips_start() {
+    use farm::plot::bandit::{BanditRun, render_pulls};
+    let updates = 269;
+    let runs = [BanditRun {
+        group: "APPO".into(),
+        seed: 0,
+        // A strip starting at each multiple of 50, so the ticks can be checked on it.
+        pulled: (0..updates)
+            .map(|u| if (u / 50) % 2 == 0 { 0.1 } else { 0.2 })
+            .collect(),
+        clips: vec![0.1, 0.2],
+        final_values: vec![Some(1.0), Some(2.0)],
+    }];
+    let svg = render_pulls("pulls", &runs);
+    let number = |text: &str, attribute: &str| -> f64 {
+        let start = text.find(&format!("{attribute}=\"")).unwrap() + attribute.len() + 2;
+        text[start..].split('"').next().unwrap().parse().unwrap()
+    };
+    // Strip starts: each rect's x with its first update from its tooltip.
+    let mut starts = std::collections::HashMap::new();
+    for rect in svg.split("<rect").skip(1) {
+        if let Some(title) = rect.split("<title>updates ").nth(1) {
+            let first: u64 = title.split('–').next().unwrap().parse().unwrap();
+            starts.insert(first, number(rect, "x"));
+        }
+    }
+    let mut checked = 0;
+    for text in svg.split("<text").skip(1) {
+        let label = text.split('>').nth(1).unwrap().split('<').next().unwrap();
+        let Ok(v) = label.parse::<u64>() else {
+            continue;
+        };
+        if let Some(&x) = starts.get(&v) {
+            // Text positions are written to 0.1 px, rects to 0.01 px.
+            assert!((number(text, "x") - x).abs() < 0.06, "tick {v}: {text}");
+            checked += 1;
+        }
+    }
+    assert!(
+        checked >= 4,
+        "ticks 0, 50, 100, 150, 200, 250 on strip starts: {checked}"
+    );
+}

@@ -202,7 +202,11 @@ fn subnormals_are_flushed_while_the_guard_lives() {
     use std::hint::black_box;
     let subnormal = black_box(1.0e-40f32);
     assert!(subnormal.is_subnormal());
-    assert_ne!(black_box(subnormal) * black_box(1.0f32), 0.0, "kept without the guard");
+    assert_ne!(
+        black_box(subnormal) * black_box(1.0f32),
+        0.0,
+        "kept without the guard"
+    );
     {
         let _flush = farm::nn::FlushSubnormals::new();
         // An input flushed (DAZ, FZ): a subnormal times one is zero.
@@ -212,5 +216,9 @@ fn subnormals_are_flushed_while_the_guard_lives() {
         let tiny = black_box(1.0e-310f64);
         assert_eq!(tiny * black_box(1.0f64), 0.0);
     }
-    assert_ne!(black_box(subnormal) * black_box(1.0f32), 0.0, "restored on drop");
+    assert_ne!(
+        black_box(subnormal) * black_box(1.0f32),
+        0.0,
+        "restored on drop"
+    );
 }

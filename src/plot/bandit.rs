@@ -1,7 +1,7 @@
 //! Beyond the paper: what APPO's bandit did. A heat-strip per run of the clip bound it
 //! pulled at each update, and each arm's final value estimate per group.
 
-use super::svg::{Axes, Canvas, Chart, colour, escape, group_items, legend, legend_rows};
+use super::svg::{Canvas, Chart, Scale, colour, escape, group_items, legend, legend_rows};
 
 /// One APPO run's bandit history.
 #[derive(Debug, Clone)]
@@ -241,13 +241,19 @@ fn finish_strips(
     items: &[(&str, String)],
 ) -> String {
     let (left, top, plot_width, height) = area;
-    let axes = Axes::new(area, (0.0, updates as f64), (0.0, 1.0));
+    // The strips put update u at left + u·plot_width/updates: the axis must use that
+    // exact domain, not one widened to round ticks (0–300 for 269 updates put every
+    // label ~11 % too far right).
+    let scale = Scale {
+        domain: (0.0, updates as f64),
+        range: (left, left + plot_width),
+    };
     let bottom = top + height;
     for &v in &super::svg::nice_ticks(0.0, updates as f64, 8) {
         if v > updates as f64 {
             continue;
         }
-        let x = axes.x.at(v);
+        let x = scale.at(v);
         canvas.line((x, bottom), (x, bottom + 4.0), "#444", 1.0);
         canvas.text(x, bottom + 16.0, 11.0, "middle", "#444", &format!("{v:.0}"));
     }
