@@ -20,7 +20,8 @@ fn farm(args: &[&str]) -> String {
     String::from_utf8(output.stdout).unwrap()
 }
 
-const GROUPS: [&str; 4] = ["appo · easy", "appo · hard", "ppo · easy", "ppo · hard"];
+/// The groups as the legends and tables name them: the algorithm, then the difficulty.
+const GROUPS: [&str; 4] = ["APPO, easy", "APPO, hard", "PPO, easy", "PPO, hard"];
 
 /// The fixture store, built once per test binary by `farm run`.
 fn fixture() -> &'static Path {
@@ -122,7 +123,7 @@ fn plot_writes_every_figure_as_valid_svg_and_png_with_the_groups_in_the_legends(
         }
     }
     let curves = std::fs::read_to_string(out.join("fixture/fig3_reward_curves.svg")).unwrap();
-    assert!(curves.contains("appo · easy (3 seeds)"));
+    assert!(curves.contains("APPO, easy (3 seeds)"));
     assert_eq!(curves.matches("<polygon").count(), 4, "one band per group");
     let pulls = std::fs::read_to_string(out.join("fixture/bandit_pulls.svg")).unwrap();
     for clip in ["ε = 0.1", "ε = 0.2", "ε = 0.3"] {
@@ -176,17 +177,23 @@ fn report_stats_agree_with_the_stored_summaries() {
     assert_eq!(groups.len(), 4);
     for g in groups {
         let label = g["group"].as_str().unwrap();
-        let (algorithm, difficulty) = label.split_once(" · ").unwrap();
+        let (algorithm, difficulty) = label.split_once(", ").unwrap();
         let scores: Vec<f64> = jobs
             .iter()
-            .filter(|j| j.algorithm == algorithm && j.difficulty.as_deref() == Some(difficulty))
+            .filter(|j| {
+                j.algorithm.to_uppercase() == algorithm
+                    && j.difficulty.as_deref() == Some(difficulty)
+            })
             .map(|j| j.summary.as_ref().unwrap().last100_mean)
             .collect();
         assert_eq!(scores.len(), 3, "{label}");
         // The success rate gets the same treatment: mean over seeds, and the lowest seed.
         let successes: Vec<f64> = jobs
             .iter()
-            .filter(|j| j.algorithm == algorithm && j.difficulty.as_deref() == Some(difficulty))
+            .filter(|j| {
+                j.algorithm.to_uppercase() == algorithm
+                    && j.difficulty.as_deref() == Some(difficulty)
+            })
             .map(|j| j.summary.as_ref().unwrap().success_rate)
             .collect();
         let success_mean = successes.iter().sum::<f64>() / 3.0;
@@ -217,7 +224,10 @@ fn report_stats_agree_with_the_stored_summaries() {
         };
         let drop_max = jobs
             .iter()
-            .filter(|j| j.algorithm == algorithm && j.difficulty.as_deref() == Some(difficulty))
+            .filter(|j| {
+                j.algorithm.to_uppercase() == algorithm
+                    && j.difficulty.as_deref() == Some(difficulty)
+            })
             .map(|j| drop_of(&j.key))
             .fold(0.0, f64::max);
         assert!(

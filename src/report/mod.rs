@@ -116,15 +116,89 @@ pub fn group<'a>(jobs: &'a [JobRow], dims: &[String]) -> Vec<Group<'a>> {
         }
     }
     varying.sort_unstable();
-    for g in &mut ordered {
-        let parts: Vec<String> = varying.iter().map(|&d| value_text(&g.values[d])).collect();
-        g.label = if parts.is_empty() {
-            "all jobs".into()
+    // The algorithm first, then the variant, then the grid's axes.
+    varying.sort_by_key(|&d| match dims[d].as_str() {
+        "algorithm" => 0,
+        "variant" => 1,
+        _ => 2,
+    });
+    let readable: Vec<String> = ordered
+        .iter()
+        .map(|g| readable_label(dims, &varying, g))
+        .collect();
+    let mut unique = readable.clone();
+    unique.sort();
+    unique.dedup();
+    let use_readable = unique.len() == readable.len();
+    for (g, readable) in ordered.iter_mut().zip(readable) {
+        g.label = if use_readable {
+            readable
         } else {
+            // Two groups a reader's words cannot tell apart: the raw values can.
+            let parts: Vec<String> = varying.iter().map(|&d| value_text(&g.values[d])).collect();
             parts.join(" · ")
         };
     }
     ordered
+}
+
+/// A group's label in a reader's words, from the dimensions in `varying` ("APPO, 9
+/// arms", "PPO, ε = 0.2", "APPO as written", "SAC"); "all jobs" when nothing varies.
+fn readable_label(dims: &[String], varying: &[usize], g: &Group<'_>) -> String {
+    let algorithm = g.jobs[0].algorithm.as_str();
+    let mut parts: Vec<String> = Vec::new();
+    let mut named_by_variant = false;
+    for &d in varying {
+        let value = &g.values[d];
+        if value.is_null() {
+            continue;
+        }
+        let text = value_text(value);
+        let part = match dims[d].as_str() {
+            "algorithm" => text.to_uppercase(),
+            "variant" => {
+                if text == "-" || text.eq_ignore_ascii_case(algorithm) {
+                    continue;
+                }
+                let words = text.replace('_', " ");
+                match words.strip_prefix(&format!("{algorithm} ")) {
+                    // "appo_as_written" names the algorithm itself.
+                    Some(rest) => {
+                        named_by_variant = true;
+                        format!("{} {rest}", algorithm.to_uppercase())
+                    }
+                    None => words,
+                }
+            }
+            "appo.arms" | "arms" => match text.strip_prefix("arms") {
+                Some(n) if n.parse::<u32>().is_ok() => format!("{n} arms"),
+                _ => format!("arms {text}"),
+            },
+            "ppo.clip_coef" => format!("ε = {text}"),
+            "env.world.targets" => match text.as_str() {
+                "1" => "1 target".into(),
+                n => format!("{n} targets"),
+            },
+            "env.difficulty" | "difficulty" | "env" => text,
+            axis => format!("{} = {text}", axis.rsplit('.').next().unwrap_or(axis)),
+        };
+        parts.push(part);
+    }
+    if named_by_variant {
+        // The variant's words already start with the algorithm.
+        let upper = algorithm.to_uppercase();
+        if let Some(i) = parts.iter().position(|p| *p == upper) {
+            parts.remove(i);
+        }
+    }
+    if parts.is_empty() {
+        return if varying.is_empty() {
+            "all jobs".into()
+        } else {
+            algorithm.to_uppercase()
+        };
+    }
+    parts.join(", ")
 }
 
 /// Jobs finished per second lately: over the last [`RATE_WINDOW`] finish times (seconds
