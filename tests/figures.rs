@@ -457,3 +457,73 @@ fn the_bandit_axis_ticks_sit_where_their_updates_strips_start() {
         "ticks 0, 50, 100, 150, 200, 250 on strip starts: {checked}"
     );
 }
+
+/// Fig. 5 says what its marks are, writes large ticks as "1.0 M" (it printed 1000000
+/// into its axis label), and names every bar on the axis, not by colour alone.
+#[test]
+fn fig5_names_its_bars_and_marks_and_writes_large_ticks_short() {
+    use farm::plot::bars::{BarGroup, render};
+    let groups = [
+        BarGroup {
+            label: "APPO, 9 arms".into(),
+            means: vec![1400.0, 1500.0, 1450.0],
+            variances: vec![1.2e6, 1.6e6, 1.4e6],
+        },
+        BarGroup {
+            label: "PPO, ε = 0.2".into(),
+            means: vec![1600.0, 1550.0, 1650.0],
+            variances: vec![0.9e6, 1.1e6, 1.0e6],
+        },
+    ];
+    let svg = render(
+        "Fig. 5",
+        &groups,
+        &farm::report::stats::Bootstrap::default(),
+    );
+    assert!(svg.contains("error bars: 95 % bootstrap interval"), "{svg}");
+    assert!(svg.contains("dots: one seed each"));
+    assert!(!svg.contains(">1000000<") && svg.contains(" M<"), "{svg}");
+    // Under each bar (size 10, centred), beside the legend's entries.
+    for label in ["APPO,", "9 arms", "PPO,", "ε = 0.2"] {
+        assert!(
+            svg.contains(&format!(
+                "font-size=\"10\" text-anchor=\"middle\" fill=\"#222\">{label}<"
+            )),
+            "{label}: {svg}"
+        );
+    }
+}
+
+/// Fig. 3's curves start where the moving average is over a full window (its first
+/// points averaged one, two, … episodes: a spike at episode 0).
+#[test]
+fn fig3_starts_at_the_first_full_moving_average_window() {
+    use farm::plot::curves::{CurveGroup, CurveOptions, render};
+    let runs: Vec<Vec<f64>> = (0..3)
+        .map(|s| (0..200).map(|e| (e * (s + 1)) as f64).collect())
+        .collect();
+    let groups = [CurveGroup {
+        label: "APPO".into(),
+        runs,
+    }];
+    let options = CurveOptions {
+        smoothing: 20,
+        max_points: 1000,
+        ..CurveOptions::default()
+    };
+    let svg = render("Fig. 3", &groups, &options);
+    let line = svg.split("<polyline points=\"").nth(1).unwrap();
+    let points: Vec<(f64, f64)> = line
+        .split('"')
+        .next()
+        .unwrap()
+        .split_whitespace()
+        .map(|p| {
+            let (x, y) = p.split_once(',').unwrap();
+            (x.parse().unwrap(), y.parse().unwrap())
+        })
+        .collect();
+    // 200 episodes, window 20: the points are episodes 20..=200 (1-based), 181 of them.
+    assert_eq!(points.len(), 181, "{}", &line[..200]);
+    assert!(svg.contains("from the first full window"));
+}

@@ -26,9 +26,26 @@ pub fn render(title: &str, groups: &[BarGroup], bootstrap: &Bootstrap) -> String
     let width = 90.0 + 2.0 * panel_width + gap + 30.0;
     let items = group_items(groups.iter().map(|g| (g.label.as_str(), g.means.len())));
     let legend_height = 20.0 * legend_rows(width - 120.0, &items) as f64;
-    let height = 60.0 + panel_height + 40.0 + legend_height + 10.0;
+    // Each bar's label under it, wrapped at its commas, so no group is told by colour alone.
+    let label_lines: Vec<Vec<&str>> = groups
+        .iter()
+        .map(|g| g.label.split_inclusive(", ").map(str::trim_end).collect())
+        .collect();
+    let label_height = 13.0 * label_lines.iter().map(Vec::len).max().unwrap_or(1) as f64;
+    let height = 60.0 + panel_height + 24.0 + label_height + 40.0 + legend_height + 10.0;
     let mut canvas = Canvas::new(width, height);
     canvas.text(90.0, 30.0, 17.0, "start", "#111", title);
+    canvas.text(
+        90.0,
+        46.0,
+        11.0,
+        "start",
+        "#444",
+        &format!(
+            "bars: mean over seeds; error bars: {:.0} % bootstrap interval of that mean; dots: one seed each",
+            100.0 * bootstrap.confidence
+        ),
+    );
     let panels: [(&str, Column); 2] = [
         ("mean of last-100 return", |g| &g.means),
         ("variance of last-100 return", |g| &g.variances),
@@ -50,10 +67,19 @@ pub fn render(title: &str, groups: &[BarGroup], bootstrap: &Bootstrap) -> String
         let n = groups.len().max(1) as f64;
         let axes = Axes::new((left, 60.0, panel_width, panel_height), (0.0, n), (lo, hi));
         axes.draw(&mut canvas, "", label, false);
-        canvas.text(left, 52.0, 13.0, "start", "#222", label);
         let slot = panel_width / n;
         for (i, (g, interval)) in groups.iter().zip(&intervals).enumerate() {
             let centre = left + slot * (i as f64 + 0.5);
+            for (line, text) in label_lines[i].iter().enumerate() {
+                canvas.text(
+                    centre,
+                    60.0 + panel_height + 20.0 + 13.0 * line as f64,
+                    10.0,
+                    "middle",
+                    "#222",
+                    text,
+                );
+            }
             let bar = slot * 0.6;
             let (zero, top) = (axes.y.at(0.0), axes.y.at(interval.estimate));
             canvas.rect(
@@ -84,7 +110,7 @@ pub fn render(title: &str, groups: &[BarGroup], bootstrap: &Bootstrap) -> String
     legend(
         &mut canvas,
         90.0,
-        60.0 + panel_height + 30.0,
+        60.0 + panel_height + 24.0 + label_height + 40.0,
         width - 120.0,
         &items,
     );

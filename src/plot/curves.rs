@@ -70,16 +70,21 @@ fn band(group: &CurveGroup, options: &CurveOptions, seed: u64) -> Band {
     if length == 0 {
         return Vec::new();
     }
-    let points = length.min(options.max_points.max(2));
+    // The curve starts where the moving average's window is full: before, its first
+    // points averaged one, two, … episodes (the spike at episode 0).
+    let first = options.smoothing.max(1).min(length) - 1;
+    let span = length - first;
+    let points = span.min(options.max_points.max(2));
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut at_episode = Vec::with_capacity(smoothed.len());
     (0..points)
         .map(|k| {
-            let episode = if points == 1 {
-                0
-            } else {
-                (k * (length - 1) + (points - 1) / 2) / (points - 1)
-            };
+            let episode = first
+                + if points == 1 {
+                    0
+                } else {
+                    (k * (span - 1) + (points - 1) / 2) / (points - 1)
+                };
             at_episode.clear();
             at_episode.extend(smoothed.iter().map(|r| r[episode]));
             let interval = stats::mean_interval(&at_episode, &options.bootstrap, &mut rng);
@@ -106,7 +111,10 @@ pub fn render(title: &str, groups: &[CurveGroup], options: &CurveOptions) -> Str
         (lo.min(p.2), hi.max(p.3))
     });
     let smoothing = if options.smoothing > 1 {
-        format!(", moving average over {} episodes", options.smoothing)
+        format!(
+            ", moving average over {} episodes, from the first full window",
+            options.smoothing
+        )
     } else {
         String::new()
     };

@@ -180,8 +180,18 @@ pub fn nice_ticks(lo: f64, hi: f64, count: usize) -> Vec<f64> {
     (first..=last).map(|k| k as f64 * step).collect()
 }
 
-/// A tick label without float noise: as many decimals as the step needs.
+/// A tick label without float noise: as many decimals as the step needs, in millions
+/// ("1.5 M") or thousands ("20 k") when the step is that large (a variance axis printed
+/// 1000000 and ran into its axis label).
 pub fn tick_label(value: f64, step: f64) -> String {
+    let (unit, suffix) = if step >= 1e5 {
+        (1e6, " M")
+    } else if step >= 5e3 {
+        (1e3, " k")
+    } else {
+        (1.0, "")
+    };
+    let (value, step) = (value / unit, step / unit);
     // The fewest decimals that write the step exactly (0.25 needs two).
     let decimals = (0..10)
         .find(|&d| {
@@ -197,7 +207,7 @@ pub fn tick_label(value: f64, step: f64) -> String {
     {
         "0".into()
     } else {
-        text
+        format!("{text}{suffix}")
     }
 }
 
@@ -361,5 +371,21 @@ impl Chart {
         let width = self.canvas.width - 120.0;
         legend(&mut self.canvas, 80.0, self.legend_top, width, &self.items);
         self.canvas.finish()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick_label;
+
+    #[test]
+    fn large_ticks_are_written_in_thousands_or_millions() {
+        assert_eq!(tick_label(1_000_000.0, 500_000.0), "1.0 M");
+        assert_eq!(tick_label(1_500_000.0, 500_000.0), "1.5 M");
+        assert_eq!(tick_label(2_000_000.0, 1_000_000.0), "2 M");
+        assert_eq!(tick_label(20_000.0, 10_000.0), "20 k");
+        assert_eq!(tick_label(1500.0, 500.0), "1500");
+        assert_eq!(tick_label(0.25, 0.25), "0.25");
+        assert_eq!(tick_label(0.0, 500_000.0), "0");
     }
 }
