@@ -24,9 +24,28 @@ for sweep in "${sweeps[@]}"; do
     "$farm" plot --db "$db" --sweep "$sweep" --out results/figures --group-by variant,algorithm,appo.arms,env.difficulty
 done
 "$farm" report --db "$db" --stats --bandit > results/reproduction_tables.md
-for sweep in paper_comparison ablation_arms; do
-    python3 scripts/window_means.py "$db" "$sweep" 450 549
-done >> results/reproduction_tables.md
+{
+    echo
+    echo "## Paired comparisons (farm compare)"
+    echo
+    echo "paper_comparison, every group against PPO, early and final windows:"
+    echo
+    "$farm" compare --db "$db" --sweep paper_comparison --baseline PPO \
+        --window 0-149 --window 150-299 --window 450-549 --window last100
+    echo
+    echo "paper_comparison, every group against APPO:"
+    echo
+    "$farm" compare --db "$db" --sweep paper_comparison --baseline APPO \
+        --window 0-149 --window 450-549 --window last100
+    echo
+    echo "ablation_arms, every pair of arm sets:"
+    echo
+    "$farm" compare --db "$db" --sweep ablation_arms --window 0-199 --window 450-549 --window last100
+    echo
+    echo "generalization, difficulties in training and on held-out layouts:"
+    echo
+    "$farm" compare --db "$db" --sweep generalization --window last100 --held-out 1000
+} >> results/reproduction_tables.md
 "$farm" report --db "$db" --html results/report.html > /dev/null
 echo "wrote results/figures/, results/reproduction_tables.md and results/report.html"
 [[ ${FARM_SKIP_READINGS:-} == 1 ]] && exit 0
