@@ -527,3 +527,24 @@ fn fig3_starts_at_the_first_full_moving_average_window() {
     assert_eq!(points.len(), 181, "{}", &line[..200]);
     assert!(svg.contains("from the first full window"));
 }
+
+/// At 10,000 runs a group's per-seed dots become a box and whisker: the figure (and the
+/// HTML page that embeds it) stays small, and says so.
+#[test]
+fn fig5_aggregates_its_dots_beyond_a_few_hundred_runs() {
+    use farm::plot::bars::{BarGroup, render};
+    let runs = 10_000;
+    let group = |label: &str, shift: f64| BarGroup {
+        label: label.into(),
+        means: (0..runs).map(|i| shift + (i % 997) as f64).collect(),
+        variances: (0..runs).map(|i| 1e5 + (i % 991) as f64 * 1e3).collect(),
+    };
+    let svg = render(
+        "Fig. 5",
+        &[group("APPO", 1000.0), group("PPO", 1200.0)],
+        &farm::report::stats::Bootstrap::default(),
+    );
+    assert!(svg.contains("a box of their quartiles"), "{svg}");
+    assert!(svg.matches("<circle").count() == 0);
+    assert!(svg.len() < 50_000, "{} bytes", svg.len());
+}

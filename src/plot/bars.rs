@@ -17,6 +17,10 @@ pub struct BarGroup {
     pub variances: Vec<f64>,
 }
 
+/// Runs per group above which the per-seed dots become a box of their quartiles with a
+/// 5–95 % whisker.
+pub const DOTS_MAX: usize = 200;
+
 /// Which per-seed values a panel shows.
 type Column = fn(&BarGroup) -> &[f64];
 
@@ -42,8 +46,13 @@ pub fn render(title: &str, groups: &[BarGroup], bootstrap: &Bootstrap) -> String
         "start",
         "#444",
         &format!(
-            "bars: mean over seeds; error bars: {:.0} % bootstrap interval of that mean; dots: one seed each",
-            100.0 * bootstrap.confidence
+            "bars: mean over seeds; error bars: {:.0} % bootstrap interval of that mean; {}",
+            100.0 * bootstrap.confidence,
+            if groups.iter().any(|g| g.means.len() > DOTS_MAX) {
+                format!("dots: one seed each (beyond {DOTS_MAX} seeds, a box of their quartiles and a 5–95 % whisker)")
+            } else {
+                "dots: one seed each".to_string()
+            }
         ),
     );
     let panels: [(&str, Column); 2] = [
@@ -96,6 +105,18 @@ pub fn render(title: &str, groups: &[BarGroup], bootstrap: &Bootstrap) -> String
                 canvas.line((centre - 8.0, y1), (centre + 8.0, y1), "#111", 1.5);
             }
             let seeds = values(g);
+            if seeds.len() > DOTS_MAX {
+                // Thousands of dots say no more than their spread and weigh megabytes in
+                // the HTML page: the 5–95 % range as a whisker, the quartiles as a box.
+                let mut sorted: Vec<f64> =
+                    seeds.iter().copied().filter(|v| v.is_finite()).collect();
+                sorted.sort_by(f64::total_cmp);
+                let q = |p: f64| axes.y.at(stats::quantile(&sorted, p));
+                let x = centre + bar * 0.3;
+                canvas.line((x, q(0.05)), (x, q(0.95)), "#222", 1.0);
+                canvas.rect(x - 3.0, q(0.75), 6.0, q(0.25) - q(0.75), "#222");
+                continue;
+            }
             for (k, &v) in seeds.iter().enumerate() {
                 // Spread the dots across the bar so equal values stay visible.
                 let offset = if seeds.len() > 1 {
