@@ -36,6 +36,7 @@ cargo test --release --no-fail-fast -- --include-ignored
 # farm binary.
 venv=target/python-venv
 [[ -x $venv/bin/python ]] || python3 -m venv "$venv"
-"$venv/bin/pip" install --quiet --disable-pip-version-check ./python pytest
+# tensorboard: its own event reader checks `farm export tensorboard`.
+"$venv/bin/pip" install --quiet --disable-pip-version-check ./python pytest tensorboard
 FARM_BIN="$(realpath "${CARGO_TARGET_DIR:-target}")/release/farm" \
     "$venv/bin/python" -m pytest -q python/tests

@@ -41,3 +41,4 @@ pub mod page;
 pub mod plot;
 pub mod report;
 pub mod rng;
+pub mod tensorboard;

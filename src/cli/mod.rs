@@ -18,6 +18,7 @@ mod cluster_cmd;
 mod compare_cmd;
 mod env_cmd;
 mod eval_cmd;
+mod export_cmd;
 mod gc_cmd;
 mod output;
 pub mod plan_cmd;
@@ -69,6 +70,9 @@ enum Command {
     /// Re-run the first episodes of finished jobs and compare them bit for bit with the
     /// store (exit 1 at the first difference).
     Verify(verify_cmd::VerifyArgs),
+    /// Write a store's runs in another tool's format (TensorBoard event files).
+    #[command(subcommand)]
+    Export(export_cmd::ExportCommand),
     /// Remove jobs that belong to no sweep and checkpoint files no job can use.
     Gc(gc_cmd::GcArgs),
 }
@@ -130,6 +134,7 @@ pub fn main() -> ExitCode {
         Command::Run(args) => run_cmd::run(&args),
         Command::Status(args) => report_cmd::status(&args),
         Command::Compare(args) => compare_cmd::run(&args),
+        Command::Export(command) => export_cmd::run(&command),
         Command::Report(args) => report_cmd::report(&args),
         Command::Plot(args) => plot_cmd::run(&args),
         Command::Merge(args) => cluster_cmd::merge(&args),

@@ -16,7 +16,7 @@
 use super::manifest::{Job, Manifest};
 use super::shard::{Partition, Shard};
 use crate::algo::trajectory::TrajectoryRecord;
-use crate::algo::{BanditPullRecord, EpisodeRecord, RunConfig, TrainEvent};
+use crate::algo::{BanditPullRecord, EpisodeRecord, EvaluationRecord, RunConfig, TrainEvent};
 use crate::env::{EnvConfig, Outcome};
 use rayon::prelude::*;
 use sqlx::sqlite::{
@@ -1026,6 +1026,32 @@ impl Store {
                 .fetch_all(&self.pool),
             )
             .map_err(|e| self.sql(e))
+    }
+
+    /// A job's evaluations (APPO's, one per update), in update order.
+    pub fn evaluations(&self, key: &str) -> Result<Vec<EvaluationRecord>, StoreError> {
+        let rows = self
+            .runtime
+            .block_on(
+                sqlx::query(
+                    "SELECT update_index, env_steps, mean_return, std_return, episodes, eval_steps
+                     FROM evaluations WHERE job = ? ORDER BY update_index",
+                )
+                .bind(key)
+                .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.sql(e))?;
+        Ok(rows
+            .iter()
+            .map(|r| EvaluationRecord {
+                update: r.get::<i64, _>(0) as u64,
+                env_steps: r.get::<i64, _>(1) as u64,
+                mean_return: r.get(2),
+                std_return: r.get(3),
+                episodes: r.get::<i64, _>(4) as u32,
+                eval_steps: r.get::<i64, _>(5) as u64,
+            })
+            .collect())
     }
 
     /// The stored bandit pulls of a job, in update order.

@@ -1,0 +1,70 @@
+"""`farm export tensorboard` read back by TensorBoard's own reader: every episode,
+evaluation and bandit pull of a small sweep is a scalar, the config a text tensor."""
+
+import json
+import os
+import pathlib
+import sqlite3
+import subprocess
+
+import pytest
+
+# scripts/test.sh installs tensorboard: a missing reader fails here, it does not skip.
+from tensorboard.backend.event_processing import event_accumulator
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+
+
+def farm_bin() -> str:
+    path = os.environ.get("FARM_BIN") or str(REPO / "target" / "release" / "farm")
+    if not os.path.exists(path):
+        pytest.fail(f"no farm binary at {path}: run `cargo build --release` or set FARM_BIN")
+    return path
+
+
+def test_exported_runs_hold_every_episode_evaluation_and_pull(tmp_path):
+    manifest = tmp_path / "tb.json"
+    manifest.write_text(json.dumps({
+        "name": "tb",
+        "base": {"algorithm": "appo", "env": {"kind": "auv", "max_episode_steps": 60},
+                 "budget": {"episodes": 6},
+                 "ppo": {"hidden": [8], "rollout": {"steps": 64}},
+                 "appo": {"arms": "arms6", "eval_episodes": 1}},
+        "grid": {"seed": [0, 1]},
+        "variants": [{"name": "ppo", "set": {"algorithm": "ppo"}}],
+    }))
+    db = tmp_path / "tb.sqlite"
+    subprocess.run([farm_bin(), "run", str(manifest), "--db", str(db), "--quiet"], check=True)
+    out = tmp_path / "logs"
+    subprocess.run(
+        [farm_bin(), "export", "tensorboard", "--db", str(db), "--out", str(out)], check=True
+    )
+    con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+    runs = sorted((out / "tb").iterdir())
+    assert len(runs) == 4, runs
+    for run in runs:
+        key_prefix = run.name.rsplit(",", 1)[1]
+        (key,) = con.execute("SELECT key FROM jobs WHERE key LIKE ?", (key_prefix + "%",)).fetchone()
+        count = lambda table: con.execute(f"SELECT COUNT(*) FROM {table} WHERE job = ?", (key,)).fetchone()[0]
+        acc = event_accumulator.EventAccumulator(
+            str(run), size_guidance={event_accumulator.SCALARS: 0, event_accumulator.TENSORS: 0}
+        )
+        acc.Reload()
+        scalars = acc.Tags()["scalars"]
+        returns = acc.Scalars("episode/return")
+        assert len(returns) == count("episodes") == 6
+        stored = [r for (r,) in con.execute(
+            "SELECT episode_return FROM episodes WHERE job = ? ORDER BY episode", (key,))]
+        assert [e.value for e in returns] == pytest.approx(stored, rel=1e-6)
+        steps = [s for (s,) in con.execute(
+            "SELECT env_steps FROM episodes WHERE job = ? ORDER BY episode", (key,))]
+        assert [e.step for e in returns] == steps
+        assert "episode/reward/goal" in scalars
+        if run.name.startswith("ppo"):
+            assert "eval/mean_return" not in scalars and "bandit/clip" not in scalars
+        else:
+            assert count("evaluations") > 0
+            assert len(acc.Scalars("eval/mean_return")) == count("evaluations")
+            assert len(acc.Scalars("bandit/clip")) == count("bandit_pulls")
+        config = acc.Tensors("config")[0].tensor_proto.string_val[0].decode()
+        assert key in config and '"algorithm"' in config

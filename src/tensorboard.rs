@@ -1,0 +1,183 @@
+//! TensorBoard's event-file format, written by hand: it is small. A file is a sequence of
+//! TFRecords — `u64` length, masked CRC-32C of the length, the bytes, masked CRC-32C of
+//! the bytes, all little-endian — each holding one `tensorflow.Event` protocol buffer:
+//! the first says `file_version: "brain.Event:2"`, the others carry a `Summary` of
+//! scalars (`simple_value`) or a text tensor (the text plugin). Only the fields
+//! TensorBoard reads are encoded; the field numbers are those of TensorFlow's
+//! `event.proto`, `summary.proto` and `tensor.proto`.
+//!
+//! Nothing here touches the filesystem: [`EventWriter`] appends to a byte buffer the
+//! caller writes out.
+
+/// CRC-32C (Castagnoli, reflected polynomial 0x82F63B78), bytewise from a table.
+pub fn crc32c(bytes: &[u8]) -> u32 {
+    const TABLE: [u32; 256] = {
+        let mut table = [0u32; 256];
+        let mut i = 0;
+        while i < 256 {
+            let mut crc = i as u32;
+            let mut bit = 0;
+            while bit < 8 {
+                crc = if crc & 1 != 0 {
+                    (crc >> 1) ^ 0x82F6_3B78
+                } else {
+                    crc >> 1
+                };
+                bit += 1;
+            }
+            table[i] = crc;
+            i += 1;
+        }
+        table
+    };
+    !bytes.iter().fold(!0u32, |crc, &b| {
+        TABLE[((crc ^ b as u32) & 0xff) as usize] ^ (crc >> 8)
+    })
+}
+
+/// TFRecord's masked CRC: rotated right by 15 and offset, so that a CRC of data that
+/// itself contains CRCs stays well distributed.
+pub fn masked_crc(bytes: &[u8]) -> u32 {
+    let crc = crc32c(bytes);
+    crc.rotate_right(15).wrapping_add(0xa282_ead8)
+}
+
+/// A protocol-buffer message under construction.
+#[derive(Default)]
+struct Message(Vec<u8>);
+
+impl Message {
+    fn varint(&mut self, mut value: u64) {
+        while value >= 0x80 {
+            self.0.push((value as u8) | 0x80);
+            value >>= 7;
+        }
+        self.0.push(value as u8);
+    }
+
+    fn key(&mut self, field: u32, wire_type: u8) {
+        self.varint(((field as u64) << 3) | wire_type as u64);
+    }
+
+    fn double(&mut self, field: u32, value: f64) {
+        self.key(field, 1);
+        self.0.extend_from_slice(&value.to_le_bytes());
+    }
+
+    fn float(&mut self, field: u32, value: f32) {
+        self.key(field, 5);
+        self.0.extend_from_slice(&value.to_le_bytes());
+    }
+
+    fn int(&mut self, field: u32, value: i64) {
+        self.key(field, 0);
+        self.varint(value as u64);
+    }
+
+    fn bytes(&mut self, field: u32, value: &[u8]) {
+        self.key(field, 2);
+        self.varint(value.len() as u64);
+        self.0.extend_from_slice(value);
+    }
+}
+
+/// Appends events to an in-memory event file.
+pub struct EventWriter {
+    bytes: Vec<u8>,
+}
+
+impl EventWriter {
+    /// A file that starts with the version event, stamped `wall_time` (seconds since the
+    /// epoch).
+    pub fn new(wall_time: f64) -> EventWriter {
+        let mut writer = EventWriter { bytes: Vec::new() };
+        let mut event = Message::default();
+        event.double(1, wall_time);
+        event.bytes(3, b"brain.Event:2");
+        writer.record(&event.0);
+        writer
+    }
+
+    fn record(&mut self, data: &[u8]) {
+        let length = (data.len() as u64).to_le_bytes();
+        self.bytes.extend_from_slice(&length);
+        self.bytes
+            .extend_from_slice(&masked_crc(&length).to_le_bytes());
+        self.bytes.extend_from_slice(data);
+        self.bytes
+            .extend_from_slice(&masked_crc(data).to_le_bytes());
+    }
+
+    fn event(&mut self, wall_time: f64, step: i64, value: &Message) {
+        let mut summary = Message::default();
+        summary.bytes(1, &value.0); // Summary.value
+        let mut event = Message::default();
+        event.double(1, wall_time);
+        event.int(2, step);
+        event.bytes(5, &summary.0); // Event.summary
+        self.record(&event.0);
+    }
+
+    /// A scalar `tag` = `value` at `step`. TensorBoard stores scalars as f32.
+    pub fn scalar(&mut self, tag: &str, step: i64, value: f64, wall_time: f64) {
+        let mut v = Message::default();
+        v.bytes(1, tag.as_bytes()); // Value.tag
+        v.float(2, value as f32); // Value.simple_value
+        self.event(wall_time, step, &v);
+    }
+
+    /// A text summary (Markdown) `tag` at `step`, shown by TensorBoard's text plugin.
+    pub fn text(&mut self, tag: &str, step: i64, text: &str, wall_time: f64) {
+        let mut plugin = Message::default();
+        plugin.bytes(1, b"text"); // PluginData.plugin_name
+        let mut metadata = Message::default();
+        metadata.bytes(1, &plugin.0); // SummaryMetadata.plugin_data
+        let mut tensor = Message::default();
+        tensor.int(1, 7); // TensorProto.dtype = DT_STRING
+        tensor.bytes(2, &[]); // TensorProto.tensor_shape: a scalar
+        tensor.bytes(8, text.as_bytes()); // TensorProto.string_val
+        let mut v = Message::default();
+        v.bytes(1, tag.as_bytes());
+        v.bytes(9, &metadata.0); // Value.metadata
+        v.bytes(8, &tensor.0); // Value.tensor
+        self.event(wall_time, step, &v);
+    }
+
+    /// The file's bytes so far.
+    pub fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// RFC 3720's CRC-32C check values (B.4) and the usual "123456789".
+    #[test]
+    fn crc32c_matches_the_published_check_values() {
+        assert_eq!(crc32c(b"123456789"), 0xE306_9283);
+        assert_eq!(crc32c(&[0u8; 32]), 0x8A91_36AA);
+        assert_eq!(crc32c(&[0xFFu8; 32]), 0x62A8_AB43);
+        let ascending: Vec<u8> = (0..32).collect();
+        assert_eq!(crc32c(&ascending), 0x46DD_794E);
+    }
+
+    #[test]
+    fn records_are_framed_with_length_and_both_crcs() {
+        let writer = EventWriter::new(1.5);
+        let bytes = writer.bytes();
+        let length = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+        assert_eq!(
+            u32::from_le_bytes(bytes[8..12].try_into().unwrap()),
+            masked_crc(&bytes[..8])
+        );
+        let data = &bytes[12..12 + length];
+        assert_eq!(
+            u32::from_le_bytes(bytes[12 + length..16 + length].try_into().unwrap()),
+            masked_crc(data)
+        );
+        assert_eq!(bytes.len(), 16 + length);
+        assert!(data.windows(13).any(|w| w == b"brain.Event:2"));
+    }
+}
