@@ -147,6 +147,67 @@ impl EventWriter {
     pub fn bytes(&self) -> &[u8] {
         &self.bytes
     }
+
+    /// The bytes written since the last call (or since [`EventWriter::new`]), for a file
+    /// appended to as a run goes.
+    pub fn take_bytes(&mut self) -> Vec<u8> {
+        std::mem::take(&mut self.bytes)
+    }
+}
+
+/// Where farm's records go in a TensorBoard run: scalars at the step of training env
+/// steps, the same tags for a live run (`farm run --tensorboard`) and an export.
+pub mod tags {
+    use super::EventWriter;
+    use crate::algo::{BanditPullRecord, EpisodeRecord, EvaluationRecord, UpdateRecord};
+    use crate::env::Outcome;
+
+    /// An episode: return, length, outcome (0/1 each), targets and the reward terms
+    /// (`terms` names them, in the env's order).
+    pub fn episode(w: &mut EventWriter, e: &EpisodeRecord, terms: &[String], wall: f64) {
+        let step = e.env_steps as i64;
+        w.scalar("episode/return", step, e.episode_return, wall);
+        w.scalar("episode/length", step, e.length as f64, wall);
+        for (outcome, tag) in [
+            (Outcome::Goal, "episode/success"),
+            (Outcome::Collision, "episode/collision"),
+            (Outcome::Timeout, "episode/timeout"),
+        ] {
+            w.scalar(tag, step, f64::from(u8::from(e.outcome == outcome)), wall);
+        }
+        w.scalar(
+            "episode/targets_reached",
+            step,
+            e.targets_reached as f64,
+            wall,
+        );
+        for (name, &value) in terms.iter().zip(&e.reward_terms) {
+            w.scalar(&format!("episode/reward/{name}"), step, value, wall);
+        }
+    }
+
+    /// An APPO evaluation.
+    pub fn evaluation(w: &mut EventWriter, e: &EvaluationRecord, wall: f64) {
+        let step = e.env_steps as i64;
+        w.scalar("eval/mean_return", step, e.mean_return, wall);
+        w.scalar("eval/std_return", step, e.std_return, wall);
+    }
+
+    /// A bandit pull, at `step` (the training env steps of its update).
+    pub fn pull(w: &mut EventWriter, p: &BanditPullRecord, step: i64, wall: f64) {
+        w.scalar("bandit/clip", step, p.clip, wall);
+        w.scalar("bandit/arm", step, p.arm as f64, wall);
+        w.scalar("bandit/reward", step, p.reward, wall);
+    }
+
+    /// A learner update's losses (not stored: live runs only).
+    pub fn update(w: &mut EventWriter, u: &UpdateRecord, wall: f64) {
+        let step = u.env_steps as i64;
+        w.scalar("train/policy_loss", step, u.policy_loss, wall);
+        w.scalar("train/value_loss", step, u.value_loss, wall);
+        w.scalar("train/entropy", step, u.entropy, wall);
+        w.scalar("train/extra", step, u.extra, wall);
+    }
 }
 
 #[cfg(test)]

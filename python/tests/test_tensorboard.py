@@ -68,3 +68,40 @@ def test_exported_runs_hold_every_episode_evaluation_and_pull(tmp_path):
             assert len(acc.Scalars("bandit/clip")) == count("bandit_pulls")
         config = acc.Tensors("config")[0].tensor_proto.string_val[0].decode()
         assert key in config and '"algorithm"' in config
+
+
+def test_a_live_run_writes_the_same_runs_and_its_updates(tmp_path):
+    """`farm run --tensorboard DIR` writes while the jobs train: the same episodes,
+    evaluations and pulls as an export of the finished store, plus every update's
+    losses (which the store does not keep)."""
+    manifest = tmp_path / "live.json"
+    manifest.write_text(json.dumps({
+        "name": "live",
+        "base": {"algorithm": "appo", "env": {"kind": "auv", "max_episode_steps": 60},
+                 "budget": {"episodes": 6},
+                 "ppo": {"hidden": [8], "rollout": {"steps": 64}},
+                 "appo": {"arms": "arms6", "eval_episodes": 1}},
+        "grid": {"seed": [0, 1]},
+    }))
+    db = tmp_path / "live.sqlite"
+    live = tmp_path / "live-logs"
+    subprocess.run([farm_bin(), "run", str(manifest), "--db", str(db), "--quiet",
+                    "--tensorboard", str(live)], check=True)
+    exported = tmp_path / "exported"
+    subprocess.run([farm_bin(), "export", "tensorboard", "--db", str(db), "--out", str(exported)],
+                   check=True)
+    runs = sorted(p.name for p in (live / "live").iterdir())
+    assert runs == sorted(p.name for p in (exported / "live").iterdir())
+    assert len(runs) == 2
+    for name in runs:
+        read = []
+        for root in (live, exported):
+            acc = event_accumulator.EventAccumulator(
+                str(root / "live" / name), size_guidance={event_accumulator.SCALARS: 0}
+            )
+            acc.Reload()
+            read.append(acc)
+        for tag in ["episode/return", "episode/success", "eval/mean_return", "bandit/clip"]:
+            a, b = (acc.Scalars(tag) for acc in read)
+            assert [(e.step, e.value) for e in a] == [(e.step, e.value) for e in b], tag
+        assert len(read[0].Scalars("train/policy_loss")) >= 1

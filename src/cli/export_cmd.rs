@@ -2,9 +2,8 @@
 //! one run directory per job, readable by `tensorboard --logdir DIR` as they are.
 
 use super::report_cmd::{chosen_sweeps, open_existing};
-use crate::env::Outcome;
 use crate::farm::store::{JobRow, Store};
-use crate::tensorboard::EventWriter;
+use crate::tensorboard::{EventWriter, tags};
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::collections::HashMap;
@@ -39,7 +38,12 @@ pub fn run(command: &ExportCommand) -> Result<()> {
     let mut runs = 0;
     for sweep in chosen_sweeps(&store, &args.db, &args.sweep)? {
         for job in store.jobs(&sweep)? {
-            let dir = args.out.join(file_name(&sweep)).join(run_name(&job));
+            let dir = args.out.join(file_name(&sweep)).join(run_name(
+                job.variant.as_deref(),
+                job.axes.iter(),
+                job.seed,
+                &job.key,
+            ));
             let events = job_events(&store, &job, now)?;
             std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
             let file = dir.join(format!("events.out.tfevents.{}.farm", now as u64));
@@ -70,17 +74,39 @@ fn file_name(text: &str) -> String {
 
 /// A job's run directory name: variant, grid values, seed and key prefix, so runs sort by
 /// setting and stay apart.
-pub(crate) fn run_name(job: &JobRow) -> String {
-    let mut parts = vec![job.variant.clone().unwrap_or_else(|| "base".into())];
+fn run_name<'a>(
+    variant: Option<&str>,
+    axes: impl Iterator<Item = (&'a String, &'a serde_json::Value)>,
+    seed: i64,
+    key: &str,
+) -> String {
+    let mut parts = vec![variant.unwrap_or("base").to_string()];
     parts.extend(
-        job.axes
-            .iter()
-            .filter(|(k, _)| k.as_str() != "seed")
+        axes.filter(|(k, _)| k.as_str() != "seed")
             .map(|(k, v)| format!("{k}={}", crate::report::value_text(v))),
     );
-    parts.push(format!("seed{}", job.seed));
-    parts.push(job.key[..12].to_string());
+    parts.push(format!("seed{seed}"));
+    parts.push(key[..12].to_string());
     file_name(&parts.join(","))
+}
+
+/// A run's first events: the config as text. Returns the env's reward term names (none
+/// for a config an older farm stored that no longer parses).
+fn begin_run(writer: &mut EventWriter, key: &str, config: &str, wall_time: f64) -> Vec<String> {
+    let pretty = serde_json::from_str::<serde_json::Value>(config)
+        .and_then(|v| serde_json::to_string_pretty(&v))
+        .unwrap_or_else(|_| config.to_string());
+    writer.text(
+        "config",
+        0,
+        &format!("job `{key}`\n\n```json\n{pretty}\n```"),
+        wall_time,
+    );
+    serde_json::from_str::<crate::algo::RunConfig>(config)
+        .ok()
+        .and_then(|c| c.env.build(c.seed).ok())
+        .map(|env| env.spec().reward_terms.clone())
+        .unwrap_or_default()
 }
 
 /// The event file of one job: its config, then its episodes, evaluations and pulls.
@@ -92,68 +118,155 @@ fn job_events(store: &Store, job: &JobRow, wall_time: f64) -> Result<Vec<u8>> {
         .next()
         .map(|(_, config)| config)
         .unwrap_or_default();
-    let pretty = serde_json::from_str::<serde_json::Value>(&config)
-        .and_then(|v| serde_json::to_string_pretty(&v))
-        .unwrap_or(config);
-    writer.text(
-        "config",
-        0,
-        &format!("job `{}`\n\n```json\n{pretty}\n```", job.key),
-        wall_time,
-    );
-    // Reward term names from the job's env; an older store's config may not parse, and
-    // the terms are then numbered.
-    let terms: Vec<String> = serde_json::from_str::<crate::algo::RunConfig>(&pretty)
-        .ok()
-        .and_then(|c| c.env.build(c.seed).ok())
-        .map(|env| env.spec().reward_terms.clone())
-        .unwrap_or_default();
+    let terms = begin_run(&mut writer, &job.key, &config, wall_time);
     for e in store.episodes(&job.key)? {
-        let step = e.env_steps as i64;
-        writer.scalar("episode/return", step, e.episode_return, wall_time);
-        writer.scalar("episode/length", step, e.length as f64, wall_time);
-        for (outcome, tag) in [
-            (Outcome::Goal, "episode/success"),
-            (Outcome::Collision, "episode/collision"),
-            (Outcome::Timeout, "episode/timeout"),
-        ] {
-            writer.scalar(
-                tag,
-                step,
-                f64::from(u8::from(e.outcome == outcome)),
-                wall_time,
-            );
-        }
-        writer.scalar(
-            "episode/targets_reached",
-            step,
-            e.targets_reached as f64,
-            wall_time,
-        );
-        for (i, name) in terms.iter().enumerate() {
-            writer.scalar(
-                &format!("episode/reward/{name}"),
-                step,
-                e.reward_terms[i],
-                wall_time,
-            );
-        }
+        tags::episode(&mut writer, &e, &terms, wall_time);
     }
     let mut steps_at_update = HashMap::new();
     for e in store.evaluations(&job.key)? {
-        let step = e.env_steps as i64;
-        steps_at_update.insert(e.update, step);
-        writer.scalar("eval/mean_return", step, e.mean_return, wall_time);
-        writer.scalar("eval/std_return", step, e.std_return, wall_time);
+        steps_at_update.insert(e.update, e.env_steps as i64);
+        tags::evaluation(&mut writer, &e, wall_time);
     }
     for p in store.bandit_pulls(&job.key)? {
         let step = steps_at_update
             .get(&p.update)
             .copied()
             .unwrap_or(p.update as i64);
-        writer.scalar("bandit/clip", step, p.clip, wall_time);
-        writer.scalar("bandit/arm", step, p.arm as f64, wall_time);
-        writer.scalar("bandit/reward", step, p.reward, wall_time);
+        tags::pull(&mut writer, &p, step, wall_time);
     }
     Ok(writer.bytes().to_vec())
+}
+
+/// `farm run --tensorboard DIR`: every running job's events appended to its run's event
+/// file as they arrive (TensorBoard picks them up live), in the dispatcher's thread.
+pub(crate) struct LiveRuns {
+    dir: PathBuf,
+    /// Per job key: where its run goes (the name's parts, the config as JSON).
+    jobs: HashMap<String, (PathBuf, String)>,
+    open: HashMap<String, OpenRun>,
+}
+
+struct OpenRun {
+    file: std::fs::File,
+    writer: EventWriter,
+    terms: Vec<String>,
+    /// Training env steps at the last episode or evaluation: a pull's step.
+    env_steps: i64,
+}
+
+impl LiveRuns {
+    /// Runs under `dir/<sweep>/` for `jobs`; refuses a `dir` inside the store's files.
+    pub(crate) fn new(
+        dir: &std::path::Path,
+        sweep: &str,
+        jobs: &[crate::farm::manifest::Job],
+        store: &std::path::Path,
+    ) -> Result<LiveRuns> {
+        super::output::check_output(dir, Some(store))?;
+        let sweep_dir = dir.join(file_name(sweep));
+        let jobs = jobs
+            .iter()
+            .map(|j| {
+                let name = run_name(
+                    j.variant.as_deref(),
+                    j.axes.iter(),
+                    j.config.seed as i64,
+                    &j.key,
+                );
+                let config = serde_json::to_string(&j.config).expect("configs serialise");
+                (j.key.clone(), (sweep_dir.join(name), config))
+            })
+            .collect();
+        Ok(LiveRuns {
+            dir: dir.to_path_buf(),
+            jobs,
+            open: HashMap::new(),
+        })
+    }
+
+    /// Follows one event of the run; a file that cannot be written is reported once and
+    /// the run goes on (TensorBoard is a view, the store is the record).
+    pub(crate) fn observe(&mut self, event: &crate::farm::runner::RunEvent) {
+        use crate::algo::TrainEvent;
+        use crate::farm::runner::RunEvent;
+        let wall = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64());
+        let result = match event {
+            RunEvent::JobStarted { key, .. } => self.start(key, wall),
+            RunEvent::JobProgress { key, episode } => self.append(key, |run| {
+                run.env_steps = episode.env_steps as i64;
+                tags::episode(&mut run.writer, episode, &run.terms, wall);
+            }),
+            RunEvent::JobRecorded { key, event } => self.append(key, |run| match event {
+                TrainEvent::Evaluation(e) => {
+                    run.env_steps = e.env_steps as i64;
+                    tags::evaluation(&mut run.writer, e, wall);
+                }
+                TrainEvent::BanditPull(p) => tags::pull(&mut run.writer, p, run.env_steps, wall),
+                TrainEvent::Update(u) => tags::update(&mut run.writer, u, wall),
+                TrainEvent::EpisodeFinished(_) | TrainEvent::Trajectory(_) => {}
+            }),
+            RunEvent::JobFinished { key, .. } | RunEvent::JobFailed { key, .. } => {
+                self.open.remove(key);
+                Ok(())
+            }
+            _ => Ok(()),
+        };
+        if let Err(e) = result {
+            super::note!(
+                "farm: TensorBoard files under {} not written, the run goes on: {e:#}",
+                self.dir.display()
+            );
+        }
+    }
+
+    /// A fresh event file for a job that starts (again): a job that continues from its
+    /// checkpoint sends its earlier events again, so an older file would repeat them.
+    fn start(&mut self, key: &str, wall: f64) -> Result<()> {
+        let Some((dir, config)) = self.jobs.get(key) else {
+            return Ok(());
+        };
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        for old in std::fs::read_dir(dir)?.flatten() {
+            if old
+                .file_name()
+                .to_string_lossy()
+                .starts_with("events.out.tfevents.")
+            {
+                std::fs::remove_file(old.path())?;
+            }
+        }
+        let path = dir.join(format!("events.out.tfevents.{}.farm", wall as u64));
+        let file = std::fs::OpenOptions::new()
+            .create_new(true)
+            .append(true)
+            .open(&path)
+            .with_context(|| format!("creating {}", path.display()))?;
+        let mut writer = EventWriter::new(wall);
+        let terms = begin_run(&mut writer, key, config, wall);
+        let mut run = OpenRun {
+            file,
+            writer,
+            terms,
+            env_steps: 0,
+        };
+        flush(&mut run)?;
+        self.open.insert(key.to_string(), run);
+        Ok(())
+    }
+
+    fn append(&mut self, key: &str, write: impl FnOnce(&mut OpenRun)) -> Result<()> {
+        let Some(run) = self.open.get_mut(key) else {
+            return Ok(());
+        };
+        write(run);
+        flush(run)
+    }
+}
+
+fn flush(run: &mut OpenRun) -> Result<()> {
+    use std::io::Write;
+    run.file.write_all(&run.writer.take_bytes())?;
+    Ok(())
 }

@@ -44,6 +44,10 @@ pub struct RunArgs {
     /// Ctrl-C and SIGTERM write one at once.
     #[arg(long, value_name = "DURATION", default_value = "5m", value_parser = parse_interval)]
     checkpoint_every: Interval,
+    /// Also write every job's episodes, evaluations, bandit pulls and updates, live, as
+    /// TensorBoard runs under DIR/<sweep>/ (`tensorboard --logdir DIR`).
+    #[arg(long, value_name = "DIR")]
+    tensorboard: Option<PathBuf>,
 }
 
 /// A checkpoint interval, or none.
@@ -193,6 +197,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     install_interrupt(stop.clone(), options.checkpoints.is_some());
 
+    let mut live = args
+        .tensorboard
+        .as_deref()
+        .map(|dir| super::export_cmd::LiveRuns::new(dir, &manifest.name, &jobs, &args.db))
+        .transpose()?;
+    options.forward_records = live.is_some();
     let started = Instant::now();
     let mut reporter = Reporter::new(total, before.done, args.quiet);
     let stats = runner::run(
@@ -200,7 +210,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
         &manifest.name,
         &options,
         stop.clone(),
-        &mut |event| reporter.report(event),
+        &mut |event| {
+            if let Some(live) = &mut live {
+                live.observe(&event);
+            }
+            reporter.report(event)
+        },
     )?;
     reporter.finish();
     let after = store.counts(&manifest.name, args.shard)?;
@@ -431,6 +446,8 @@ impl Reporter {
                     &key[..12]
                 ));
             }
+            // The progress display shows episodes; TensorBoard shows the rest.
+            RunEvent::JobRecorded { .. } => {}
             RunEvent::CheckpointRefused { key, reason } => {
                 let label = self.running.get(&key).map_or("", |r| r.0.as_str());
                 self.line(format!(

@@ -45,6 +45,9 @@ pub struct RunOptions {
     /// The bytes a job may take: one whose [`algo::memory_estimate`] is larger fails when
     /// claimed, with the reason, instead of aborting the process (`None`: no check).
     pub memory_limit: Option<u64>,
+    /// Also report every evaluation, bandit pull and update (`RunEvent::JobRecorded`),
+    /// for a reporter that shows them (TensorBoard).
+    pub forward_records: bool,
 }
 
 /// Where and how often running jobs write checkpoints.
@@ -67,6 +70,7 @@ impl Default for RunOptions {
             batch_size: 512,
             checkpoints: None,
             memory_limit: None,
+            forward_records: false,
         }
     }
 }
@@ -110,6 +114,14 @@ pub enum RunEvent {
         label: String,
         /// The job's budget.
         budget: crate::algo::Budget,
+    },
+    /// A job's evaluation, bandit pull or update, forwarded when
+    /// [`RunOptions::forward_records`] asks for them (episodes come as `JobProgress`).
+    JobRecorded {
+        /// Job key.
+        key: String,
+        /// The event.
+        event: TrainEvent,
     },
     /// A job's episode finished.
     JobProgress {
@@ -238,11 +250,17 @@ pub fn run(
                 report(RunEvent::CheckpointRefused { key, reason });
             }
             Ok(WorkerEvent::Train { key, event }) => {
-                if let TrainEvent::EpisodeFinished(episode) = &event {
-                    report(RunEvent::JobProgress {
+                match &event {
+                    TrainEvent::EpisodeFinished(episode) => report(RunEvent::JobProgress {
                         key: key.clone(),
                         episode: episode.clone(),
-                    });
+                    }),
+                    TrainEvent::Trajectory(_) => {}
+                    _ if options.forward_records => report(RunEvent::JobRecorded {
+                        key: key.clone(),
+                        event: event.clone(),
+                    }),
+                    _ => {}
                 }
                 batch.push((key, event));
                 if batch.len() >= options.batch_size {
