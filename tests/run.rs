@@ -1471,10 +1471,10 @@ fn a_stored_policy_that_does_not_fit_its_env_is_refused() {
 }
 
 /// Under an address-space limit (`ulimit -v`), a job that needs more than the limit
-/// leaves is refused before anything is claimed (it aborted the process mid-sweep when
-/// only MemAvailable was read).
+/// leaves fails before it allocates, with the limit in its reason (it aborted the process
+/// mid-sweep when only MemAvailable was read).
 #[test]
-fn a_job_past_the_address_space_limit_is_refused_before_it_starts() {
+fn a_job_past_the_address_space_limit_fails_before_it_allocates() {
     let dir = scratch("ulimit");
     let manifest = dir.join("big.json");
     std::fs::write(
@@ -1495,14 +1495,12 @@ fn a_job_past_the_address_space_limit_is_refused_before_it_starts() {
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(output.status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains("address-space limit"), "{stderr}");
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
     let store = Store::open_read_only(&db).unwrap();
-    assert_eq!(
-        store.counts("big", None).unwrap().pending,
-        1,
-        "the job stays pending"
-    );
+    assert_eq!(store.counts("big", None).unwrap().failed, 1, "{stderr}");
+    let job = &store.jobs("big").unwrap()[0];
+    let error = job.error.as_deref().unwrap_or_default();
+    assert!(error.contains("address-space limit"), "{error}");
 }
 
 /// Jobs a manifest no longer names and checkpoints no job can use: `farm status` lists
