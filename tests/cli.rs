@@ -425,3 +425,49 @@ fn compare_pairs_runs_by_seed_in_windows_with_corrected_p_values() {
         assert!(stderr.contains(says), "{args:?}: {stderr}");
     }
 }
+
+/// Groups are named in a reader's words — the algorithm, then the variant, then the grid
+/// values ("PPO, learning_rate = 0.01") — and a variant's `label` in the manifest names
+/// its groups instead.
+#[test]
+fn groups_are_named_in_words_and_a_variant_label_overrides_them() {
+    let (run, db) = run_manifest(
+        "labels",
+        r#"{"name": "labels", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+            "budget": {"env_steps": 64},
+            "ppo": {"rollout": {"steps": 32}, "num_envs": 1, "minibatch_size": 32, "hidden": [4]}},
+            "grid": {"seed": [0], "ppo.learning_rate": [0.001, 0.01]},
+            "variants": [
+              {"name": "wide", "set": {"ppo.hidden": [8]}},
+              {"name": "appo_small", "label": "APPO, the small one",
+               "set": {"algorithm": "appo", "appo.arms": "arms6"}, "grid": {"seed": [0]}}]}"#,
+    );
+    assert!(run.status.success(), "{run:?}");
+    let report = farm(&[
+        "report",
+        "--db",
+        db.to_str().unwrap(),
+        "--stats",
+        "--format",
+        "json",
+    ]);
+    let out: serde_json::Value = serde_json::from_slice(&report.stdout).unwrap();
+    let mut labels: Vec<&str> = out["statistics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| g["group"].as_str().unwrap())
+        .collect();
+    labels.sort();
+    assert_eq!(
+        labels,
+        [
+            "APPO, the small one",
+            "PPO, learning_rate = 0.001",
+            "PPO, learning_rate = 0.01",
+            "PPO, wide, learning_rate = 0.001",
+            "PPO, wide, learning_rate = 0.01",
+        ],
+        "{out}"
+    );
+}

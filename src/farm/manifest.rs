@@ -54,6 +54,10 @@ impl<'de> Deserialize<'de> for Axis {
 pub struct Variant {
     /// Its name, recorded with each of its jobs.
     pub name: String,
+    /// How legends and tables name its groups ("APPO, random ε"), instead of words made
+    /// from its name; the grid's values that tell its groups apart are added after it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label: Option<String>,
     /// Config paths set for this variant (e.g. `{"algorithm": "sac"}`).
     #[serde(default)]
     pub set: BTreeMap<String, Value>,

@@ -1233,6 +1233,8 @@ pub struct JobRow {
     pub key: String,
     /// Variant, if the job came from one.
     pub variant: Option<String>,
+    /// The variant's `label` in the sweep's manifest, if it gives one (legends use it).
+    pub variant_label: Option<String>,
     /// Grid axis values (JSON object).
     pub axes: serde_json::Map<String, serde_json::Value>,
     /// Algorithm name.
@@ -1332,6 +1334,21 @@ impl Store {
                 .into_iter()
                 .collect()
         };
+        // Variant labels from the stored manifest, read leniently: an older manifest
+        // without them, or one that no longer parses, just has none.
+        let labels: std::collections::HashMap<String, String> = self
+            .manifest(sweep)?
+            .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
+            .and_then(|m| m.get("variants").and_then(|v| v.as_array()).cloned())
+            .unwrap_or_default()
+            .iter()
+            .filter_map(|v| {
+                Some((
+                    v.get("name")?.as_str()?.to_string(),
+                    v.get("label")?.as_str()?.to_string(),
+                ))
+            })
+            .collect();
         Ok(rows
             .iter()
             .map(|r| {
@@ -1351,9 +1368,11 @@ impl Store {
                         .or_else(|| computed.get(&key).copied())
                         .unwrap_or(f64::NAN),
                 });
+                let variant: Option<String> = r.get(1);
                 JobRow {
                     key,
-                    variant: r.get(1),
+                    variant_label: variant.as_ref().and_then(|v| labels.get(v).cloned()),
+                    variant,
                     axes: serde_json::from_str(&axes).unwrap_or_default(),
                     algorithm: r.get(3),
                     env: r.get(4),

@@ -157,6 +157,12 @@ fn readable_label(dims: &[String], varying: &[usize], g: &Group<'_>) -> String {
         let part = match dims[d].as_str() {
             "algorithm" => text.to_uppercase(),
             "variant" => {
+                if let Some(label) = &g.jobs[0].variant_label {
+                    // The manifest's own words name the group whole.
+                    named_by_variant = true;
+                    parts.push(label.clone());
+                    continue;
+                }
                 if text == "-" || text.eq_ignore_ascii_case(algorithm) {
                     continue;
                 }
@@ -185,7 +191,7 @@ fn readable_label(dims: &[String], varying: &[usize], g: &Group<'_>) -> String {
         parts.push(part);
     }
     if named_by_variant {
-        // The variant's words already start with the algorithm.
+        // The variant's words (or its label) already name the algorithm.
         let upper = algorithm.to_uppercase();
         if let Some(i) = parts.iter().position(|p| *p == upper) {
             parts.remove(i);
@@ -438,6 +444,7 @@ mod tests {
         JobRow {
             key: key.into(),
             variant: variant.map(String::from),
+            variant_label: None,
             axes,
             algorithm: "appo".into(),
             env: "auv".into(),
