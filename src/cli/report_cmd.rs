@@ -174,13 +174,30 @@ pub fn status(args: &StatusArgs) -> Result<()> {
                 ),
                 None => "wall time: estimating… (needs two finishes apart in time)".to_string(),
             };
+            // Each job left at the mean time of finished jobs of its own algorithm (a SAC
+            // job takes ten times a PPO one: the sweep's mean promised minutes for hours),
+            // or of all finished jobs where none of its algorithm has finished.
+            let mean_of = |algorithm: &str| {
+                let times: Vec<f64> = finished
+                    .iter()
+                    .filter(|j| j.algorithm == algorithm)
+                    .map(|j| j.summary.as_ref().unwrap().wall_seconds)
+                    .collect();
+                if times.is_empty() {
+                    per_job
+                } else {
+                    times.iter().sum::<f64>() / times.len() as f64
+                }
+            };
+            let worker_left: f64 = jobs
+                .iter()
+                .filter(|j| j.status == "pending" || j.status == "running")
+                .map(|j| mean_of(&j.algorithm))
+                .sum();
             writeln!(
                 out,
-                "  throughput {:.0} env steps/s overall; {:.1} s per job; {} left ≈ {:.0} s of worker time, {wall}",
-                rate,
-                per_job,
-                left,
-                per_job * left as f64,
+                "  throughput {:.0} env steps/s overall; {:.1} s per job; {} left ≈ {:.0} s of worker time (each at its algorithm's mean), {wall}",
+                rate, per_job, left, worker_left,
             )?;
         }
         let checkpoints = super::run_cmd::checkpoint_dir(&args.db);
