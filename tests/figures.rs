@@ -548,3 +548,42 @@ fn fig5_aggregates_its_dots_beyond_a_few_hundred_runs() {
     assert!(svg.matches("<circle").count() == 0);
     assert!(svg.len() < 50_000, "{} bytes", svg.len());
 }
+
+/// Fig. 4 gives each path's length, and a policy that never moved (the medium panel
+/// once: path length 0 over 2000 steps, drawn as nothing) is captioned as such.
+#[test]
+fn fig4_captions_a_policy_that_never_moved() {
+    use farm::algo::trajectory::{Site, TrajectoryRecord};
+    use farm::plot::trajectories::{TrajectoryPanel, render};
+    let site = Site {
+        size: [40.0, 40.0],
+        obstacles: Vec::new(),
+        l_safe: 1.6,
+        l_max: 2.5,
+        start: [5.0, 5.0, 0.0],
+        targets: vec![[30.0, 30.0]],
+    };
+    let panel = |group: &str, path: Vec<[f64; 2]>, outcome| TrajectoryPanel {
+        group: group.into(),
+        seed: 0,
+        trajectory: TrajectoryRecord {
+            layout: 0,
+            site: site.clone(),
+            path,
+            outcome,
+            episode_return: -400.0,
+            targets_reached: 0,
+        },
+    };
+    let still = vec![[5.0, 5.0]; 2001];
+    let moving = vec![[5.0, 5.0], [8.0, 9.0], [8.0, 19.0]];
+    let svg = render(
+        "Fig. 4",
+        &[
+            panel("APPO, medium", still, farm::env::Outcome::Timeout),
+            panel("APPO, easy", moving, farm::env::Outcome::Collision),
+        ],
+    );
+    assert!(svg.contains("never moved (0.0 m in 2000 steps)"), "{svg}");
+    assert!(svg.contains("path 15.0 m"), "{svg}");
+}

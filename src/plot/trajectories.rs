@@ -20,15 +20,36 @@ pub struct TrajectoryPanel {
 const COLUMNS: usize = 3;
 const PANEL_SCALE: f64 = 0.55;
 
+/// A path shorter than this (m) is a policy that did not move.
+const STILL_METRES: f64 = 0.5;
+
+/// The length of a path of points (m).
+pub fn path_length(path: &[[f64; 2]]) -> f64 {
+    path.windows(2)
+        .map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt())
+        .sum()
+}
+
 /// The figure as SVG.
 pub fn render(title: &str, panels: &[TrajectoryPanel]) -> String {
     let scenes: Vec<Scene> = panels
         .iter()
         .map(|p| {
             let t = &p.trajectory;
+            let length = path_length(&t.path);
+            // A policy that stands still draws no path at all: say so, or the panel
+            // reads as a missing line.
+            let moved = if length < STILL_METRES {
+                format!(
+                    ", never moved ({length:.1} m in {} steps)",
+                    t.path.len().saturating_sub(1)
+                )
+            } else {
+                format!(", path {length:.1} m")
+            };
             Scene {
                 title: format!(
-                    "{} · seed {} · layout {}: {}, return {:.1}",
+                    "{} · seed {} · layout {}: {}, return {:.1}{moved}",
                     p.group, p.seed, t.layout, t.outcome, t.episode_return
                 ),
                 size: t.site.size,
