@@ -12,7 +12,7 @@
 #   scripts/reproduce.sh [farm run options]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# FARM_PAPER_DB: another store (numerics revision 2 re-derives into results/paper-r2.sqlite).
+# FARM_PAPER_DB: another store for the paper's experiments.
 db=${FARM_PAPER_DB:-results/paper.sqlite}
 sweeps=(paper_comparison ablation_arms generalization)
 cargo build --release --quiet
