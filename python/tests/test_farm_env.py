@@ -2,8 +2,6 @@
 farm binary (FARM_BIN, or target/release/farm of this repository)."""
 
 import json
-import os
-import pathlib
 import subprocess
 import threading
 
@@ -14,14 +12,7 @@ from gymnasium.utils.env_checker import check_env
 
 import farm_env
 
-REPO = pathlib.Path(__file__).resolve().parents[2]
-
-
-def farm_bin() -> str:
-    path = os.environ.get("FARM_BIN") or str(REPO / "target" / "release" / "farm")
-    if not os.path.exists(path):
-        pytest.fail(f"no farm binary at {path}: run `cargo build --release` or set FARM_BIN")
-    return path
+from farm_binary import farm_bin
 
 
 @pytest.mark.parametrize("difficulty", ["easy", "medium", "hard"])

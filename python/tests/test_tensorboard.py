@@ -2,8 +2,6 @@
 evaluation and bandit pull of a small sweep is a scalar, the config a text tensor."""
 
 import json
-import os
-import pathlib
 import sqlite3
 import subprocess
 
@@ -12,29 +10,29 @@ import pytest
 # scripts/test.sh installs tensorboard: a missing reader fails here, it does not skip.
 from tensorboard.backend.event_processing import event_accumulator
 
-REPO = pathlib.Path(__file__).resolve().parents[2]
+from farm_binary import farm_bin
 
 
-def farm_bin() -> str:
-    path = os.environ.get("FARM_BIN") or str(REPO / "target" / "release" / "farm")
-    if not os.path.exists(path):
-        pytest.fail(f"no farm binary at {path}: run `cargo build --release` or set FARM_BIN")
-    return path
-
-
-def test_exported_runs_hold_every_episode_evaluation_and_pull(tmp_path):
-    manifest = tmp_path / "tb.json"
+def run_small_sweep(tmp_path, name, variants, *run_args):
+    """`farm run` of a tiny AUV sweep (APPO, seeds 0 and 1, plus `variants`); its store."""
+    manifest = tmp_path / f"{name}.json"
     manifest.write_text(json.dumps({
-        "name": "tb",
+        "name": name,
         "base": {"algorithm": "appo", "env": {"kind": "auv", "max_episode_steps": 60},
                  "budget": {"episodes": 6},
                  "ppo": {"hidden": [8], "rollout": {"steps": 64}},
                  "appo": {"arms": "arms6", "eval_episodes": 1}},
         "grid": {"seed": [0, 1]},
-        "variants": [{"name": "ppo", "set": {"algorithm": "ppo"}}],
+        "variants": variants,
     }))
-    db = tmp_path / "tb.sqlite"
-    subprocess.run([farm_bin(), "run", str(manifest), "--db", str(db), "--quiet"], check=True)
+    db = tmp_path / f"{name}.sqlite"
+    subprocess.run([farm_bin(), "run", str(manifest), "--db", str(db), "--quiet", *run_args],
+                   check=True)
+    return db
+
+
+def test_exported_runs_hold_every_episode_evaluation_and_pull(tmp_path):
+    db = run_small_sweep(tmp_path, "tb", [{"name": "ppo", "set": {"algorithm": "ppo"}}])
     out = tmp_path / "logs"
     subprocess.run(
         [farm_bin(), "export", "tensorboard", "--db", str(db), "--out", str(out)], check=True
@@ -74,19 +72,8 @@ def test_a_live_run_writes_the_same_runs_and_its_updates(tmp_path):
     """`farm run --tensorboard DIR` writes while the jobs train: the same episodes,
     evaluations and pulls as an export of the finished store, plus every update's
     losses (which the store does not keep)."""
-    manifest = tmp_path / "live.json"
-    manifest.write_text(json.dumps({
-        "name": "live",
-        "base": {"algorithm": "appo", "env": {"kind": "auv", "max_episode_steps": 60},
-                 "budget": {"episodes": 6},
-                 "ppo": {"hidden": [8], "rollout": {"steps": 64}},
-                 "appo": {"arms": "arms6", "eval_episodes": 1}},
-        "grid": {"seed": [0, 1]},
-    }))
-    db = tmp_path / "live.sqlite"
     live = tmp_path / "live-logs"
-    subprocess.run([farm_bin(), "run", str(manifest), "--db", str(db), "--quiet",
-                    "--tensorboard", str(live)], check=True)
+    db = run_small_sweep(tmp_path, "live", [], "--tensorboard", str(live))
     exported = tmp_path / "exported"
     subprocess.run([farm_bin(), "export", "tensorboard", "--db", str(db), "--out", str(exported)],
                    check=True)

@@ -985,19 +985,24 @@ impl Store {
         Ok(counts)
     }
 
+    /// The rows `sql` selects for one job (`sql` binds the job key as its one parameter).
+    fn job_rows(
+        &self,
+        sql: &'static str,
+        key: &str,
+    ) -> Result<Vec<sqlx::sqlite::SqliteRow>, StoreError> {
+        self.runtime
+            .block_on(sqlx::query(sql).bind(key).fetch_all(&self.pool))
+            .map_err(|e| self.sql(e))
+    }
+
     /// The stored episodes of a job, in order.
     pub fn episodes(&self, key: &str) -> Result<Vec<EpisodeRecord>, StoreError> {
-        let rows = self
-            .runtime
-            .block_on(
-                sqlx::query(
-                    "SELECT episode, env_steps, episode_return, length, outcome, term0, term1, term2, targets_reached
+        let rows = self.job_rows(
+            "SELECT episode, env_steps, episode_return, length, outcome, term0, term1, term2, targets_reached
                      FROM episodes WHERE job = ? ORDER BY episode",
-                )
-                .bind(key)
-                .fetch_all(&self.pool),
-            )
-            .map_err(|e| self.sql(e))?;
+            key,
+        )?;
         rows.iter()
             .map(|r| {
                 let outcome: String = r.get(4);
@@ -1030,17 +1035,11 @@ impl Store {
 
     /// A job's evaluations (APPO's, one per update), in update order.
     pub fn evaluations(&self, key: &str) -> Result<Vec<EvaluationRecord>, StoreError> {
-        let rows = self
-            .runtime
-            .block_on(
-                sqlx::query(
-                    "SELECT update_index, env_steps, mean_return, std_return, episodes, eval_steps
+        let rows = self.job_rows(
+            "SELECT update_index, env_steps, mean_return, std_return, episodes, eval_steps
                      FROM evaluations WHERE job = ? ORDER BY update_index",
-                )
-                .bind(key)
-                .fetch_all(&self.pool),
-            )
-            .map_err(|e| self.sql(e))?;
+            key,
+        )?;
         Ok(rows
             .iter()
             .map(|r| EvaluationRecord {
@@ -1056,17 +1055,11 @@ impl Store {
 
     /// The stored bandit pulls of a job, in update order.
     pub fn bandit_pulls(&self, key: &str) -> Result<Vec<BanditPullRecord>, StoreError> {
-        let rows = self
-            .runtime
-            .block_on(
-                sqlx::query(
-                    "SELECT update_index, arm, clip, reward, arm_values, arm_counts
+        let rows = self.job_rows(
+            "SELECT update_index, arm, clip, reward, arm_values, arm_counts
                      FROM bandit_pulls WHERE job = ? ORDER BY update_index",
-                )
-                .bind(key)
-                .fetch_all(&self.pool),
-            )
-            .map_err(|e| self.sql(e))?;
+            key,
+        )?;
         rows.iter()
             .map(|r| {
                 Ok(BanditPullRecord {
@@ -1123,17 +1116,11 @@ impl Store {
         if self.schema < 2 {
             return Ok(Vec::new());
         }
-        let rows = self
-            .runtime
-            .block_on(
-                sqlx::query(
-                    "SELECT layout, outcome, episode_return, targets_reached, site, path
+        let rows = self.job_rows(
+            "SELECT layout, outcome, episode_return, targets_reached, site, path
                      FROM trajectories WHERE job = ? ORDER BY layout",
-                )
-                .bind(key)
-                .fetch_all(&self.pool),
-            )
-            .map_err(|e| self.sql(e))?;
+            key,
+        )?;
         rows.iter()
             .map(|r| {
                 Ok(TrajectoryRecord {

@@ -69,32 +69,34 @@ pub fn compare(
     y: &GroupScores,
     bootstrap: &Bootstrap,
 ) -> Option<Comparison> {
-    // Per task, in X's order: the paired differences of return and of success.
-    let mut tasks: Vec<(String, Vec<f64>, Vec<f64>)> = Vec::new();
-    let (mut xs, mut ys) = (Vec::new(), Vec::new());
-    let mut x_wins = 0;
-    for a in &x.runs {
-        let Some(b) = y.runs.iter().find(|b| b.task == a.task && b.seed == a.seed) else {
-            continue;
-        };
-        let index = match tasks.iter().position(|t| t.0 == a.task) {
-            Some(i) => i,
-            None => {
-                tasks.push((a.task.clone(), Vec::new(), Vec::new()));
-                tasks.len() - 1
-            }
-        };
-        tasks[index].1.push(a.mean_return - b.mean_return);
-        tasks[index].2.push(a.success - b.success);
-        xs.push(a.mean_return);
-        ys.push(b.mean_return);
-        x_wins += usize::from(a.mean_return > b.mean_return);
-    }
-    if xs.is_empty() {
+    let pairs: Vec<(&RunScore, &RunScore)> = x
+        .runs
+        .iter()
+        .filter_map(|a| {
+            let b = y
+                .runs
+                .iter()
+                .find(|b| b.task == a.task && b.seed == a.seed)?;
+            Some((a, b))
+        })
+        .collect();
+    if pairs.is_empty() {
         return None;
     }
-    let returns: Vec<Vec<f64>> = tasks.iter().map(|t| t.1.clone()).collect();
-    let successes: Vec<Vec<f64>> = tasks.iter().map(|t| t.2.clone()).collect();
+    let xs: Vec<f64> = pairs.iter().map(|(a, _)| a.mean_return).collect();
+    let ys: Vec<f64> = pairs.iter().map(|(_, b)| b.mean_return).collect();
+    let x_wins = pairs
+        .iter()
+        .filter(|(a, b)| a.mean_return > b.mean_return)
+        .count();
+    // Per task, in X's order: the paired differences of return and of success.
+    let (returns, successes) = by_task(pairs.iter().map(|(a, b)| {
+        (
+            a.task.as_str(),
+            a.mean_return - b.mean_return,
+            a.success - b.success,
+        )
+    }));
     let flat = |v: &[Vec<f64>]| v.iter().flatten().copied().collect::<Vec<f64>>();
     Some(Comparison {
         window: window.to_string(),
@@ -130,23 +132,15 @@ pub struct Level {
 
 /// The level of `group` in `window` (`None` without runs).
 pub fn level(window: &str, group: &GroupScores, bootstrap: &Bootstrap) -> Option<Level> {
-    let mut tasks: Vec<(&str, Vec<f64>, Vec<f64>)> = Vec::new();
-    for run in &group.runs {
-        let index = match tasks.iter().position(|t| t.0 == run.task) {
-            Some(i) => i,
-            None => {
-                tasks.push((&run.task, Vec::new(), Vec::new()));
-                tasks.len() - 1
-            }
-        };
-        tasks[index].1.push(run.mean_return);
-        tasks[index].2.push(run.success);
-    }
-    if tasks.is_empty() {
+    if group.runs.is_empty() {
         return None;
     }
-    let returns: Vec<Vec<f64>> = tasks.iter().map(|t| t.1.clone()).collect();
-    let successes: Vec<Vec<f64>> = tasks.iter().map(|t| t.2.clone()).collect();
+    let (returns, successes) = by_task(
+        group
+            .runs
+            .iter()
+            .map(|r| (r.task.as_str(), r.mean_return, r.success)),
+    );
     Some(Level {
         window: window.to_string(),
         label: group.label.clone(),
@@ -154,6 +148,26 @@ pub fn level(window: &str, group: &GroupScores, bootstrap: &Bootstrap) -> Option
         mean_return: stats::aggregate_interval(&returns, stats::mean, bootstrap),
         success: stats::aggregate_interval(&successes, stats::mean, bootstrap),
     })
+}
+
+/// (task, return, success) values laid out as `[task][run]` twice — returns, successes —
+/// tasks in order of first appearance: the layout the stratified bootstrap resamples.
+fn by_task<'a>(
+    values: impl Iterator<Item = (&'a str, f64, f64)>,
+) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let mut tasks: Vec<&str> = Vec::new();
+    let (mut returns, mut successes): (Vec<Vec<f64>>, Vec<Vec<f64>>) = (Vec::new(), Vec::new());
+    for (task, r, s) in values {
+        let index = tasks.iter().position(|&t| t == task).unwrap_or_else(|| {
+            tasks.push(task);
+            returns.push(Vec::new());
+            successes.push(Vec::new());
+            tasks.len() - 1
+        });
+        returns[index].push(r);
+        successes[index].push(s);
+    }
+    (returns, successes)
 }
 
 /// Holm's correction across `family` (every comparison asked for together), for the
