@@ -200,13 +200,12 @@ pub mod tags {
         w.scalar("bandit/reward", step, p.reward, wall);
     }
 
-    /// A learner update's losses (not stored: live runs only).
+    /// A learner update's diagnostics, under `train/` in CleanRL's and SB3's names.
     pub fn update(w: &mut EventWriter, u: &UpdateRecord, wall: f64) {
         let step = u.env_steps as i64;
-        w.scalar("train/policy_loss", step, u.policy_loss, wall);
-        w.scalar("train/value_loss", step, u.value_loss, wall);
-        w.scalar("train/entropy", step, u.entropy, wall);
-        w.scalar("train/extra", step, u.extra, wall);
+        for (name, value) in u.diagnostics.scalars() {
+            w.scalar(&format!("train/{name}"), step, value, wall);
+        }
     }
 }
 

@@ -4,12 +4,14 @@
 //! made deliberately: `farm::NUMERICS_REVISION` bumped and the fingerprints rewritten
 //! (`FARM_UPDATE_FINGERPRINTS=1 cargo test --release --test numerics`), visible in review.
 //!
-//! Each fingerprint hashes a job's every training episode, evaluation, bandit pull and
-//! update record (their JSON, which keeps every f64 bit) and its final policy's bytes.
+//! Each fingerprint hashes a job's every training episode, evaluation and bandit pull
+//! (their JSON, which keeps every f64 bit) and its final policy's bytes — what training
+//! computes; a second hash covers its update records (the learners' diagnostics), which
+//! are as deterministic but may be extended without touching the first.
 
 use farm::algo::appo::Arms;
 use farm::algo::ppo::Rollout;
-use farm::algo::{self, Algorithm, RunConfig};
+use farm::algo::{self, Algorithm, RunConfig, TrainEvent};
 use farm::env::auv::world::Difficulty;
 use farm::env::{EnvConfig, EnvKind};
 use farm::nn::simd::SimdPath;
@@ -76,16 +78,22 @@ fn fnv1a(hash: &mut u64, bytes: &[u8]) {
 }
 
 fn fingerprint(config: &RunConfig) -> String {
-    let mut hash = 0xcbf2_9ce4_8422_2325u64;
-    let mut events = 0usize;
+    let (mut hash, mut updates_hash) = (0xcbf2_9ce4_8422_2325u64, 0xcbf2_9ce4_8422_2325u64);
+    let (mut events, mut updates) = (0usize, 0usize);
     let outcome = algo::train(config, &mut |event| {
-        fnv1a(&mut hash, &serde_json::to_vec(&event).unwrap());
-        events += 1;
+        let bytes = serde_json::to_vec(&event).unwrap();
+        if let TrainEvent::Update(_) = event {
+            fnv1a(&mut updates_hash, &bytes);
+            updates += 1;
+        } else {
+            fnv1a(&mut hash, &bytes);
+            events += 1;
+        }
         ControlFlow::Continue(())
     })
     .expect("the fingerprint job trains");
     fnv1a(&mut hash, &outcome.policy.to_blob());
-    format!("{hash:016x} ({events} events)")
+    format!("{hash:016x} ({events} events), updates {updates_hash:016x} ({updates})")
 }
 
 fn fingerprints_file() -> PathBuf {

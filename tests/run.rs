@@ -125,6 +125,40 @@ fn one_worker_and_two_workers_store_identical_episodes() {
     assert_eq!(contents(&manifest, &two), b);
 }
 
+/// The `updates` table holds exactly the diagnostics each learner sent, in order, for PPO,
+/// APPO and SAC (a job's own columns filled, the other learner's NULL).
+#[test]
+fn the_store_keeps_every_update_record_a_learner_sends() {
+    let dir = scratch("updates");
+    let manifest = long_jobs_manifest(&dir);
+    let text = std::fs::read_to_string(&manifest)
+        .unwrap()
+        .replace("300000", "2048")
+        .replace("8000", "1200");
+    std::fs::write(&manifest, text).unwrap();
+    let db = dir.join("updates.sqlite");
+    assert!(run(&manifest, &db, "2").status.success());
+    let store = Store::open_read_only(&db).unwrap();
+    let mut learners = std::collections::BTreeSet::new();
+    for job in jobs_of(&manifest) {
+        let mut sent = Vec::new();
+        farm::algo::train(&job.config, &mut |event| {
+            if let farm::algo::TrainEvent::Update(u) = event {
+                sent.push(u);
+            }
+            std::ops::ControlFlow::Continue(())
+        })
+        .unwrap();
+        let stored = store.updates(&job.key).unwrap();
+        assert!(!stored.is_empty(), "{}", job.key);
+        // Debug text, so that a NaN (stored as NULL) compares equal to itself.
+        assert_eq!(format!("{stored:?}"), format!("{sent:?}"), "{}", job.key);
+        learners.insert(format!("{:?}", job.config.algorithm));
+    }
+    assert_eq!(learners.len(), 3, "{learners:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn kill_minus_nine_at_any_point_then_resume_loses_and_duplicates_nothing() {
     let dir = scratch("kill");
@@ -887,11 +921,13 @@ fn long_jobs_manifest(dir: &Path) -> PathBuf {
     path
 }
 
-/// Everything a job stores but its timing: episodes, bandit pulls, final policy bits.
+/// Everything a job stores but its timing: episodes, bandit pulls, learner diagnostics,
+/// final policy bits.
 type JobRows = (
     String,
     Vec<farm::algo::EpisodeRecord>,
     Vec<farm::algo::BanditPullRecord>,
+    Vec<farm::algo::UpdateRecord>,
     Option<Vec<u8>>,
 );
 
@@ -906,6 +942,7 @@ fn all_rows(manifest: &Path, db: &Path) -> Vec<JobRows> {
                 job.key.clone(),
                 store.episodes(&job.key).unwrap(),
                 store.bandit_pulls(&job.key).unwrap(),
+                store.updates(&job.key).unwrap(),
                 store.policy(&job.key).unwrap(),
             )
         })

@@ -344,21 +344,113 @@ pub struct BanditPullRecord {
     pub counts: Vec<u64>,
 }
 
-/// Diagnostics of one policy update.
+/// Diagnostics of one policy update (PPO, APPO) or of the SAC gradient steps since the
+/// last record: what a researcher looks at first when a learner misbehaves. Computing
+/// them reads the update's numbers and never feeds back into training.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct UpdateRecord {
-    /// 0-based update index.
+    /// 0-based record index.
     pub update: u64,
     /// Training env steps so far.
     pub env_steps: u64,
-    /// Mean policy loss over the minibatches.
+    /// The learner's own diagnostics.
+    pub diagnostics: Diagnostics,
+}
+
+/// A learner's diagnostics, by learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Diagnostics {
+    /// PPO and APPO: one update of `epochs` passes over the rollout.
+    Ppo(PpoDiagnostics),
+    /// SAC: means over the gradient steps since the previous record.
+    Sac(SacDiagnostics),
+}
+
+impl Diagnostics {
+    /// Every quantity by name (the store's column names), in a fixed order.
+    pub fn scalars(&self) -> Vec<(&'static str, f64)> {
+        match self {
+            Diagnostics::Ppo(d) => vec![
+                ("policy_loss", d.policy_loss),
+                ("value_loss", d.value_loss),
+                ("entropy", d.entropy),
+                ("approx_kl", d.approx_kl),
+                ("old_approx_kl", d.old_approx_kl),
+                ("clip_fraction", d.clip_fraction),
+                ("explained_variance", d.explained_variance),
+                ("grad_norm", d.grad_norm),
+                ("learning_rate", d.learning_rate),
+                ("clip", d.clip),
+                ("epochs", d.epochs as f64),
+                ("minibatches", d.minibatches as f64),
+            ],
+            Diagnostics::Sac(d) => vec![
+                ("qf1_loss", d.qf1_loss),
+                ("qf2_loss", d.qf2_loss),
+                ("actor_loss", d.actor_loss),
+                ("alpha", d.alpha),
+                ("alpha_loss", d.alpha_loss),
+                ("mean_q", d.mean_q),
+                ("mean_log_prob", d.mean_log_prob),
+                ("gradient_steps", d.gradient_steps as f64),
+                ("actor_steps", d.actor_steps as f64),
+            ],
+        }
+    }
+}
+
+/// One PPO update, in CleanRL's names where it has them. Means are over the update's
+/// minibatch steps; the KL estimators are the last minibatch's (what `target_kl` checks).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PpoDiagnostics {
+    /// Mean clipped-surrogate loss (negated Eq. 20).
     pub policy_loss: f64,
-    /// Mean value (or Q) loss.
+    /// Mean value loss.
     pub value_loss: f64,
-    /// Mean entropy (PPO) or −log π (SAC).
+    /// Mean entropy of the Gaussian policy.
     pub entropy: f64,
-    /// PPO: approximate KL of the last epoch; SAC: the entropy coefficient α.
-    pub extra: f64,
+    /// mean((r − 1) − log r) of the last minibatch: the low-variance estimator.
+    pub approx_kl: f64,
+    /// mean(−log r) of the last minibatch: the naive estimator.
+    pub old_approx_kl: f64,
+    /// Fraction of samples with |r − 1| > ε, over every minibatch step.
+    pub clip_fraction: f64,
+    /// 1 − Var(R − V) / Var(R) over the rollout, with V before the update (NaN if Var(R) = 0).
+    pub explained_variance: f64,
+    /// Mean joint gradient norm (actor, log σ, critic) before `max_grad_norm` clipping.
+    pub grad_norm: f64,
+    /// Adam's learning rate for this update (after annealing).
+    pub learning_rate: f64,
+    /// The clip bound ε used (APPO: the bandit's arm).
+    pub clip: f64,
+    /// Epochs run (fewer than `update_epochs` when `target_kl` stopped them).
+    pub epochs: u32,
+    /// Minibatch steps taken.
+    pub minibatches: u32,
+}
+
+/// SAC's losses and estimates, means over `gradient_steps` critic steps (and the actor
+/// steps among them, every `policy_frequency`-th).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SacDiagnostics {
+    /// Mean squared TD error of Q1.
+    pub qf1_loss: f64,
+    /// Mean squared TD error of Q2.
+    pub qf2_loss: f64,
+    /// Mean actor loss α·log π − min(Q1, Q2).
+    pub actor_loss: f64,
+    /// The entropy coefficient α at the record.
+    pub alpha: f64,
+    /// Mean α loss −log α·(log π + H̄) (0 without autotuning).
+    pub alpha_loss: f64,
+    /// Mean of (Q1 + Q2)/2 on the replayed (s, a).
+    pub mean_q: f64,
+    /// Mean log π(a|s) of the actor's fresh actions.
+    pub mean_log_prob: f64,
+    /// Critic gradient steps covered.
+    pub gradient_steps: u64,
+    /// Actor gradient steps covered.
+    pub actor_steps: u64,
 }
 
 /// What a run reports while it trains.

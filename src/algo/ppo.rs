@@ -10,8 +10,8 @@
 
 use super::policy::{Policy, PolicyRef, command_from_unit};
 use super::{
-    Budget, Checkpoints, EpisodeRecord, EventSink, LearnerState, RunConfig, TrainError, TrainEvent,
-    TrainOutcome, UpdateRecord,
+    Budget, Checkpoints, Diagnostics, EpisodeRecord, EventSink, LearnerState, PpoDiagnostics,
+    RunConfig, TrainError, TrainEvent, TrainOutcome, UpdateRecord,
 };
 use crate::config::{ConfigError, check_hidden, check_positive, check_range};
 use crate::env::{Env, EnvKind, MAX_REWARD_TERMS};
@@ -202,12 +202,14 @@ impl PpoConfig {
 pub const MAX_ROLLOUT: usize = 1_000_000;
 
 /// Loss and diagnostics of the clipped surrogate on one minibatch.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SurrogateStats {
     /// mean_i max(−Aᵢ rᵢ, −Aᵢ clip(rᵢ, 1 − ε, 1 + ε)), the negated Eq. (20).
     pub loss: f32,
     /// mean((r − 1) − log r), the low-variance KL estimator CleanRL reports.
     pub approx_kl: f32,
+    /// mean(−log r), CleanRL's `old_approx_kl`.
+    pub old_approx_kl: f32,
     /// Fraction of samples with |r − 1| > ε.
     pub clip_fraction: f32,
 }
@@ -225,7 +227,7 @@ pub fn clipped_surrogate(
     d_new_log_prob: &mut [f32],
 ) -> SurrogateStats {
     let batch = new_log_prob.len() as f32;
-    let (mut loss, mut kl, mut clipped) = (0.0f64, 0.0f64, 0usize);
+    let (mut loss, mut kl, mut naive_kl, mut clipped) = (0.0f64, 0.0f64, 0.0f64, 0usize);
     for i in 0..new_log_prob.len() {
         let log_ratio = new_log_prob[i] - old_log_prob[i];
         let ratio = crate::math::expf(log_ratio);
@@ -239,13 +241,36 @@ pub fn clipped_surrogate(
             0.0
         };
         kl += ((ratio - 1.0) - log_ratio) as f64;
+        naive_kl -= log_ratio as f64;
         clipped += ((ratio - 1.0).abs() > clip) as usize;
     }
     SurrogateStats {
         loss: (loss / batch as f64) as f32,
         approx_kl: (kl / batch as f64) as f32,
+        old_approx_kl: (naive_kl / batch as f64) as f32,
         clip_fraction: clipped as f32 / batch,
     }
+}
+
+/// 1 − Var(R − V) / Var(R), CleanRL's explained variance of the critic's V against the
+/// GAE returns R (1: perfect; 0: no better than a constant; NaN when R is constant).
+pub fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
+    let n = values.len() as f64;
+    let (mut sum_r, mut sum_e) = (0.0f64, 0.0f64);
+    for (&v, &r) in values.iter().zip(returns) {
+        sum_r += r as f64;
+        sum_e += (r - v) as f64;
+    }
+    let (mean_r, mean_e) = (sum_r / n, sum_e / n);
+    let (mut var_r, mut var_e) = (0.0f64, 0.0f64);
+    for (&v, &r) in values.iter().zip(returns) {
+        var_r += (r as f64 - mean_r).powi(2);
+        var_e += ((r - v) as f64 - mean_e).powi(2);
+    }
+    if var_r == 0.0 {
+        return f64::NAN;
+    }
+    1.0 - var_e / var_r
 }
 
 /// The value loss ½·mean((V − R)²), or with `clip` = Some(ε) SB3's clipped form
@@ -805,15 +830,18 @@ impl Ppo {
         let (mb_size, epochs, norm_adv) =
             (config.minibatch_size, config.update_epochs, config.norm_adv);
         let (max_grad_norm, target_kl) = (config.max_grad_norm, config.target_kl);
-        let (mut pg_sum, mut v_sum, mut ent_sum, mut approx_kl, mut minibatches) =
-            (0.0, 0.0, 0.0, 0.0f32, 0);
+        let explained_variance = explained_variance(&self.values[..len], &self.returns[..len]);
+        let (mut pg_sum, mut v_sum, mut ent_sum, mut clipped_sum, mut norm_sum) =
+            (0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut last, mut minibatches, mut epochs_run) = (SurrogateStats::default(), 0u32, 0u32);
         // Taken out while the minibatch steps borrow the learner; put back below.
         let mut all_indices = std::mem::take(&mut self.indices);
         let indices = &mut all_indices[..len];
         for (i, slot) in indices.iter_mut().enumerate() {
             *slot = i as u32;
         }
-        'epochs: for _ in 0..epochs {
+        for _ in 0..epochs {
+            epochs_run += 1;
             shuffle(indices, &mut self.minibatch_rng);
             for chunk in indices.chunks(mb_size) {
                 let m = chunk.len();
@@ -847,7 +875,7 @@ impl Ppo {
                         env_steps: self.env_steps,
                     });
                 }
-                clip_grad_norm(
+                let grad_norm = clip_grad_norm(
                     &mut [
                         &mut self.actor_grads,
                         &mut self.log_std_grads,
@@ -865,21 +893,34 @@ impl Ppo {
                 pg_sum += surrogate.loss as f64;
                 v_sum += v_loss as f64;
                 ent_sum += entropy as f64;
-                approx_kl = surrogate.approx_kl;
+                clipped_sum += surrogate.clip_fraction as f64;
+                norm_sum += grad_norm as f64;
+                last = surrogate;
                 minibatches += 1;
             }
-            if target_kl.is_some_and(|target| approx_kl > target) {
-                break 'epochs;
+            if target_kl.is_some_and(|target| last.approx_kl > target) {
+                break;
             }
         }
         self.indices = all_indices;
+        let steps = minibatches.max(1) as f64;
         let record = UpdateRecord {
             update: self.updates,
             env_steps: self.env_steps,
-            policy_loss: pg_sum / minibatches as f64,
-            value_loss: v_sum / minibatches as f64,
-            entropy: ent_sum / minibatches as f64,
-            extra: approx_kl as f64,
+            diagnostics: Diagnostics::Ppo(PpoDiagnostics {
+                policy_loss: pg_sum / steps,
+                value_loss: v_sum / steps,
+                entropy: ent_sum / steps,
+                approx_kl: last.approx_kl as f64,
+                old_approx_kl: last.old_approx_kl as f64,
+                clip_fraction: clipped_sum / steps,
+                explained_variance,
+                grad_norm: norm_sum / steps,
+                learning_rate: as_written(lr),
+                clip: as_written(clip),
+                epochs: epochs_run,
+                minibatches,
+            }),
         };
         self.updates += 1;
         Ok(record)
@@ -971,6 +1012,12 @@ impl Ppo {
     pub(crate) fn schedule_position(&self) -> u64 {
         self.envs[0].schedule_position()
     }
+}
+
+/// An f32 setting as the f64 its shortest decimal form denotes (0.2, not 0.200000003),
+/// for diagnostics a reader compares with the config.
+fn as_written(x: f32) -> f64 {
+    x.to_string().parse().unwrap_or(x as f64)
 }
 
 /// Fisher–Yates, from the run's minibatch stream.

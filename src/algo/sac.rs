@@ -7,8 +7,8 @@
 
 use super::policy::Policy;
 use super::{
-    Checkpoints, EpisodeRecord, EventSink, LearnerState, RunConfig, TrainError, TrainEvent,
-    TrainOutcome, UpdateRecord,
+    Checkpoints, Diagnostics, EpisodeRecord, EventSink, LearnerState, RunConfig, SacDiagnostics,
+    TrainError, TrainEvent, TrainOutcome, UpdateRecord,
 };
 use crate::config::{ConfigError, check_hidden, check_positive, check_range};
 use crate::env::{Env, EnvKind, MAX_REWARD_TERMS};
@@ -56,7 +56,16 @@ pub struct SacConfig {
     pub target_entropy: Option<f32>,
     /// Adam ε (PyTorch's default 1e-8).
     pub adam_eps: f32,
+    /// A diagnostics record ([`SacDiagnostics`]) every this many env steps; unset means
+    /// [`DEFAULT_LOG_EVERY`]. It changes what is stored, never what is learned; left out of
+    /// the config (and so of the job key) while unset.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub log_every: Option<u64>,
 }
+
+/// Env steps between two SAC diagnostics records by default: a 1000-episode AUV run
+/// (≈ 0.3–1 M steps) stores a few thousand, a Pendulum run one per episode or so.
+pub const DEFAULT_LOG_EVERY: u64 = 250;
 
 impl Default for SacConfig {
     fn default() -> Self {
@@ -77,6 +86,7 @@ impl Default for SacConfig {
             autotune: true,
             target_entropy: None,
             adam_eps: 1e-8,
+            log_every: None,
         }
     }
 }
@@ -127,6 +137,12 @@ impl SacConfig {
         }
         check_positive("alpha", self.alpha as f64)?;
         check_positive("adam_eps", self.adam_eps as f64)?;
+        if self.log_every == Some(0) {
+            return Err(ConfigError::new(
+                "log_every",
+                "log_every must be a positive number of env steps",
+            ));
+        }
         Ok(())
     }
 }
@@ -334,11 +350,39 @@ struct Sac {
 /// Running sums of losses between two [`UpdateRecord`]s.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 struct LossSums {
-    q: f64,
+    qf1: f64,
+    qf2: f64,
+    mean_q: f64,
     actor: f64,
-    entropy: f64,
+    log_prob: f64,
+    alpha_loss: f64,
     actor_steps: u64,
     steps: u64,
+}
+
+impl LossSums {
+    /// Their means, as the record sent at `alpha`.
+    fn diagnostics(&self, alpha: f32) -> SacDiagnostics {
+        let (steps, actor_steps) = (self.steps.max(1) as f64, self.actor_steps.max(1) as f64);
+        SacDiagnostics {
+            qf1_loss: self.qf1 / steps,
+            qf2_loss: self.qf2 / steps,
+            actor_loss: self.actor / actor_steps,
+            alpha: alpha as f64,
+            alpha_loss: self.alpha_loss / actor_steps,
+            mean_q: self.mean_q / steps,
+            mean_log_prob: self.log_prob / actor_steps,
+            gradient_steps: self.steps,
+            actor_steps: self.actor_steps,
+        }
+    }
+}
+
+/// The critic step's mean squared errors and its mean Q on the replayed (s, a).
+struct CriticLosses {
+    qf1: f64,
+    qf2: f64,
+    mean_q: f64,
 }
 
 /// SB3's entropy-coefficient loss −log α · (mean log π + H̄) and its gradient with
@@ -523,17 +567,19 @@ impl Sac {
                 self.batch.rewards[j] + (1.0 - self.batch.terminated[j]) * gamma * min_q;
         }
 
-        let q_loss = self.critic_gradients();
+        let losses = self.critic_gradients();
         self.qf1_opt.step(&mut self.qf1.params, &self.q1_grads);
         self.qf2_opt.step(&mut self.qf2.params, &self.q2_grads);
-        if !q_loss.is_finite() {
+        if !(losses.qf1 + losses.qf2).is_finite() {
             return Err(TrainError::NonFinite {
                 what: "SAC critic loss",
                 update: global_step,
                 env_steps: global_step,
             });
         }
-        sums.q += q_loss;
+        sums.qf1 += losses.qf1;
+        sums.qf2 += losses.qf2;
+        sums.mean_q += losses.mean_q;
         sums.steps += 1;
 
         // Delayed policy updates, compensated by doing `policy_frequency` of them.
@@ -559,23 +605,32 @@ impl Sac {
 
     /// The critic loss mse(Q1(s, a), y) + mse(Q2(s, a), y) of the batch against the
     /// targets y, its gradients in `q1_grads` and `q2_grads`; ∂/∂Qᵢ = 2(Qᵢ − y)/B.
-    fn critic_gradients(&mut self) -> f64 {
+    fn critic_gradients(&mut self) -> CriticLosses {
         let b = self.config.batch_size;
         self.fill_q_input(false, false, b);
-        let mut q_loss = 0.0f64;
-        for (q, grads, scratch) in [
+        let mut losses = [0.0f64; 2];
+        let mut q_sum = 0.0f64;
+        for ((q, grads, scratch), loss) in [
             (&self.qf1, &mut self.q1_grads, &mut self.q1_scratch),
             (&self.qf2, &mut self.q2_grads, &mut self.q2_scratch),
-        ] {
+        ]
+        .into_iter()
+        .zip(&mut losses)
+        {
             let values = q.forward(&self.q_input, b, scratch);
             for j in 0..b {
                 let error = values[j] - self.targets[j];
-                q_loss += (error * error) as f64 / b as f64;
+                *loss += (error * error) as f64 / b as f64;
+                q_sum += values[j] as f64;
                 self.d_q[j] = 2.0 * error / b as f32;
             }
             q.backward(scratch, &self.d_q, Some(grads), None);
         }
-        q_loss
+        CriticLosses {
+            qf1: losses[0],
+            qf2: losses[1],
+            mean_q: q_sum / (2 * b) as f64,
+        }
     }
 
     /// One actor step on fresh noise, then α.
@@ -592,11 +647,12 @@ impl Sac {
             });
         }
         sums.actor += actor_loss;
-        sums.entropy += -mean_log_prob;
+        sums.log_prob += mean_log_prob;
         sums.actor_steps += 1;
         if self.config.autotune {
-            let (_, grad) =
+            let (loss, grad) =
                 alpha_loss(self.log_alpha[0], mean_log_prob as f32, self.target_entropy);
+            sums.alpha_loss += loss as f64;
             self.alpha_opt.step(&mut self.log_alpha, &[grad]);
         }
         Ok(())
@@ -680,6 +736,7 @@ pub fn train(
     let (mut episode_return, mut episode_length) = (0.0f64, 0u32);
     let mut episode_terms = [0.0; MAX_REWARD_TERMS];
     let mut sums = LossSums::default();
+    let log_every = sac.config.log_every.unwrap_or(DEFAULT_LOG_EVERY);
     match resume {
         Some(state) => {
             let fits = state.actor.num_params() == sac.actor.num_params()
@@ -793,19 +850,6 @@ pub fn train(
             episodes += 1;
             (episode_return, episode_length, episode_terms) = (0.0, 0, [0.0; MAX_REWARD_TERMS]);
             stop |= sink(TrainEvent::EpisodeFinished(record)).is_break();
-            if sums.steps > 0 {
-                let record = UpdateRecord {
-                    update: updates,
-                    env_steps,
-                    policy_loss: sums.actor / sums.actor_steps.max(1) as f64,
-                    value_loss: sums.q / sums.steps as f64,
-                    entropy: sums.entropy / sums.actor_steps.max(1) as f64,
-                    extra: sac.alpha() as f64,
-                };
-                updates += 1;
-                sums = LossSums::default();
-                stop |= sink(TrainEvent::Update(record)).is_break();
-            }
             sac.env.reset(&mut sac.reset_rng, &mut obs);
         } else {
             obs.copy_from_slice(&next_obs);
@@ -824,7 +868,26 @@ pub fn train(
                 sac.gradient_step(global_step, &mut sums)?;
             }
         }
-        if run.budget.exhausted(episodes, env_steps) {
+        let exhausted = run.budget.exhausted(episodes, env_steps);
+        if sums.steps > 0 && (exhausted || env_steps.is_multiple_of(log_every)) {
+            let record = UpdateRecord {
+                update: updates,
+                env_steps,
+                diagnostics: Diagnostics::Sac(sums.diagnostics(sac.alpha())),
+            };
+            updates += 1;
+            sums = LossSums::default();
+            if sink(TrainEvent::Update(record)).is_break() && !exhausted {
+                return Ok(TrainOutcome {
+                    policy: sac.policy(),
+                    episodes,
+                    env_steps,
+                    eval_steps: 0,
+                    stopped: true,
+                });
+            }
+        }
+        if exhausted {
             return Ok(TrainOutcome {
                 policy: sac.policy(),
                 episodes,
@@ -934,7 +997,11 @@ mod tests {
             (&q2, |s| &mut s.qf2.params, "Q2"),
         ];
         for (analytic, params, what) in twins {
-            let tally = check(&mut sac, analytic, params, |s| s.critic_gradients(), what);
+            let loss = |s: &mut Sac| {
+                let losses = s.critic_gradients();
+                losses.qf1 + losses.qf2
+            };
+            let tally = check(&mut sac, analytic, params, loss, what);
             assert_mostly_checked(tally, [3, 4], what);
         }
     }

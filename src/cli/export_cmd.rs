@@ -109,7 +109,7 @@ fn begin_run(writer: &mut EventWriter, key: &str, config: &str, wall_time: f64) 
         .unwrap_or_default()
 }
 
-/// The event file of one job: its config, then its episodes, evaluations and pulls.
+/// The event file of one job: its config, then its episodes, evaluations, updates and pulls.
 fn job_events(store: &Store, job: &JobRow, wall_time: f64) -> Result<Vec<u8>> {
     let mut writer = EventWriter::new(wall_time);
     let config = store
@@ -126,6 +126,12 @@ fn job_events(store: &Store, job: &JobRow, wall_time: f64) -> Result<Vec<u8>> {
     for e in store.evaluations(&job.key)? {
         steps_at_update.insert(e.update, e.env_steps as i64);
         tags::evaluation(&mut writer, &e, wall_time);
+    }
+    for u in store.updates(&job.key)? {
+        steps_at_update
+            .entry(u.update)
+            .or_insert(u.env_steps as i64);
+        tags::update(&mut writer, &u, wall_time);
     }
     for p in store.bandit_pulls(&job.key)? {
         let step = steps_at_update

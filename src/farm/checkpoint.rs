@@ -24,8 +24,9 @@ use std::path::{Path, PathBuf};
 
 /// The file's first eight bytes.
 pub const MAGIC: &[u8; 8] = b"FARMCKP\0";
-/// The format this build writes and reads (2: the payload carries the numerics revision).
-pub const FORMAT: u32 = 2;
+/// The format this build writes and reads (2: the payload carries the numerics revision;
+/// 3: update events carry each learner's diagnostics).
+pub const FORMAT: u32 = 3;
 const HEADER: usize = 56;
 
 /// What a resumed job needs: the learner's state, and every event the run had sent

@@ -16,7 +16,10 @@
 use super::manifest::{Job, Manifest};
 use super::shard::{Partition, Shard};
 use crate::algo::trajectory::TrajectoryRecord;
-use crate::algo::{BanditPullRecord, EpisodeRecord, EvaluationRecord, RunConfig, TrainEvent};
+use crate::algo::{
+    BanditPullRecord, Diagnostics, EpisodeRecord, EvaluationRecord, PpoDiagnostics, RunConfig,
+    SacDiagnostics, TrainEvent, UpdateRecord,
+};
 use crate::env::{EnvConfig, Outcome};
 use rayon::prelude::*;
 use sqlx::sqlite::{
@@ -1111,6 +1114,69 @@ impl Store {
         }))
     }
 
+    /// The stored learner diagnostics of a job, in update order (none before schema 7).
+    pub fn updates(&self, key: &str) -> Result<Vec<UpdateRecord>, StoreError> {
+        if self.schema < 7 {
+            return Ok(Vec::new());
+        }
+        let rows = self.job_rows(
+            "SELECT update_index, env_steps, learner,
+                    policy_loss, value_loss, entropy, approx_kl, old_approx_kl, clip_fraction,
+                    explained_variance, grad_norm, learning_rate, clip, epochs, minibatches,
+                    qf1_loss, qf2_loss, actor_loss, alpha, alpha_loss, mean_q, mean_log_prob,
+                    gradient_steps, actor_steps
+                     FROM updates WHERE job = ? ORDER BY update_index",
+            key,
+        )?;
+        // NULL is a value that was undefined (NaN) when it was written.
+        let real =
+            |r: &sqlx::sqlite::SqliteRow, i: usize| r.get::<Option<f64>, _>(i).unwrap_or(f64::NAN);
+        let int = |r: &sqlx::sqlite::SqliteRow, i: usize| r.get::<Option<i64>, _>(i).unwrap_or(0);
+        rows.iter()
+            .map(|r| {
+                let learner: String = r.get(2);
+                let diagnostics = match learner.as_str() {
+                    "ppo" => Diagnostics::Ppo(PpoDiagnostics {
+                        policy_loss: real(r, 3),
+                        value_loss: real(r, 4),
+                        entropy: real(r, 5),
+                        approx_kl: real(r, 6),
+                        old_approx_kl: real(r, 7),
+                        clip_fraction: real(r, 8),
+                        explained_variance: real(r, 9),
+                        grad_norm: real(r, 10),
+                        learning_rate: real(r, 11),
+                        clip: real(r, 12),
+                        epochs: int(r, 13) as u32,
+                        minibatches: int(r, 14) as u32,
+                    }),
+                    "sac" => Diagnostics::Sac(SacDiagnostics {
+                        qf1_loss: real(r, 15),
+                        qf2_loss: real(r, 16),
+                        actor_loss: real(r, 17),
+                        alpha: real(r, 18),
+                        alpha_loss: real(r, 19),
+                        mean_q: real(r, 20),
+                        mean_log_prob: real(r, 21),
+                        gradient_steps: int(r, 22) as u64,
+                        actor_steps: int(r, 23) as u64,
+                    }),
+                    other => {
+                        return Err(StoreError::Other {
+                            path: self.path.clone(),
+                            message: format!("job {key}: unknown learner {other:?} in updates"),
+                        });
+                    }
+                };
+                Ok(UpdateRecord {
+                    update: r.get::<i64, _>(0) as u64,
+                    env_steps: r.get::<i64, _>(1) as u64,
+                    diagnostics,
+                })
+            })
+            .collect()
+    }
+
     /// The stored trajectories of a job, by layout.
     pub fn trajectories(&self, key: &str) -> Result<Vec<TrajectoryRecord>, StoreError> {
         if self.schema < 2 {
@@ -1403,10 +1469,11 @@ pub struct MergeStats {
 }
 
 /// The tables holding a job's results, keyed by `job`.
-const RESULT_TABLES: [&str; 6] = [
+const RESULT_TABLES: [&str; 7] = [
     "episodes",
     "evaluations",
     "bandit_pulls",
+    "updates",
     "trajectories",
     "summaries",
     "policies",
@@ -1611,6 +1678,7 @@ async fn discard_partial(tx: &mut Transaction<'_, Sqlite>, key: &str) -> Result<
         "DELETE FROM episodes WHERE job = ?",
         "DELETE FROM evaluations WHERE job = ?",
         "DELETE FROM bandit_pulls WHERE job = ?",
+        "DELETE FROM updates WHERE job = ?",
         "DELETE FROM summaries WHERE job = ?",
         "DELETE FROM trajectories WHERE job = ?",
         "DELETE FROM policies WHERE job = ?",
@@ -1689,10 +1757,44 @@ async fn insert_event(
             .execute(&mut **tx)
             .await?;
         }
-        TrainEvent::Update(_) => {}
+        TrainEvent::Update(u) => {
+            let (learner, sql) = match u.diagnostics {
+                Diagnostics::Ppo(_) => ("ppo", PPO_UPDATE_INSERT.as_str()),
+                Diagnostics::Sac(_) => ("sac", SAC_UPDATE_INSERT.as_str()),
+            };
+            let mut query = sqlx::query(sql)
+                .bind(key)
+                .bind(u.update as i64)
+                .bind(u.env_steps as i64)
+                .bind(learner);
+            // SQLite stores NaN as NULL anyway; an INTEGER column keeps a whole f64 as an integer.
+            for (_, value) in u.diagnostics.scalars() {
+                query = query.bind(value);
+            }
+            query.execute(&mut **tx).await?;
+        }
     }
     Ok(())
 }
+
+/// `INSERT INTO updates` of a learner's columns, in [`Diagnostics::scalars`]' order.
+fn update_insert(diagnostics: Diagnostics) -> String {
+    let names: Vec<&str> = diagnostics
+        .scalars()
+        .iter()
+        .map(|(name, _)| *name)
+        .collect();
+    format!(
+        "INSERT INTO updates (job, update_index, env_steps, learner, {}) VALUES (?, ?, ?, ?{})",
+        names.join(", "),
+        ", ?".repeat(names.len())
+    )
+}
+
+static PPO_UPDATE_INSERT: std::sync::LazyLock<String> =
+    std::sync::LazyLock::new(|| update_insert(Diagnostics::Ppo(Default::default())));
+static SAC_UPDATE_INSERT: std::sync::LazyLock<String> =
+    std::sync::LazyLock::new(|| update_insert(Diagnostics::Sac(Default::default())));
 
 /// FNV-1a-64 of a text, in hex (the manifest's fingerprint).
 fn text_hash(text: &str) -> String {
