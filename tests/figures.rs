@@ -60,12 +60,13 @@ fn dir_of(db: &Path, name: &str) -> PathBuf {
     dir
 }
 
-const FIGURES: [&str; 5] = [
+const FIGURES: [&str; 6] = [
     "fig3_reward_curves",
     "fig4_trajectories",
     "fig5_mean_variance",
     "bandit_pulls",
     "bandit_values",
+    "diagnostics_ppo",
 ];
 
 #[test]
@@ -309,7 +310,7 @@ fn html_report(db: &Path) -> PathBuf {
 fn the_html_report_is_one_self_contained_page_with_every_figure() {
     let page = std::fs::read_to_string(html_report(fixture())).unwrap();
     assert_eq!(page.matches("<figure").count(), FIGURES.len());
-    assert!(page.contains("data-figures=\"5\""));
+    assert!(page.contains(&format!("data-figures=\"{}\"", FIGURES.len())));
     assert!(
         page.contains("tiny AUV sweep for the figure tests"),
         "manifest missing"

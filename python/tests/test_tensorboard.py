@@ -1,5 +1,6 @@
 """`farm export tensorboard` read back by TensorBoard's own reader: every episode,
-evaluation and bandit pull of a small sweep is a scalar, the config a text tensor."""
+evaluation, bandit pull and learner update of a small sweep is a scalar, the config a
+text tensor."""
 
 import json
 import sqlite3
@@ -21,7 +22,9 @@ def run_small_sweep(tmp_path, name, variants, *run_args):
         "base": {"algorithm": "appo", "env": {"kind": "auv", "max_episode_steps": 60},
                  "budget": {"episodes": 6},
                  "ppo": {"hidden": [8], "rollout": {"steps": 64}},
-                 "appo": {"arms": "arms6", "eval_episodes": 1}},
+                 "appo": {"arms": "arms6", "eval_episodes": 1},
+                 "sac": {"hidden": [8], "batch_size": 16, "learning_starts": 50,
+                         "log_every": 40}},
         "grid": {"seed": [0, 1]},
         "variants": variants,
     }))
@@ -31,15 +34,20 @@ def run_small_sweep(tmp_path, name, variants, *run_args):
     return db
 
 
-def test_exported_runs_hold_every_episode_evaluation_and_pull(tmp_path):
-    db = run_small_sweep(tmp_path, "tb", [{"name": "ppo", "set": {"algorithm": "ppo"}}])
+# The diagnostic every record of a learner has, and the store's column for it.
+UPDATE_TAG = {"ppo": "train/approx_kl", "appo": "train/approx_kl", "sac": "train/qf1_loss"}
+
+
+def test_exported_runs_hold_every_episode_evaluation_pull_and_update(tmp_path):
+    db = run_small_sweep(tmp_path, "tb", [{"name": "ppo", "set": {"algorithm": "ppo"}},
+                                          {"name": "sac", "set": {"algorithm": "sac"}}])
     out = tmp_path / "logs"
     subprocess.run(
         [farm_bin(), "export", "tensorboard", "--db", str(db), "--out", str(out)], check=True
     )
     con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
     runs = sorted((out / "tb").iterdir())
-    assert len(runs) == 4, runs
+    assert len(runs) == 6, runs
     for run in runs:
         key_prefix = run.name.rsplit(",", 1)[1]
         (key,) = con.execute("SELECT key FROM jobs WHERE key LIKE ?", (key_prefix + "%",)).fetchone()
@@ -58,7 +66,14 @@ def test_exported_runs_hold_every_episode_evaluation_and_pull(tmp_path):
             "SELECT env_steps FROM episodes WHERE job = ? ORDER BY episode", (key,))]
         assert [e.step for e in returns] == steps
         assert "episode/reward/goal" in scalars
-        if run.name.startswith("ppo"):
+        variant = run.name.split(",")[0]
+        variant = "appo" if variant == "base" else variant
+        assert count("updates") > 0
+        updates = acc.Scalars(UPDATE_TAG[variant])
+        assert len(updates) == count("updates")
+        assert [e.step for e in updates] == [s for (s,) in con.execute(
+            "SELECT env_steps FROM updates WHERE job = ? ORDER BY update_index", (key,))]
+        if variant != "appo":
             assert "eval/mean_return" not in scalars and "bandit/clip" not in scalars
         else:
             assert count("evaluations") > 0
@@ -70,8 +85,7 @@ def test_exported_runs_hold_every_episode_evaluation_and_pull(tmp_path):
 
 def test_a_live_run_writes_the_same_runs_and_its_updates(tmp_path):
     """`farm run --tensorboard DIR` writes while the jobs train: the same episodes,
-    evaluations and pulls as an export of the finished store, plus every update's
-    losses (which the store does not keep)."""
+    evaluations, pulls and updates as an export of the finished store."""
     live = tmp_path / "live-logs"
     db = run_small_sweep(tmp_path, "live", [], "--tensorboard", str(live))
     exported = tmp_path / "exported"
@@ -88,7 +102,11 @@ def test_a_live_run_writes_the_same_runs_and_its_updates(tmp_path):
             )
             acc.Reload()
             read.append(acc)
-        for tag in ["episode/return", "episode/success", "eval/mean_return", "bandit/clip"]:
+        tags = read[0].Tags()["scalars"]
+        assert sorted(tags) == sorted(read[1].Tags()["scalars"])
+        for tag in ["episode/return", "episode/success", "eval/mean_return", "bandit/clip",
+                    "train/approx_kl", "train/clip_fraction", "train/explained_variance"]:
+            assert tag in tags, tag
+        for tag in tags:
             a, b = (acc.Scalars(tag) for acc in read)
             assert [(e.step, e.value) for e in a] == [(e.step, e.value) for e in b], tag
-        assert len(read[0].Scalars("train/policy_loss")) >= 1

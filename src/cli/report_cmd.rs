@@ -54,6 +54,11 @@ pub struct ReportArgs {
     /// second half of each run, and each arm's pulls and mean reward with an interval.
     #[arg(long)]
     bandit: bool,
+    /// Add the learners' diagnostics per group: each run's mean over its last 10 % of
+    /// updates (approx-KL, clip fraction, entropy, explained variance, …; SAC: Q losses,
+    /// α, mean Q, …), averaged over the group's runs.
+    #[arg(long, visible_alias = "updates")]
+    diagnostics: bool,
     #[command(flatten)]
     bootstrap: BootstrapArgs,
     /// Also write one self-contained HTML page (manifest, tables, statistics, figures).
@@ -412,6 +417,76 @@ pub(crate) fn bandit_rows(
     Ok((groups, arms))
 }
 
+/// The diagnostics of each group of `jobs` whose runs stored update records, as rows:
+/// PPO-family groups, then SAC groups (their columns differ); values to three
+/// significant digits.
+pub(crate) fn diagnostics_rows(
+    store: &Store,
+    sweep: &str,
+    jobs: &[JobRow],
+    dims: &[String],
+) -> Result<(Vec<Value>, Vec<Value>)> {
+    use crate::report::diagnostics::{Learner, TAIL, group_diagnostics, significant};
+    let (mut ppo, mut sac) = (Vec::new(), Vec::new());
+    for g in report::group(jobs, dims) {
+        let runs = g
+            .jobs
+            .iter()
+            .filter(|j| j.summary.is_some())
+            .map(|j| store.updates(&j.key))
+            .collect::<Result<Vec<_>, _>>()?;
+        let Some(summary) = group_diagnostics(&runs, TAIL) else {
+            continue;
+        };
+        let mut row = serde_json::Map::new();
+        row.insert("sweep".into(), json!(sweep));
+        row.insert("group".into(), json!(g.label));
+        row.insert("runs".into(), json!(summary.runs));
+        row.insert("updates_per_run".into(), json!(summary.records_per_run));
+        for (name, value) in &summary.means {
+            // NaN has no JSON form: an empty cell.
+            let value = significant(*value, 3);
+            row.insert(
+                (*name).into(),
+                if value.is_finite() {
+                    json!(value)
+                } else {
+                    Value::Null
+                },
+            );
+        }
+        match summary.learner {
+            Learner::Ppo => ppo.push(Value::Object(row)),
+            Learner::Sac => sac.push(Value::Object(row)),
+        }
+    }
+    Ok((ppo, sac))
+}
+
+/// The diagnostics columns of each learner's table, after sweep, group, runs and
+/// updates per run (the counters per record are left out).
+const PPO_DIAGNOSTICS: [&str; 10] = [
+    "approx_kl",
+    "old_approx_kl",
+    "clip_fraction",
+    "entropy",
+    "policy_loss",
+    "value_loss",
+    "explained_variance",
+    "grad_norm",
+    "clip",
+    "epochs",
+];
+const SAC_DIAGNOSTICS: [&str; 7] = [
+    "qf1_loss",
+    "qf2_loss",
+    "actor_loss",
+    "alpha",
+    "alpha_loss",
+    "mean_q",
+    "mean_log_prob",
+];
+
 /// The statistics of one sweep as rows: one per group, then one per ordered pair.
 pub(crate) fn statistics_rows(sweep: &str, statistics: &Statistics) -> (Vec<Value>, Vec<Value>) {
     let interval = |row: &mut serde_json::Map<String, Value>, name: &str, i: &Interval| {
@@ -465,6 +540,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     let mut pair_stats: Vec<Value> = Vec::new();
     let mut bandit_groups: Vec<Value> = Vec::new();
     let mut bandit_arms: Vec<Value> = Vec::new();
+    let (mut ppo_diagnostics, mut sac_diagnostics) = (Vec::new(), Vec::new());
     let mut sections = Vec::new();
     for sweep in chosen_sweeps(&store, &args.db, &args.sweep)? {
         let jobs = store.jobs(&sweep)?;
@@ -484,6 +560,11 @@ pub fn report(args: &ReportArgs) -> Result<()> {
             let (groups, arms) = bandit_rows(&store, &sweep, &jobs, &dims, &bootstrap)?;
             bandit_groups.extend(groups);
             bandit_arms.extend(arms);
+        }
+        if args.diagnostics {
+            let (ppo, sac) = diagnostics_rows(&store, &sweep, &jobs, &dims)?;
+            ppo_diagnostics.extend(ppo);
+            sac_diagnostics.extend(sac);
         }
         if args.html.is_some() {
             let options = FigureOptions {
@@ -506,7 +587,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     }
     let mut out = std::io::stdout().lock();
     match args.format {
-        Format::Json if args.stats || args.bandit => {
+        Format::Json if args.stats || args.bandit || args.diagnostics => {
             let mut object = serde_json::Map::new();
             object.insert("groups".into(), json!(rows));
             if args.stats {
@@ -516,6 +597,10 @@ pub fn report(args: &ReportArgs) -> Result<()> {
             if args.bandit {
                 object.insert("bandit".into(), json!(bandit_groups));
                 object.insert("bandit_arms".into(), json!(bandit_arms));
+            }
+            if args.diagnostics {
+                object.insert("diagnostics_ppo".into(), json!(ppo_diagnostics));
+                object.insert("diagnostics_sac".into(), json!(sac_diagnostics));
             }
             writeln!(out, "{}", serde_json::to_string_pretty(&object)?)?
         }
@@ -577,6 +662,35 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                     ),
                 ]);
             }
+            let mut diagnostics_columns = Vec::new();
+            if args.diagnostics {
+                let leading = ["sweep", "group", "runs", "updates_per_run"];
+                for (learner, rows, names) in [
+                    ("PPO and APPO", &ppo_diagnostics, &PPO_DIAGNOSTICS[..]),
+                    ("SAC", &sac_diagnostics, &SAC_DIAGNOSTICS[..]),
+                ] {
+                    if rows.is_empty() {
+                        continue;
+                    }
+                    let columns: Vec<String> =
+                        leading.iter().chain(names).map(|c| c.to_string()).collect();
+                    diagnostics_columns.extend(names.iter().map(|c| c.to_string()));
+                    blocks.push((
+                        format!(
+                            "{learner} diagnostics: each run's mean over its last {:.0} % of updates, averaged over the group's runs (docs/STORE.md, `updates`):",
+                            100.0 * crate::report::diagnostics::TAIL
+                        ),
+                        rows,
+                        columns,
+                    ));
+                }
+                if ppo_diagnostics.is_empty() && sac_diagnostics.is_empty() {
+                    writeln!(
+                        out,
+                        "\nNo update diagnostics: the store's jobs were finished by a farm that did not record them (schema < 7)."
+                    )?;
+                }
+            }
             // Markdown captions each table; CSV separates the blocks by a blank line.
             for (caption, rows, columns) in blocks {
                 if markdown {
@@ -584,7 +698,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                 } else {
                     writeln!(out)?;
                 }
-                write_table(&mut out, rows, &columns, markdown, &[])?;
+                write_table(&mut out, rows, &columns, markdown, &diagnostics_columns)?;
             }
         }
     }

@@ -7,6 +7,7 @@
 pub mod bandit;
 pub mod bars;
 pub mod curves;
+pub mod diagnostics;
 pub mod png;
 pub mod svg;
 pub mod trajectories;
@@ -165,6 +166,57 @@ pub fn sweep_figures(
             format!("Final value estimate of each arm — {sweep}"),
             |title| bandit::render_values(title, &runs),
         ));
+    }
+
+    let (mut ppo, mut sac) = (Vec::new(), Vec::new());
+    for g in &groups {
+        let runs = g
+            .jobs
+            .iter()
+            .map(|j| store.updates(&j.key))
+            .collect::<Result<Vec<_>, StoreError>>()?;
+        let Some(first) = runs.iter().find_map(|r| r.first()) else {
+            continue;
+        };
+        let learner = crate::report::diagnostics::Learner::of(&first.diagnostics);
+        let group = diagnostics::DiagnosticsGroup {
+            label: g.label.clone(),
+            runs,
+        };
+        match learner {
+            crate::report::diagnostics::Learner::Ppo => ppo.push(group),
+            crate::report::diagnostics::Learner::Sac => sac.push(group),
+        }
+    }
+    if ppo.is_empty() && sac.is_empty() {
+        skipped.push(format!(
+            "{sweep}: the diagnostics figures need jobs finished by a farm that records updates (schema 7)"
+        ));
+    }
+    for (name, learner, groups) in [
+        (
+            "diagnostics_ppo",
+            crate::report::diagnostics::Learner::Ppo,
+            &ppo,
+        ),
+        (
+            "diagnostics_sac",
+            crate::report::diagnostics::Learner::Sac,
+            &sac,
+        ),
+    ] {
+        if !groups.is_empty() {
+            let who = if name == "diagnostics_ppo" {
+                "PPO and APPO"
+            } else {
+                "SAC"
+            };
+            figures.push(Figure::new(
+                name,
+                format!("{who} diagnostics per update — {sweep}"),
+                |title| diagnostics::render(title, learner, groups),
+            ));
+        }
     }
     Ok((figures, skipped))
 }

@@ -5,6 +5,7 @@
 
 pub mod bandit;
 pub mod compare;
+pub mod diagnostics;
 pub mod stats;
 
 use crate::farm::store::JobRow;
