@@ -200,10 +200,12 @@ fn damaged_or_foreign_checkpoint_bytes_are_refused_with_the_reason() {
         Err(CheckpointError::Corrupt("checksum mismatch".into()))
     );
     let mut future = bytes.clone();
-    future[8] = 3;
+    future[8..12].copy_from_slice(&(checkpoint::FORMAT + 1).to_le_bytes());
     assert_eq!(
         checkpoint::decode(&future, KEY),
-        Err(CheckpointError::Format { found: 3 })
+        Err(CheckpointError::Format {
+            found: checkpoint::FORMAT + 1
+        })
     );
     let other = "f".repeat(32);
     assert!(matches!(
