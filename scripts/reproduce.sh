@@ -23,6 +23,9 @@ done
 for sweep in "${sweeps[@]}"; do
     "$farm" plot --db "$db" --sweep "$sweep" --out results/figures --group-by variant,algorithm,appo.arms,env.difficulty
 done
+# The paper's Fig. 3 layout: (a) algorithms, (b) arm counts, (c) difficulties.
+"$farm" plot --db "$db" --sweep paper_comparison --out results/figures \
+    --fig3-panels paper_comparison,ablation_arms,generalization > /dev/null
 "$farm" report --db "$db" --stats --bandit > results/reproduction_tables.md
 {
     echo

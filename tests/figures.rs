@@ -131,7 +131,17 @@ fn plot_writes_every_figure_as_valid_svg_and_png_with_the_groups_in_the_legends(
         assert!(pulls.contains(clip), "the bandit legend lacks {clip}");
     }
     let paths = std::fs::read_to_string(out.join("fixture/fig4_trajectories.svg")).unwrap();
-    assert_eq!(paths.matches("<polyline").count(), 4, "one path per panel");
+    // Per group a panel of the last layout trained on and one never seen, three starts each.
+    assert_eq!(
+        paths.matches("last layout trained on (episode 39)").count(),
+        4
+    );
+    assert_eq!(paths.matches("a layout never seen").count(), 4);
+    assert_eq!(
+        paths.matches("r=\"5\" fill=\"white\"").count(),
+        24,
+        "a start mark per path"
+    );
 
     // The same store gives the same files, byte for byte.
     let again = dir_of(db, "figures-again");
@@ -550,6 +560,63 @@ fn fig5_aggregates_its_dots_beyond_a_few_hundred_runs() {
     assert!(svg.len() < 50_000, "{} bytes", svg.len());
 }
 
+/// The obstacles (cx, cy, r in pixels) of each panel of a Fig. 4 SVG, with the panel's
+/// title line.
+fn fig4_panels(svg: &str) -> Vec<(String, Vec<String>)> {
+    svg.split("<g transform=")
+        .skip(1)
+        .map(|panel| {
+            let title = panel
+                .split("fill=\"#1d3557\">")
+                .nth(1)
+                .and_then(|t| t.split('<').next())
+                .unwrap_or_default()
+                .to_string();
+            let obstacles = panel
+                .lines()
+                .filter(|l| l.contains("fill=\"#6c757d\" stroke=\"#343a40\""))
+                .map(|l| l.split(" fill=").next().unwrap().to_string())
+                .collect();
+            (title, obstacles)
+        })
+        .collect()
+}
+
+/// Fig. 4 shows each difficulty on its own layouts: seed 0 of APPO and of PPO share the
+/// easy site (one layout all run), hard's last training episode (39, a redraw every 10)
+/// is another, and every layout never seen differs from the trained one.
+#[test]
+fn fig4_panels_are_each_difficultys_own_layouts() {
+    let db = fixture();
+    let out = dir_of(db, "figures-fig4");
+    farm(&[
+        "plot",
+        "--db",
+        db.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let svg = std::fs::read_to_string(out.join("fixture/fig4_trajectories.svg")).unwrap();
+    let panels = fig4_panels(&svg);
+    assert_eq!(panels.len(), 8, "{panels:?}");
+    let find = |group: &str, layout: &str| {
+        panels
+            .iter()
+            .find(|(title, _)| title.starts_with(group) && title.contains(layout))
+            .unwrap_or_else(|| panic!("no {group} panel of the {layout}: {panels:?}"))
+            .1
+            .clone()
+    };
+    for group in GROUPS {
+        let (trained, unseen) = (find(group, "trained"), find(group, "never seen"));
+        assert!(!trained.is_empty() && !unseen.is_empty(), "{group}");
+        assert_ne!(trained, unseen, "{group}");
+    }
+    assert_eq!(find("APPO, easy", "trained"), find("PPO, easy", "trained"));
+    assert_eq!(find("APPO, hard", "trained"), find("PPO, hard", "trained"));
+    assert_ne!(find("APPO, easy", "trained"), find("APPO, hard", "trained"));
+}
+
 /// Fig. 4 gives each path's length, and a policy that never moved (the medium panel
 /// once: path length 0 over 2000 steps, drawn as nothing) is captioned as such.
 #[test]
@@ -567,14 +634,15 @@ fn fig4_captions_a_policy_that_never_moved() {
     let panel = |group: &str, path: Vec<[f64; 2]>, outcome| TrajectoryPanel {
         group: group.into(),
         seed: 0,
-        trajectory: TrajectoryRecord {
+        layout: "layout 0".into(),
+        trajectories: vec![TrajectoryRecord {
             layout: 0,
             site: site.clone(),
             path,
             outcome,
             episode_return: -400.0,
             targets_reached: 0,
-        },
+        }],
     };
     let still = vec![[5.0, 5.0]; 2001];
     let moving = vec![[5.0, 5.0], [8.0, 9.0], [8.0, 19.0]];
@@ -587,4 +655,58 @@ fn fig4_captions_a_policy_that_never_moved() {
     );
     assert!(svg.contains("never moved (0.0 m in 2000 steps)"), "{svg}");
     assert!(svg.contains("path 15.0 m"), "{svg}");
+}
+
+/// `--fig3-panels` draws the paper's layout: one captioned panel per sweep named, in
+/// order, each with its own groups' bands and legend; a sweep not in the store is refused.
+#[test]
+fn fig3_panels_draw_one_panel_per_sweep_in_order() {
+    let db = fixture();
+    let out = dir_of(db, "figures-panels");
+    let args = |sweeps: &str| {
+        vec![
+            "plot".to_string(),
+            "--db".into(),
+            db.to_str().unwrap().into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+            "--sweep".into(),
+            "fixture".into(),
+            "--fig3-panels".into(),
+            sweeps.into(),
+        ]
+    };
+    let printed = farm(
+        &args("fixture,fixture")
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(printed.contains("fig3_panels.svg"), "{printed}");
+    let svg = std::fs::read_to_string(out.join("fig3_panels.svg")).unwrap();
+    let a = svg
+        .find("(a) fixture, by variant, algorithm, env.difficulty")
+        .expect("panel (a)");
+    let b = svg
+        .find("(b) fixture, by variant, algorithm, env.difficulty")
+        .expect("panel (b)");
+    assert!(a < b);
+    assert_eq!(
+        svg.matches("<polygon").count(),
+        2 * GROUPS.len(),
+        "a band per group and panel"
+    );
+    for group in GROUPS {
+        assert_eq!(
+            svg.matches(&format!(">{group} (3 seeds)<")).count(),
+            2,
+            "{group}"
+        );
+    }
+    let refused = Command::new(env!("CARGO_BIN_EXE_farm"))
+        .args(args("fixture,nonesuch"))
+        .output()
+        .unwrap();
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("no sweep nonesuch"));
 }

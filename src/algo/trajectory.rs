@@ -9,10 +9,10 @@
 use super::RunConfig;
 use super::policy::{Policy, PolicyScratch};
 use crate::config::ConfigError;
-use crate::env::auv::AuvEnv;
 use crate::env::auv::world::Obstacle;
+use crate::env::auv::{AuvConfig, AuvEnv};
 use crate::env::{Env, EnvConfig, Outcome};
-use crate::rng::{self, Purpose};
+use crate::rng::{self, ChaCha8Rng, Purpose};
 use serde::{Deserialize, Serialize};
 
 /// Evaluation layouts each AUV run records a path on.
@@ -59,45 +59,78 @@ pub fn record(run: &RunConfig, policy: &Policy) -> Result<Vec<TrajectoryRecord>,
     };
     let mut env = AuvEnv::new(auv.clone(), run.seed)?;
     let mut rng = rng::stream(run.seed, Purpose::Trajectory);
+    // Every layout is drawn in the first epoch of the schedule: the obstacles the run
+    // started on.
+    Ok((0..TRAJECTORY_LAYOUTS)
+        .map(|layout| drive_episode(&mut env, &mut rng, policy, layout))
+        .collect())
+}
+
+/// `episodes` deterministic episodes of `policy` on the obstacles an env of layout seed
+/// `layout_seed` has at episode `position` of its schedule (the layout a run with that
+/// seed trained on there), each from a start and targets drawn from `starts`. A policy
+/// that does not fit the env is refused.
+pub fn drive(
+    auv: &AuvConfig,
+    layout_seed: u64,
+    position: u64,
+    starts: &mut ChaCha8Rng,
+    policy: &Policy,
+    episodes: u32,
+) -> Result<Vec<TrajectoryRecord>, ConfigError> {
+    let mut env = AuvEnv::new(auv.clone(), layout_seed)?;
+    let spec = env.spec();
+    policy
+        .check_fits(spec.observation_dim(), spec.action_dim())
+        .map_err(|e| ConfigError::new("policy", e))?;
+    Ok((0..episodes)
+        .map(|episode| {
+            env.set_schedule_position(position);
+            drive_episode(&mut env, starts, policy, episode)
+        })
+        .collect())
+}
+
+/// One episode from a reset drawn from `rng`, recorded as layout `layout`.
+fn drive_episode(
+    env: &mut AuvEnv,
+    rng: &mut ChaCha8Rng,
+    policy: &Policy,
+    layout: u32,
+) -> TrajectoryRecord {
     let spec = env.spec().clone();
     let mut observation = vec![0.0; spec.observation_dim()];
     let mut action = vec![0.0; spec.action_dim()];
     let mut scratch = PolicyScratch::default();
-    let mut records = Vec::with_capacity(TRAJECTORY_LAYOUTS as usize);
-    for layout in 0..TRAJECTORY_LAYOUTS {
-        // Every layout is drawn in the first epoch of the schedule: the obstacles the run
-        // started on.
-        env.reset(&mut rng, &mut observation);
-        let episode = env.episode_layout().clone();
-        let site = Site {
-            size: [auv.world.width, auv.world.height],
-            obstacles: env.obstacles().to_vec(),
-            l_safe: auv.l_safe,
-            l_max: auv.l_max,
-            start: episode.start,
-            targets: episode.targets,
-        };
-        let mut path = vec![[site.start[0], site.start[1]]];
-        let mut episode_return = 0.0;
-        loop {
-            policy
-                .as_ref()
-                .act(&observation, 1, &mut scratch, &mut action);
-            let step = env.step(&action, &mut observation);
-            episode_return += step.reward;
-            path.push(step.info.position);
-            if step.done() {
-                records.push(TrajectoryRecord {
-                    layout,
-                    site,
-                    path,
-                    outcome: step.info.outcome,
-                    episode_return,
-                    targets_reached: step.info.targets_reached,
-                });
-                break;
-            }
+    env.reset(rng, &mut observation);
+    let config = env.config();
+    let episode = env.episode_layout().clone();
+    let site = Site {
+        size: [config.world.width, config.world.height],
+        obstacles: env.obstacles().to_vec(),
+        l_safe: config.l_safe,
+        l_max: config.l_max,
+        start: episode.start,
+        targets: episode.targets,
+    };
+    let mut path = vec![[site.start[0], site.start[1]]];
+    let mut episode_return = 0.0;
+    loop {
+        policy
+            .as_ref()
+            .act(&observation, 1, &mut scratch, &mut action);
+        let step = env.step(&action, &mut observation);
+        episode_return += step.reward;
+        path.push(step.info.position);
+        if step.done() {
+            return TrajectoryRecord {
+                layout,
+                site,
+                path,
+                outcome: step.info.outcome,
+                episode_return,
+                targets_reached: step.info.targets_reached,
+            };
         }
     }
-    Ok(records)
 }

@@ -455,15 +455,21 @@ fn render(args: &RenderArgs) -> Result<()> {
     };
     if let Some((mut source, name)) = source {
         let mut action = vec![0.0f32; env.spec().action_dim()];
-        scene.path.push([scene.pose[0], scene.pose[1]]);
+        let mut points = vec![[scene.pose[0], scene.pose[1]]];
         let outcome = loop {
             source.next(&env, &observation, &mut action)?;
             let step = env.step(&action, &mut observation);
-            scene.path.push(step.info.position);
+            points.push(step.info.position);
             if step.done() {
                 break step.info.outcome;
             }
         };
+        scene.paths.push(crate::plot::world::ScenePath {
+            points,
+            colour: crate::plot::world::PATH_COLOUR,
+            label: "path".into(),
+            start_mark: false,
+        });
         scene.title.push_str(&format!(", {name} path: {outcome}"));
     }
     super::output::write_output(&args.out, render_svg(&scene).as_bytes(), Some(&args.db))?;

@@ -2,7 +2,7 @@
 
 use super::report_cmd::{BootstrapArgs, chosen_sweeps, dimensions, open_existing};
 use crate::plot::{self, FigureOptions};
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
@@ -27,6 +27,11 @@ pub struct PlotArgs {
     smoothing: usize,
     #[command(flatten)]
     bootstrap: BootstrapArgs,
+    /// Also draw the paper's Fig. 3 layout, `<out>/fig3_panels.svg`: one panel per sweep
+    /// given, in order (the paper's: the comparison, the arm ablation, the generalisation
+    /// sweep), each grouped by its own default dimensions.
+    #[arg(long, value_delimiter = ',', value_name = "SWEEP,SWEEP,…")]
+    fig3_panels: Option<Vec<String>>,
 }
 
 pub fn run(args: &PlotArgs) -> Result<()> {
@@ -53,18 +58,54 @@ pub fn run(args: &PlotArgs) -> Result<()> {
         std::fs::create_dir_all(&dir)
             .with_context(|| format!("failed to create {}", dir.display()))?;
         for figure in &figures {
-            let svg_path = dir.join(format!("{}.svg", figure.name));
-            super::output::write_output(&svg_path, figure.svg.as_bytes(), Some(&args.db))?;
-            let png = plot::png::render(&figure.svg)
-                .map_err(anyhow::Error::msg)
-                .with_context(|| format!("failed to render {} as PNG", figure.name))?;
-            let png_path = svg_path.with_extension("png");
-            super::output::write_output(&png_path, &png, Some(&args.db))?;
-            writeln!(out, "wrote {} and .png", svg_path.display())?;
+            write_figure(&mut out, &dir, figure, &args.db)?;
         }
         for note in skipped {
             writeln!(out, "skipped {note}")?;
         }
     }
+    if let Some(sweeps) = &args.fig3_panels {
+        let known = store.sweeps()?;
+        let mut panels = Vec::new();
+        for sweep in sweeps {
+            if !known.contains(sweep) {
+                bail!(super::UsageError(format!(
+                    "--fig3-panels: no sweep {sweep} in {} (it has: {})",
+                    args.db.display(),
+                    known.join(", ")
+                )));
+            }
+            let jobs = store.jobs(sweep)?;
+            let dims = dimensions(&jobs, &None)?;
+            panels.push((sweep.clone(), jobs, dims));
+        }
+        let options = FigureOptions {
+            group_by: Vec::new(),
+            smoothing: args.smoothing.max(1),
+            bootstrap,
+        };
+        let figure = plot::fig3_panels(&store, &panels, &options)?;
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("failed to create {}", args.out.display()))?;
+        write_figure(&mut out, &args.out, &figure, &args.db)?;
+    }
+    Ok(())
+}
+
+/// `dir/<name>.svg` and its PNG.
+fn write_figure(
+    out: &mut impl Write,
+    dir: &std::path::Path,
+    figure: &plot::Figure,
+    db: &std::path::Path,
+) -> Result<()> {
+    let svg_path = dir.join(format!("{}.svg", figure.name));
+    super::output::write_output(&svg_path, figure.svg.as_bytes(), Some(db))?;
+    let png = plot::png::render(&figure.svg)
+        .map_err(anyhow::Error::msg)
+        .with_context(|| format!("failed to render {} as PNG", figure.name))?;
+    let png_path = svg_path.with_extension("png");
+    super::output::write_output(&png_path, &png, Some(db))?;
+    writeln!(out, "wrote {} and .png", svg_path.display())?;
     Ok(())
 }

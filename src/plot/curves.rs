@@ -1,7 +1,7 @@
 //! Fig. 3: episode return against training episode, one line per group: the mean over
 //! seeds with a shaded percentile-bootstrap interval.
 
-use super::svg::{Chart, colour, group_items};
+use super::svg::{Axes, Canvas, Chart, colour, group_items, legend, legend_rows};
 use crate::report::stats::{self, Bootstrap};
 use crate::rng::ChaCha8Rng;
 use rand::SeedableRng;
@@ -131,16 +131,77 @@ pub fn render(title: &str, groups: &[CurveGroup], options: &CurveOptions) -> Str
         ),
         group_items(groups.iter().map(|g| (g.label.as_str(), g.runs.len()))),
     );
-    let (canvas, axes) = (&mut chart.canvas, &chart.axes);
+    draw_bands(&mut chart.canvas, &chart.axes, &bands);
+    chart.finish()
+}
+
+/// Each band as a light shaded interval under a thin mean line (five overlapping bands
+/// must stay readable).
+fn draw_bands(canvas: &mut Canvas, axes: &Axes, bands: &[Band]) {
     for (i, band) in bands.iter().enumerate() {
         if band.is_empty() {
             continue;
         }
         let mut outline: Vec<(f64, f64)> = band.iter().map(|p| axes.at(p.0, p.3)).collect();
         outline.extend(band.iter().rev().map(|p| axes.at(p.0, p.2)));
-        canvas.polygon(&outline, colour(i), 0.18);
+        canvas.polygon(&outline, colour(i), 0.12);
         let line: Vec<(f64, f64)> = band.iter().map(|p| axes.at(p.0, p.1)).collect();
-        canvas.polyline(&line, colour(i), 2.0);
+        canvas.polyline(&line, colour(i), 1.6);
     }
-    chart.finish()
+}
+
+/// The paper's Fig. 3 layout: panels (a), (b), (c), … stacked, each a caption and its
+/// own groups (algorithms, arm counts, difficulties — one sweep each), with its legend.
+pub fn render_panels(
+    title: &str,
+    panels: &[(String, Vec<CurveGroup>)],
+    options: &CurveOptions,
+) -> String {
+    const WIDTH: f64 = 900.0;
+    const PLOT_H: f64 = 260.0;
+    let legends: Vec<_> = panels
+        .iter()
+        .map(|(_, groups)| group_items(groups.iter().map(|g| (g.label.as_str(), g.runs.len()))))
+        .collect();
+    let heights: Vec<f64> = legends
+        .iter()
+        .map(|items| 30.0 + PLOT_H + 56.0 + 20.0 * legend_rows(WIDTH - 120.0, items) as f64 + 16.0)
+        .collect();
+    let mut canvas = Canvas::new(WIDTH, 50.0 + heights.iter().sum::<f64>());
+    canvas.text(80.0, 30.0, 17.0, "start", "#111", title);
+    let mut top = 50.0;
+    for (((caption, groups), items), height) in panels.iter().zip(&legends).zip(&heights) {
+        let bands: Vec<Band> = groups
+            .iter()
+            .enumerate()
+            .map(|(i, g)| band(g, options, options.bootstrap.seed.wrapping_add(i as u64)))
+            .collect();
+        let points = bands.iter().flatten();
+        let x_max = points.clone().map(|p| p.0).fold(1.0, f64::max);
+        let (y_lo, y_hi) = points.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.2), hi.max(p.3))
+        });
+        let (y_lo, y_hi) = if y_lo.is_finite() {
+            (y_lo, y_hi)
+        } else {
+            (0.0, 1.0)
+        };
+        canvas.text(80.0, top + 18.0, 14.0, "start", "#222", caption);
+        let axes = Axes::new(
+            (80.0, top + 30.0, WIDTH - 120.0, PLOT_H),
+            (0.0, x_max),
+            (y_lo, y_hi),
+        );
+        axes.draw(&mut canvas, "training episode", "episode return", true);
+        draw_bands(&mut canvas, &axes, &bands);
+        legend(
+            &mut canvas,
+            80.0,
+            top + 30.0 + PLOT_H + 52.0,
+            WIDTH - 120.0,
+            items,
+        );
+        top += height;
+    }
+    canvas.finish()
 }

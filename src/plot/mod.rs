@@ -49,6 +49,90 @@ pub struct FigureOptions {
     pub bootstrap: Bootstrap,
 }
 
+impl FigureOptions {
+    fn curve_options(&self) -> curves::CurveOptions {
+        curves::CurveOptions {
+            smoothing: self.smoothing,
+            bootstrap: self.bootstrap,
+            ..curves::CurveOptions::default()
+        }
+    }
+}
+
+/// Each group's runs' episode returns.
+fn curve_groups(
+    store: &Store,
+    groups: &[Group<'_>],
+) -> Result<Vec<curves::CurveGroup>, StoreError> {
+    groups
+        .iter()
+        .map(|g| {
+            Ok(curves::CurveGroup {
+                label: g.label.clone(),
+                runs: g
+                    .jobs
+                    .iter()
+                    .map(|j| store.episode_returns(&j.key))
+                    .collect::<Result<_, StoreError>>()?,
+            })
+        })
+        .collect()
+}
+
+/// The paper's Fig. 3 as panels (a), (b), (c), …: one per sweep of `panels` (its name,
+/// its finished jobs and its grouping dimensions), each with its groups' reward curves.
+pub fn fig3_panels(
+    store: &Store,
+    panels: &[(String, Vec<JobRow>, Vec<String>)],
+    options: &FigureOptions,
+) -> Result<Figure, StoreError> {
+    let mut drawn = Vec::new();
+    for (i, (sweep, jobs, dims)) in panels.iter().enumerate() {
+        let done: Vec<JobRow> = jobs
+            .iter()
+            .filter(|j| j.status == "done")
+            .cloned()
+            .collect();
+        let groups = group(&done, dims);
+        let letter = (b'a' + (i % 26) as u8) as char;
+        // Name only what tells the panel's groups apart.
+        let varying: Vec<&str> = dims
+            .iter()
+            .filter(|d| {
+                let mut values = done
+                    .iter()
+                    .map(|j| crate::report::dimension(j, d).to_string());
+                values
+                    .next()
+                    .is_some_and(|first| values.any(|v| v != first))
+            })
+            .map(String::as_str)
+            .collect();
+        let by = if varying.is_empty() {
+            "one group".to_string()
+        } else {
+            format!("by {}", varying.join(", "))
+        };
+        drawn.push((
+            format!("({letter}) {sweep}, {by}"),
+            curve_groups(store, &groups)?,
+        ));
+    }
+    let smoothing = if options.smoothing > 1 {
+        format!(", moving average over {} episodes", options.smoothing)
+    } else {
+        String::new()
+    };
+    Ok(Figure::new(
+        "fig3_panels",
+        format!(
+            "Reward curves: mean over seeds, {:.0} % CI{smoothing}",
+            100.0 * options.bootstrap.confidence
+        ),
+        |title| curves::render_panels(title, &drawn, &options.curve_options()),
+    ))
+}
+
 /// Every figure the finished jobs of `sweep` support, in the paper's order (Fig. 3, 4, 5)
 /// and then the bandit's. A figure without data (no APPO job, no trajectories) is left
 /// out; the second value says which and why.
@@ -71,24 +155,8 @@ pub fn sweep_figures(
         return Ok((figures, skipped));
     }
 
-    let curves = groups
-        .iter()
-        .map(|g| {
-            Ok(curves::CurveGroup {
-                label: g.label.clone(),
-                runs: g
-                    .jobs
-                    .iter()
-                    .map(|j| store.episode_returns(&j.key))
-                    .collect::<Result<_, StoreError>>()?,
-            })
-        })
-        .collect::<Result<Vec<_>, StoreError>>()?;
-    let curve_options = curves::CurveOptions {
-        smoothing: options.smoothing,
-        bootstrap: options.bootstrap,
-        ..curves::CurveOptions::default()
-    };
+    let curves = curve_groups(store, &groups)?;
+    let curve_options = options.curve_options();
     figures.push(Figure::new(
         "fig3_reward_curves",
         format!("Reward curves — {sweep}"),
@@ -97,13 +165,11 @@ pub fn sweep_figures(
 
     let mut panels = Vec::new();
     for g in &groups {
-        if let Some(panel) = first_trajectory(store, g)? {
-            panels.push(panel);
-        }
+        panels.extend(difficulty_panels(store, g)?);
     }
     if panels.is_empty() {
         skipped.push(format!(
-            "{sweep}: fig4_trajectories needs AUV jobs finished by this farm version (none store trajectories)"
+            "{sweep}: fig4_trajectories needs finished AUV jobs with a stored final policy or trajectories"
         ));
     } else {
         figures.push(Figure::new(
@@ -221,19 +287,86 @@ pub fn sweep_figures(
     Ok((figures, skipped))
 }
 
-/// Layout 0 of the group's first run that recorded trajectories.
-fn first_trajectory(
+/// Starts per Fig. 4 panel.
+pub const FIG4_STARTS: u32 = 3;
+
+/// A layout seed no run trains on: run seed + this (as `farm compare --held-out`, whose
+/// seeds must exceed every run seed).
+pub const UNSEEN_LAYOUT_OFFSET: u64 = 1_000_000;
+
+/// Fig. 4's panels of a group, from its first run with a stored final policy, driven
+/// again now (deterministically): the obstacles of its last training episode and those of
+/// a layout seed it never saw at the same point of the schedule, [`FIG4_STARTS`] starts
+/// each (from the run's trajectory stream, so runs of one seed share them). A store
+/// without policies falls back to the first run's recorded paths (its first layout).
+fn difficulty_panels(
     store: &Store,
     group: &Group<'_>,
-) -> Result<Option<trajectories::TrajectoryPanel>, StoreError> {
+) -> Result<Vec<trajectories::TrajectoryPanel>, StoreError> {
+    #[derive(serde::Deserialize)]
+    struct Acting {
+        env: crate::env::EnvConfig,
+        seed: u64,
+    }
+    let panel = |job: &JobRow, layout: String, trajectories| trajectories::TrajectoryPanel {
+        group: group.label.clone(),
+        seed: job.seed,
+        layout,
+        trajectories,
+    };
+    for job in &group.jobs {
+        let Some(policy) = store
+            .policy(&job.key)?
+            .and_then(|blob| crate::algo::Policy::from_blob(&blob).ok())
+        else {
+            continue;
+        };
+        let Some((_, config)) = store.jobs_by_key_prefix(&job.key)?.into_iter().next() else {
+            continue;
+        };
+        let Ok(Acting {
+            env: crate::env::EnvConfig::Auv(auv),
+            seed,
+        }) = serde_json::from_str(&config)
+        else {
+            continue;
+        };
+        let last = (job.episodes.max(1) - 1) as u64;
+        let mut starts = crate::rng::substream(seed, crate::rng::Purpose::Trajectory, 1);
+        let mut drive = |layout_seed| {
+            crate::algo::trajectory::drive(
+                &auv,
+                layout_seed,
+                last,
+                &mut starts,
+                &policy,
+                FIG4_STARTS,
+            )
+        };
+        let (Ok(trained), Ok(unseen)) = (drive(seed), drive(seed + UNSEEN_LAYOUT_OFFSET)) else {
+            continue;
+        };
+        return Ok(vec![
+            panel(
+                job,
+                format!("last layout trained on (episode {last})"),
+                trained,
+            ),
+            panel(
+                job,
+                format!(
+                    "a layout never seen (layout seed {})",
+                    seed + UNSEEN_LAYOUT_OFFSET
+                ),
+                unseen,
+            ),
+        ]);
+    }
     for job in &group.jobs {
         if let Some(trajectory) = store.trajectories(&job.key)?.into_iter().next() {
-            return Ok(Some(trajectories::TrajectoryPanel {
-                group: group.label.clone(),
-                seed: job.seed,
-                trajectory,
-            }));
+            let layout = format!("recorded layout {}", trajectory.layout);
+            return Ok(vec![panel(job, layout, vec![trajectory])]);
         }
     }
-    Ok(None)
+    Ok(Vec::new())
 }

@@ -1,23 +1,37 @@
-//! Fig. 4: the final policy's path on an evaluation layout, one panel per group, drawn on
-//! the site it was driven on (obstacles with their l_safe halos, targets with l_max).
+//! Fig. 4: final policies driven on their difficulty's own layouts. Per group, a panel
+//! for the last layout its run trained on and one for a layout it never saw, each with
+//! several starts; every path is coloured by how it ended and captioned with its return
+//! and length (a policy that stands still says so).
 
 use super::svg::{Canvas, FONT_FAMILY};
-use super::world::{Scene, scene_elements, scene_size};
+use super::world::{Scene, ScenePath, scene_elements, scene_size};
 use crate::algo::trajectory::TrajectoryRecord;
+use crate::env::Outcome;
 
-/// One panel: a group's path.
+/// One panel: one group's episodes on one obstacle layout.
 #[derive(Debug, Clone)]
 pub struct TrajectoryPanel {
     /// The group (legend name), shown above the panel.
     pub group: String,
     /// Which run it is.
     pub seed: i64,
-    /// The recorded episode.
-    pub trajectory: TrajectoryRecord,
+    /// Which layout, in words ("last layout trained on (episode 999)").
+    pub layout: String,
+    /// The episodes, all on the same obstacles.
+    pub trajectories: Vec<TrajectoryRecord>,
+}
+
+/// A path's colour by outcome (Tableau: green, red, grey).
+pub fn outcome_colour(outcome: Outcome) -> &'static str {
+    match outcome {
+        Outcome::Goal => "#2ca02c",
+        Outcome::Collision => "#d62728",
+        Outcome::Timeout | Outcome::Running => "#7f7f7f",
+    }
 }
 
 /// Panels per row, and the size they are drawn at relative to a single-site picture.
-const COLUMNS: usize = 3;
+const COLUMNS: usize = 2;
 const PANEL_SCALE: f64 = 0.55;
 
 /// A path shorter than this (m) is a policy that did not move.
@@ -30,38 +44,84 @@ pub fn path_length(path: &[[f64; 2]]) -> f64 {
         .sum()
 }
 
+/// Each episode's letter: a, b, c, … (its start mark and its targets a1, a2, …).
+fn letter(i: usize) -> char {
+    (b'a' + (i % 26) as u8) as char
+}
+
+/// What a path did, for the caption: outcome, return, and length or "never moved".
+fn path_caption(t: &TrajectoryRecord) -> String {
+    let length = path_length(&t.path);
+    if length < STILL_METRES {
+        format!(
+            "{} {:.0}, never moved ({length:.1} m in {} steps)",
+            t.outcome,
+            t.episode_return,
+            t.path.len().saturating_sub(1)
+        )
+    } else {
+        format!("{} {:.0}, path {length:.1} m", t.outcome, t.episode_return)
+    }
+}
+
 /// The figure as SVG.
 pub fn render(title: &str, panels: &[TrajectoryPanel]) -> String {
     let scenes: Vec<Scene> = panels
         .iter()
-        .map(|p| {
-            let t = &p.trajectory;
-            let length = path_length(&t.path);
-            // A policy that stands still draws no path at all: say so, or the panel
-            // reads as a missing line.
-            let moved = if length < STILL_METRES {
-                format!(
-                    ", never moved ({length:.1} m in {} steps)",
-                    t.path.len().saturating_sub(1)
-                )
-            } else {
-                format!(", path {length:.1} m")
-            };
-            Scene {
+        .filter_map(|p| {
+            let first = p.trajectories.first()?;
+            let several = p.trajectories.len() > 1;
+            let captions: Vec<String> = p
+                .trajectories
+                .iter()
+                .enumerate()
+                .map(|(i, t)| {
+                    if several {
+                        format!("{}: {}", letter(i), path_caption(t))
+                    } else {
+                        path_caption(t)
+                    }
+                })
+                .collect();
+            let (mut targets, mut target_labels) = (Vec::new(), Vec::new());
+            for (i, t) in p.trajectories.iter().enumerate() {
+                for (k, &target) in t.site.targets.iter().enumerate() {
+                    targets.push(target);
+                    target_labels.push(match (several, t.site.targets.len()) {
+                        (true, 1) => letter(i).to_string(),
+                        (true, _) => format!("{}{}", letter(i), k + 1),
+                        (false, _) => format!("T{}", k + 1),
+                    });
+                }
+            }
+            Some(Scene {
                 title: format!(
-                    "{} · seed {} · layout {}: {}, return {:.1}{moved}",
-                    p.group, p.seed, t.layout, t.outcome, t.episode_return
+                    "{} · seed {} · {}\n{}",
+                    p.group,
+                    p.seed,
+                    p.layout,
+                    captions.join(" · ")
                 ),
-                size: t.site.size,
-                obstacles: t.site.obstacles.clone(),
-                l_safe: t.site.l_safe,
-                l_max: t.site.l_max,
-                targets: t.site.targets.clone(),
-                pose: t.site.start,
+                size: first.site.size,
+                obstacles: first.site.obstacles.clone(),
+                l_safe: first.site.l_safe,
+                l_max: first.site.l_max,
+                targets,
+                target_labels,
+                pose: first.site.start,
                 detection_range: 0.0,
                 beams: Vec::new(),
-                path: t.path.clone(),
-            }
+                paths: p
+                    .trajectories
+                    .iter()
+                    .map(|t| ScenePath {
+                        points: t.path.clone(),
+                        colour: outcome_colour(t.outcome),
+                        label: format!("path: {}", t.outcome),
+                        start_mark: several,
+                    })
+                    .collect(),
+            })
         })
         .collect();
     let (panel_w, panel_h) = scenes

@@ -31,9 +31,28 @@ pub struct Scene {
     pub detection_range: f64,
     /// Each beam as (angle relative to the heading, reading).
     pub beams: Vec<(f64, f64)>,
-    /// A path to draw (empty for none).
-    pub path: Vec<[f64; 2]>,
+    /// Paths to draw, in order (none for a bare site).
+    pub paths: Vec<ScenePath>,
+    /// Labels of the targets, in order (`T1`, `T2`, … where empty or short).
+    pub target_labels: Vec<String>,
 }
+
+/// A path through a scene: its points from the start, its colour and what the legend
+/// calls it (paths sharing a colour and label share an entry).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenePath {
+    /// Positions (x, y), the start first.
+    pub points: Vec<[f64; 2]>,
+    /// Stroke colour.
+    pub colour: &'static str,
+    /// Legend label.
+    pub label: String,
+    /// A mark at the path's start (Fig. 4's several starts; the vehicle marks one).
+    pub start_mark: bool,
+}
+
+/// The colour of a single path (`farm env render`).
+pub const PATH_COLOUR: &str = "#f4a261";
 
 impl Scene {
     /// The scene of `env` as it stands (call after a reset).
@@ -55,7 +74,8 @@ impl Scene {
                 .zip(env.beam_readings())
                 .map(|(d, &reading)| (crate::math::atan2(d[1], d[0]), reading))
                 .collect(),
-            path: Vec::new(),
+            paths: Vec::new(),
+            target_labels: Vec::new(),
         }
     }
 }
@@ -63,15 +83,52 @@ impl Scene {
 const SCALE: f64 = 20.0;
 const MARGIN: f64 = 40.0;
 const HEADER: f64 = 36.0;
+const TITLE_LINE: f64 = 20.0;
 const LEGEND: f64 = 64.0;
+
+/// The height above the site: one line per line of the title.
+fn header(scene: &Scene) -> f64 {
+    HEADER + TITLE_LINE * (scene.title.lines().count().max(1) - 1) as f64
+}
 
 /// The pixel size of `scene`'s picture.
 pub fn scene_size(scene: &Scene) -> (f64, f64) {
     let [w, h] = scene.size;
+    let legend_rows = legend_items(scene).len().div_ceil(3).max(2);
     (
         2.0 * MARGIN + w * SCALE,
-        HEADER + 2.0 * MARGIN + h * SCALE + LEGEND,
+        header(scene) + 2.0 * MARGIN + h * SCALE + LEGEND + 22.0 * (legend_rows - 2) as f64,
     )
+}
+
+/// The legend under a scene: what every mark means, a path kind once.
+fn legend_items(scene: &Scene) -> Vec<(&'static str, String)> {
+    let mut items: Vec<(&'static str, String)> = vec![
+        ("#1d3557", "vehicle (start pose)".into()),
+        (
+            "#6c757d",
+            format!("obstacle, dashed: + l_safe {} m", scene.l_safe),
+        ),
+        (
+            "#2a9d8f",
+            format!("target, dashed: l_max {} m", scene.l_max),
+        ),
+    ];
+    if !scene.beams.is_empty() {
+        items.push((
+            "#e76f51",
+            format!("sonar beam hit (r_m {:.2} m)", scene.detection_range),
+        ));
+    }
+    for path in &scene.paths {
+        if !items
+            .iter()
+            .any(|(c, l)| *c == path.colour && *l == path.label)
+        {
+            items.push((path.colour, path.label.clone()));
+        }
+    }
+    items
 }
 
 /// Renders `scene` as a standalone SVG document.
@@ -92,18 +149,22 @@ pub fn scene_elements(scene: &Scene) -> String {
     let [w, h] = scene.size;
     let (width, height) = scene_size(scene);
     let px = |x: f64| MARGIN + x * SCALE;
-    let py = |y: f64| HEADER + MARGIN + (h - y) * SCALE;
+    let header = header(scene);
+    let py = |y: f64| header + MARGIN + (h - y) * SCALE;
     let mut svg = String::new();
     let out = &mut svg;
     let _ = writeln!(
         out,
         r#"<rect width="{width:.0}" height="{height:.0}" fill="white"/>"#
     );
-    let _ = writeln!(
-        out,
-        r##"<text x="{MARGIN}" y="24" font-size="16" fill="#1d3557">{}</text>"##,
-        escape(&scene.title)
-    );
+    for (i, line) in scene.title.lines().enumerate() {
+        let _ = writeln!(
+            out,
+            r##"<text x="{MARGIN}" y="{:.0}" font-size="16" fill="#1d3557">{}</text>"##,
+            24.0 + TITLE_LINE * i as f64,
+            escape(line)
+        );
+    }
 
     // Water and grid, 5 m apart, labelled every 10 m.
     let _ = writeln!(
@@ -222,24 +283,42 @@ pub fn scene_elements(scene: &Scene) -> String {
         );
         let _ = writeln!(
             out,
-            r##"<text x="{:.1}" y="{:.1}" font-size="13" fill="#1b6f65">T{}</text>"##,
+            r##"<text x="{:.1}" y="{:.1}" font-size="13" fill="#1b6f65">{}</text>"##,
             cx + 7.0,
             cy - 7.0,
-            i + 1
+            escape(
+                &scene
+                    .target_labels
+                    .get(i)
+                    .cloned()
+                    .unwrap_or_else(|| format!("T{}", i + 1))
+            )
         );
     }
 
-    if scene.path.len() > 1 {
-        let points: Vec<String> = scene
-            .path
-            .iter()
-            .map(|p| format!("{:.1},{:.1}", px(p[0]), py(p[1])))
-            .collect();
-        let _ = writeln!(
-            out,
-            r##"<polyline points="{}" fill="none" stroke="#f4a261" stroke-width="2.5" stroke-linejoin="round"/>"##,
-            points.join(" ")
-        );
+    for path in &scene.paths {
+        if path.points.len() > 1 {
+            let points: Vec<String> = path
+                .points
+                .iter()
+                .map(|p| format!("{:.1},{:.1}", px(p[0]), py(p[1])))
+                .collect();
+            let _ = writeln!(
+                out,
+                r##"<polyline points="{}" fill="none" stroke="{}" stroke-width="2.5" stroke-linejoin="round"/>"##,
+                points.join(" "),
+                path.colour
+            );
+        }
+        if let (true, Some(start)) = (path.start_mark, path.points.first()) {
+            let _ = writeln!(
+                out,
+                r##"<circle cx="{:.1}" cy="{:.1}" r="5" fill="white" stroke="{}" stroke-width="2.5"/>"##,
+                px(start[0]),
+                py(start[1]),
+                path.colour
+            );
+        }
     }
 
     // The vehicle: a triangle along its heading, 1.2 m long.
@@ -267,27 +346,9 @@ pub fn scene_elements(scene: &Scene) -> String {
     );
 
     // Legend.
-    let ly = HEADER + 2.0 * MARGIN + h * SCALE + 10.0;
-    let items: [(&str, String); 5] = [
-        ("#1d3557", "vehicle (start pose)".into()),
-        (
-            "#6c757d",
-            format!("obstacle, dashed: + l_safe {} m", scene.l_safe),
-        ),
-        (
-            "#2a9d8f",
-            format!("target, dashed: l_max {} m", scene.l_max),
-        ),
-        (
-            "#e76f51",
-            format!("sonar beam hit (r_m {:.2} m)", scene.detection_range),
-        ),
-        ("#f4a261", "path".into()),
-    ];
-    let items = items
-        .iter()
-        .filter(|(colour, _)| *colour != "#e76f51" || !scene.beams.is_empty());
-    for (i, (colour, label)) in items.enumerate() {
+    let ly = header + 2.0 * MARGIN + h * SCALE + 10.0;
+    let items = legend_items(scene);
+    for (i, (colour, label)) in items.iter().enumerate() {
         let (lx, row) = (MARGIN + (i % 3) as f64 * 270.0, ly + (i / 3) as f64 * 22.0);
         let _ = writeln!(
             out,
