@@ -586,6 +586,8 @@ fn status_and_report_summarise_the_store() {
         text.contains("tiny: 6 jobs — 6 done, 0 running, 0 pending, 0 failed"),
         "{text}"
     );
+    // Nothing left is 0 s of worker time, not the −0 an empty float sum gives.
+    assert!(text.contains("0 left ≈ 0 s of worker time"), "{text}");
 
     let report = farm()
         .args(["report", "--db", db.to_str().unwrap(), "--format", "json"])

@@ -194,11 +194,12 @@ pub fn status(args: &StatusArgs) -> Result<()> {
                     times.iter().sum::<f64>() / times.len() as f64
                 }
             };
-            let worker_left: f64 = jobs
+            // A fold from +0: an empty f64 sum is −0, printed "-0 s".
+            let worker_left = jobs
                 .iter()
                 .filter(|j| j.status == "pending" || j.status == "running")
                 .map(|j| mean_of(&j.algorithm))
-                .sum();
+                .fold(0.0, |total, t| total + t);
             writeln!(
                 out,
                 "  throughput {:.0} env steps/s overall; {:.1} s per job; {} left ≈ {:.0} s of worker time (each at its algorithm's mean), {wall}",
