@@ -100,7 +100,7 @@ pub fn render(title: &str, panels: &[TrajectoryPanel]) -> String {
                     p.group,
                     p.seed,
                     p.layout,
-                    captions.join(" · ")
+                    captions.join("\n")
                 ),
                 size: first.site.size,
                 obstacles: first.site.obstacles.clone(),
