@@ -344,6 +344,19 @@ pub struct BanditPullRecord {
     pub counts: Vec<u64>,
 }
 
+/// What acting with a stored policy needs of its job's stored config: the algorithm, the
+/// env and the seed (the policy blob carries the rest). Read on its own, it survives a
+/// learner section an older farm stored in another shape.
+#[derive(Debug, Clone, Deserialize)]
+pub struct ActingConfig {
+    /// The learner.
+    pub algorithm: Algorithm,
+    /// The env it trained on.
+    pub env: EnvConfig,
+    /// The run seed (also the layout seed).
+    pub seed: u64,
+}
+
 /// Diagnostics of one policy update (PPO, APPO) or of the SAC gradient steps since the
 /// last record: what a researcher looks at first when a learner misbehaves. Computing
 /// them reads the update's numbers and never feeds back into training.

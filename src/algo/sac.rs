@@ -711,6 +711,17 @@ impl Sac {
         (actor_loss, mean_log_prob)
     }
 
+    /// The run's outcome at this point (SAC takes no evaluation steps).
+    fn outcome(&self, episodes: u64, env_steps: u64, stopped: bool) -> TrainOutcome {
+        TrainOutcome {
+            policy: self.policy(),
+            episodes,
+            env_steps,
+            eval_steps: 0,
+            stopped,
+        }
+    }
+
     fn policy(&self) -> Policy {
         Policy::Squashed {
             actor: self.actor.clone(),
@@ -796,13 +807,7 @@ pub fn train(
                 updates,
             })));
             if saved.is_break() {
-                return Ok(TrainOutcome {
-                    policy: sac.policy(),
-                    episodes,
-                    env_steps,
-                    eval_steps: 0,
-                    stopped: true,
-                });
+                return Ok(sac.outcome(episodes, env_steps, true));
             }
         }
         let global_step = env_steps;
@@ -855,13 +860,7 @@ pub fn train(
             obs.copy_from_slice(&next_obs);
         }
         if stop {
-            return Ok(TrainOutcome {
-                policy: sac.policy(),
-                episodes,
-                env_steps,
-                eval_steps: 0,
-                stopped: true,
-            });
+            return Ok(sac.outcome(episodes, env_steps, true));
         }
         if global_step >= sac.config.learning_starts {
             for _ in 0..sac.config.gradient_steps {
@@ -878,23 +877,11 @@ pub fn train(
             updates += 1;
             sums = LossSums::default();
             if sink(TrainEvent::Update(record)).is_break() && !exhausted {
-                return Ok(TrainOutcome {
-                    policy: sac.policy(),
-                    episodes,
-                    env_steps,
-                    eval_steps: 0,
-                    stopped: true,
-                });
+                return Ok(sac.outcome(episodes, env_steps, true));
             }
         }
         if exhausted {
-            return Ok(TrainOutcome {
-                policy: sac.policy(),
-                episodes,
-                env_steps,
-                eval_steps: 0,
-                stopped: false,
-            });
+            return Ok(sac.outcome(episodes, env_steps, false));
         }
     }
 }

@@ -37,17 +37,11 @@ pub struct EvalArgs {
 /// and seed — the policy blob carries the rest — so those are read on their own, with a
 /// note, and the learner sections take today's defaults.
 fn stored_config(key: &str, text: &str) -> Result<RunConfig> {
-    #[derive(serde::Deserialize)]
-    struct Acting {
-        algorithm: crate::algo::Algorithm,
-        env: EnvConfig,
-        seed: u64,
-    }
     let whole = match serde_json::from_str::<RunConfig>(text) {
         Ok(config) => return Ok(config),
         Err(e) => e,
     };
-    let acting: Acting = serde_json::from_str(text).map_err(|e| {
+    let acting: crate::algo::ActingConfig = serde_json::from_str(text).map_err(|e| {
         anyhow::anyhow!(
             "job {key}: its stored config comes from an older farm and does not parse ({whole}; its env: {e}); rerun the sweep with this farm (`farm run MANIFEST --db … --recompute-stale`)"
         )

@@ -100,16 +100,7 @@ fn band(group: &CurveGroup, options: &CurveOptions, seed: u64) -> Band {
 
 /// The figure as SVG.
 pub fn render(title: &str, groups: &[CurveGroup], options: &CurveOptions) -> String {
-    let bands: Vec<Band> = groups
-        .iter()
-        .enumerate()
-        .map(|(i, g)| band(g, options, options.bootstrap.seed.wrapping_add(i as u64)))
-        .collect();
-    let points = bands.iter().flatten();
-    let x_max = points.clone().map(|p| p.0).fold(1.0, f64::max);
-    let (y_lo, y_hi) = points.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-        (lo.min(p.2), hi.max(p.3))
-    });
+    let (bands, x_max, (y_lo, y_hi)) = bands_and_range(groups, options);
     let smoothing = if options.smoothing > 1 {
         format!(
             ", moving average over {} episodes, from the first full window",
@@ -133,6 +124,22 @@ pub fn render(title: &str, groups: &[CurveGroup], options: &CurveOptions) -> Str
     );
     draw_bands(&mut chart.canvas, &chart.axes, &bands);
     chart.finish()
+}
+
+/// Every group's band (each bootstrapped from its own seed) and the data range they span:
+/// the last episode drawn and the lowest and highest band edge.
+fn bands_and_range(groups: &[CurveGroup], options: &CurveOptions) -> (Vec<Band>, f64, (f64, f64)) {
+    let bands: Vec<Band> = groups
+        .iter()
+        .enumerate()
+        .map(|(i, g)| band(g, options, options.bootstrap.seed.wrapping_add(i as u64)))
+        .collect();
+    let points = bands.iter().flatten();
+    let x_max = points.clone().map(|p| p.0).fold(1.0, f64::max);
+    let y = points.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+        (lo.min(p.2), hi.max(p.3))
+    });
+    (bands, x_max, y)
 }
 
 /// Each band as a light shaded interval under a thin mean line (five overlapping bands
@@ -171,16 +178,7 @@ pub fn render_panels(
     canvas.text(80.0, 30.0, 17.0, "start", "#111", title);
     let mut top = 50.0;
     for (((caption, groups), items), height) in panels.iter().zip(&legends).zip(&heights) {
-        let bands: Vec<Band> = groups
-            .iter()
-            .enumerate()
-            .map(|(i, g)| band(g, options, options.bootstrap.seed.wrapping_add(i as u64)))
-            .collect();
-        let points = bands.iter().flatten();
-        let x_max = points.clone().map(|p| p.0).fold(1.0, f64::max);
-        let (y_lo, y_hi) = points.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p.2), hi.max(p.3))
-        });
+        let (bands, x_max, (y_lo, y_hi)) = bands_and_range(groups, options);
         let (y_lo, y_hi) = if y_lo.is_finite() {
             (y_lo, y_hi)
         } else {

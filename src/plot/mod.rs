@@ -303,11 +303,6 @@ fn difficulty_panels(
     store: &Store,
     group: &Group<'_>,
 ) -> Result<Vec<trajectories::TrajectoryPanel>, StoreError> {
-    #[derive(serde::Deserialize)]
-    struct Acting {
-        env: crate::env::EnvConfig,
-        seed: u64,
-    }
     let panel = |job: &JobRow, layout: String, trajectories| trajectories::TrajectoryPanel {
         group: group.label.clone(),
         seed: job.seed,
@@ -324,9 +319,10 @@ fn difficulty_panels(
         let Some((_, config)) = store.jobs_by_key_prefix(&job.key)?.into_iter().next() else {
             continue;
         };
-        let Ok(Acting {
+        let Ok(crate::algo::ActingConfig {
             env: crate::env::EnvConfig::Auv(auv),
             seed,
+            ..
         }) = serde_json::from_str(&config)
         else {
             continue;
