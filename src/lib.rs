@@ -18,27 +18,12 @@
 //!
 //! See `ARCHITECTURE.md` for the map and the invariants.
 
-/// The revision of the numerics: bumped whenever any computation that reaches a stored
-/// result changes its bits (a kernel, a transcendental, a learner's arithmetic). Stored
-/// with every finished job and checkpoint and checked on resume and merge, so a store
-/// never holds results of two numerics under one key; `tests/fingerprints.rs` fails on
-/// any change of bits until this and the fingerprints are updated together.
-///
-/// * 1 — the gemm crate's CPU-chosen kernels and the platform's libm: bits depended on
-///   the CPU family (stores made before schema 6 hold NULL for it).
-/// * 2 — every product a fixed chain of fused multiply-adds, transcendentals from the
-///   `libm` crate: the same bits on every CPU (`nn::linalg`, `math`).
-pub const NUMERICS_REVISION: u32 = 2;
+// The layers, each its own crate (ARCHITECTURE.md), under the paths the code and its
+// users have always written: `farm::env`, `farm::algo`, `farm::farm::store`, …
+pub use farm_learn::{algo, nn};
+pub use farm_report::{page, plot, report};
+pub use farm_sim::{NUMERICS_REVISION, config, env, math, rng};
+pub use farm_sweep as farm;
+pub use farm_sweep::tensorboard;
 
-pub mod algo;
 pub mod cli;
-pub mod config;
-pub mod env;
-pub mod farm;
-pub mod math;
-pub mod nn;
-pub mod page;
-pub mod plot;
-pub mod report;
-pub mod rng;
-pub mod tensorboard;

@@ -11,12 +11,12 @@
 //! `seed(s, training_env=i)` draws them from `rng::substream(s, EnvReset, i)` instead,
 //! which is env `i` of a `farm train`/`farm run` job with seed `s`.
 
-use farm::config::{self, ConfigError};
-use farm::env::auv::{AuvConfig, AuvEnv};
-use farm::env::pendulum::{Pendulum, PendulumConfig};
-use farm::env::{Env, EnvKind, EnvSpec, Outcome, Step};
-use farm::plot::world::{Scene, render_svg};
-use farm::rng::{self, ChaCha8Rng, Purpose};
+use farm_draw::world::{Scene, render_svg};
+use farm_sim::config::{self, ConfigError};
+use farm_sim::env::auv::{AuvConfig, AuvEnv};
+use farm_sim::env::pendulum::{Pendulum, PendulumConfig};
+use farm_sim::env::{Env, EnvKind, EnvSpec, Outcome, Step};
+use farm_sim::rng::{self, ChaCha8Rng, Purpose};
 use numpy::prelude::*;
 use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyMemoryError, PyRuntimeError, PyValueError};
@@ -271,8 +271,8 @@ impl Sim {
             return Err(PyValueError::new_err("only the AUV env can be rendered"));
         };
         let scene = Scene::from_env(env, format!("episode {}", env.episodes_started()));
-        let pixmap = farm::plot::png::rasterise(&render_svg(&scene), scale)
-            .map_err(PyValueError::new_err)?;
+        let pixmap =
+            farm_draw::png::rasterise(&render_svg(&scene), scale).map_err(PyValueError::new_err)?;
         let (width, height) = (pixmap.width() as usize, pixmap.height() as usize);
         // The drawing paints an opaque white background, so dropping alpha is exact.
         let rgb: Vec<u8> = pixmap
@@ -354,7 +354,7 @@ impl VecSim {
             let cells =
                 (w.width / w.grid_resolution).ceil() * (w.height / w.grid_resolution).ceil();
             let needed = num_envs as f64 * cells * 12.0;
-            if let Some(available) = farm::farm::available_memory()
+            if let Some(available) = farm_sim::host::available_memory()
                 && needed > available as f64
             {
                 return Err(PyMemoryError::new_err(format!(

@@ -2,6 +2,7 @@
 //! `farm run --shard M/N` into their own stores; `merge` folds them into one.
 
 use super::UsageError;
+use super::common::choice;
 use crate::farm::shard::{Partition, Shard};
 use crate::farm::slurm::ArrayJob;
 use crate::farm::store::{MergeStats, Store};
@@ -13,7 +14,7 @@ use std::process::Command;
 #[derive(Debug, Args)]
 pub struct MergeArgs {
     /// The store to merge into (created if absent).
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     into: PathBuf,
     /// The shard stores to fold in.
     #[arg(required = true)]
@@ -41,13 +42,13 @@ fn merge_into(into: &Path, shards: &[PathBuf]) -> Result<MergeStats> {
             )));
         }
         // Refuses a file that is not a farm store before anything is written anywhere.
-        super::report_cmd::open_existing(shard)?;
+        super::common::open_existing(shard)?;
     }
     if let Some(dir) = into.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("failed to create {}", dir.display()))?;
     }
-    let target = super::open_for_writing(into)?;
+    let target = super::common::open_for_writing(into)?;
     let stats = if let [shard] = shards {
         target.merge_from(shard)?
     } else {
@@ -121,7 +122,7 @@ pub struct SlurmArgs {
     shards: u64,
     /// How jobs are dealt to the tasks: `count` (by manifest position, balanced to one
     /// job) or `hash` (by key, stable when the manifest is edited between submissions).
-    #[arg(long, value_enum, default_value_t = Partition::Count)]
+    #[arg(long, value_parser = choice(&Partition::ALL, Partition::as_str), default_value = "count")]
     shard_by: Partition,
     /// Run at most K tasks at once (`--array=…%K`).
     #[arg(long, value_name = "K")]
@@ -151,7 +152,7 @@ pub struct SlurmArgs {
     #[arg(long)]
     wait: bool,
     /// The store --wait merges into.
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     into: PathBuf,
 }
 
@@ -160,7 +161,7 @@ fn absolute(path: &Path) -> Result<PathBuf> {
 }
 
 pub fn slurm(args: &SlurmArgs) -> Result<()> {
-    let (manifest, jobs, _) = super::plan_cmd::load(&args.manifest)?;
+    let (manifest, jobs, _) = super::common::load_manifest(&args.manifest)?;
     if args.shards == 0 {
         bail!(UsageError("--shards must be at least 1".into()));
     }

@@ -2,10 +2,9 @@
 //! episodes and on held-out layouts, with permutation p-values and Holm's correction.
 
 use super::UsageError;
+use super::common::{BootstrapArgs, chosen_sweeps, dimensions, open_existing};
 use super::eval_cmd::stored_job_in;
-use super::report_cmd::{
-    BootstrapArgs, Format, chosen_sweeps, dimensions, interval_columns, open_existing, write_table,
-};
+use super::report_cmd::{Format, interval_columns, write_table};
 use crate::algo::eval::evaluate_again;
 use crate::env::{EnvConfig, Outcome};
 use crate::farm::store::JobRow;
@@ -21,7 +20,7 @@ use std::path::PathBuf;
 #[derive(Debug, Args)]
 pub struct CompareArgs {
     /// The SQLite store.
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     db: PathBuf,
     /// The sweep (default: every sweep in the store).
     #[arg(long)]

@@ -1,6 +1,7 @@
 //! `farm env info | rollout | render`.
 
 use super::UsageError;
+use super::common::choice;
 use crate::algo::policy::PolicyScratch;
 use crate::config;
 use crate::env::auv::world::Difficulty;
@@ -35,13 +36,13 @@ pub enum EnvCommand {
 #[derive(Debug, Args)]
 pub struct EnvSelection {
     /// The environment.
-    #[arg(long, value_enum, default_value_t = EnvKind::Auv)]
+    #[arg(long, value_parser = choice(&EnvKind::ALL, EnvKind::as_str), default_value = "auv")]
     env: EnvKind,
     /// A JSON file with config overrides; missing fields keep their defaults.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// AUV layout schedule (overrides the config file's `difficulty`).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice(&Difficulty::ALL, Difficulty::as_str))]
     difficulty: Option<Difficulty>,
 }
 
@@ -86,7 +87,7 @@ pub struct RenderArgs {
     #[arg(long, value_name = "KEY")]
     policy_from_job: Option<String>,
     /// The store for --policy-from-job.
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     db: PathBuf,
     /// Where to write the SVG.
     #[arg(long, default_value = "results/world.svg")]
@@ -115,7 +116,7 @@ pub fn run(command: EnvCommand) -> Result<()> {
 /// The config of the selected environment, resolved from defaults, file and flags.
 fn resolve(selection: &EnvSelection) -> Result<EnvConfig> {
     let overrides = match &selection.config {
-        Some(path) => Some((path, super::read_json(path, "config")?)),
+        Some(path) => Some((path, super::common::read_json(path, "config")?)),
         None => None,
     };
     match selection.env {

@@ -1,7 +1,8 @@
 //! `farm eval`: a finished job's stored final policy, evaluated again.
 
 use super::UsageError;
-use super::report_cmd::open_existing;
+use super::common::choice;
+use super::common::open_existing;
 use crate::algo::eval::{evaluate_again, mean_std};
 use crate::algo::{Policy, RunConfig};
 use crate::env::auv::world::Difficulty;
@@ -15,7 +16,7 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// The store holding the job.
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     db: PathBuf,
     /// The job's key, or a unique prefix of it (as `farm plan` prints it).
     #[arg(long, value_name = "KEY")]
@@ -24,7 +25,7 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 100)]
     episodes: usize,
     /// Evaluate on another difficulty than the job trained on (AUV).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice(&Difficulty::ALL, Difficulty::as_str))]
     difficulty: Option<Difficulty>,
     /// Draw the obstacle layouts from this seed instead of the job's (AUV): layouts the
     /// policy never trained on, for a seed no training run of the sweep used.

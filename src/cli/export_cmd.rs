@@ -1,7 +1,7 @@
 //! `farm export tensorboard`: a finished (or running) store as TensorBoard event files,
 //! one run directory per job, readable by `tensorboard --logdir DIR` as they are.
 
-use super::report_cmd::{chosen_sweeps, open_existing};
+use super::common::{chosen_sweeps, open_existing};
 use crate::farm::store::{JobRow, Store};
 use crate::tensorboard::{EventWriter, tags};
 use anyhow::{Context, Result};
@@ -19,7 +19,7 @@ pub enum ExportCommand {
 #[derive(Debug, Args)]
 pub struct TensorboardArgs {
     /// The SQLite store.
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     db: PathBuf,
     /// The sweep (default: every sweep in the store).
     #[arg(long)]

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Args)]
 pub struct GcArgs {
     /// The store to clean.
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     db: PathBuf,
     /// Only list what would be removed.
     #[arg(long)]
@@ -21,7 +21,7 @@ pub fn run(args: &GcArgs) -> Result<()> {
     if !args.db.is_file() {
         bail!(UsageError(format!("no store at {}", args.db.display())));
     }
-    let store = super::open_for_writing(&args.db)?;
+    let store = super::common::open_for_writing(&args.db)?;
     let orphans = if args.dry_run {
         store.orphan_jobs()?
     } else {
@@ -35,7 +35,7 @@ pub fn run(args: &GcArgs) -> Result<()> {
     for key in &orphans {
         println!("{verb} job {key} (in no sweep)");
     }
-    let (useless, foreign) = checkpoints(&store, &super::run_cmd::checkpoint_dir(&args.db))?;
+    let (useless, foreign) = checkpoints(&store, &super::common::checkpoint_dir(&args.db))?;
     for path in &useless {
         if !args.dry_run {
             std::fs::remove_file(path)

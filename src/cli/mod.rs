@@ -15,6 +15,7 @@ macro_rules! note {
 pub(crate) use note;
 
 mod cluster_cmd;
+mod common;
 mod compare_cmd;
 mod env_cmd;
 mod eval_cmd;
@@ -27,6 +28,8 @@ pub mod report_cmd;
 pub mod run_cmd;
 pub mod train_cmd;
 mod verify_cmd;
+
+pub use common::UsageError;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -75,48 +78,6 @@ enum Command {
     Export(export_cmd::ExportCommand),
     /// Remove jobs that belong to no sweep and checkpoint files no job can use.
     Gc(gc_cmd::GcArgs),
-}
-
-/// Input the user has to fix (exit code 2), as opposed to a failure while working.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct UsageError(pub String);
-
-/// Reads the text file the user named as `what` ("manifest", "config"): a missing file,
-/// a directory or text that is not UTF-8 is the user's to fix (exit 2).
-pub(crate) fn read_input(path: &std::path::Path, what: &str) -> anyhow::Result<String> {
-    use std::io::ErrorKind;
-    std::fs::read_to_string(path).map_err(|e| {
-        let reason = match e.kind() {
-            ErrorKind::NotFound => "no such file".to_string(),
-            ErrorKind::IsADirectory => "is a directory, not a file".to_string(),
-            ErrorKind::InvalidData => "is not UTF-8 text".to_string(),
-            _ if path.is_dir() => "is a directory, not a file".to_string(),
-            _ => {
-                return anyhow::Error::new(e)
-                    .context(format!("failed to read {what} {}", path.display()));
-            }
-        };
-        UsageError(format!("{what} {}: {reason}", path.display())).into()
-    })
-}
-
-/// Reads a JSON file the user named (see [`read_input`]): duplicate keys and a BOM are
-/// refused with their path, like any other bad input.
-pub(crate) fn read_json(path: &std::path::Path, what: &str) -> anyhow::Result<serde_json::Value> {
-    let text = read_input(path, what)?;
-    crate::config::from_str(&text)
-        .map_err(|e| UsageError(format!("{what} {}: {e}", path.display())).into())
-}
-
-/// Opens (creating if needed) the store at `db` for writing: a file that is not a farm
-/// store — another program's database, not SQLite at all — is the user's to fix (exit 2).
-pub(crate) fn open_for_writing(db: &std::path::Path) -> anyhow::Result<crate::farm::store::Store> {
-    use crate::farm::store::{Store, StoreError};
-    Store::open(db).map_err(|e| match e {
-        StoreError::NotAStore { .. } => UsageError(format!("refusing to write into {e}")).into(),
-        e => anyhow::Error::new(e).context(format!("failed to open the store {}", db.display())),
-    })
 }
 
 /// Runs the command line and returns the process exit code.

@@ -1,12 +1,10 @@
 //! `farm plan`: the jobs a manifest expands into, and what the store already has of them.
 
-use super::UsageError;
-use crate::farm::manifest::{Job, Manifest};
 use anyhow::Result;
 use clap::Args;
 use std::collections::HashMap;
 use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct PlanArgs {
@@ -16,27 +14,15 @@ pub struct PlanArgs {
     #[arg(long)]
     json: bool,
     /// The store to look up what is already done (read if it exists, never created).
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     db: PathBuf,
 }
 
-/// Reads, validates and expands a manifest; errors name the file and the JSON path.
-/// Returns the text too, which the store keeps as given.
-pub fn load(path: &Path) -> Result<(Manifest, Vec<Job>, String)> {
-    let text = super::read_input(path, "manifest")?;
-    let manifest =
-        Manifest::parse(&text).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
-    let jobs = manifest
-        .expand()
-        .map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
-    Ok((manifest, jobs, text))
-}
-
 pub fn run(args: &PlanArgs) -> Result<()> {
-    let (manifest, jobs, _) = load(&args.manifest)?;
+    let (manifest, jobs, _) = super::common::load_manifest(&args.manifest)?;
     // Each job's status in the store, or "new".
     let known: HashMap<String, String> = if args.db.exists() {
-        super::report_cmd::open_existing(&args.db)?.statuses()?
+        super::common::open_existing(&args.db)?.statuses()?
     } else {
         HashMap::new()
     };

@@ -1,6 +1,6 @@
 //! `farm plot`: the paper's figures (and the bandit's) from a store, as SVG and PNG.
 
-use super::report_cmd::{BootstrapArgs, chosen_sweeps, dimensions, open_existing};
+use super::common::{BootstrapArgs, chosen_sweeps, dimensions, open_existing};
 use crate::plot::{self, FigureOptions};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -10,7 +10,7 @@ use std::path::PathBuf;
 #[derive(Debug, Args)]
 pub struct PlotArgs {
     /// The SQLite store.
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     db: PathBuf,
     /// The sweep (default: every sweep in the store).
     #[arg(long)]

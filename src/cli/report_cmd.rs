@@ -1,22 +1,22 @@
 //! `farm status` and `farm report`: what ran, and the table behind the paper's Fig. 5.
 
-use super::UsageError;
-use crate::farm::store::{JobRow, Store, StoreError};
+use super::common::{BootstrapArgs, chosen_sweeps, dimensions, open_existing};
+use crate::farm::store::{JobRow, Store};
 use crate::page;
 use crate::plot::{self, FigureOptions};
 use crate::report::bandit::RunPulls;
 use crate::report::stats::{Bootstrap, Interval};
 use crate::report::{self, Statistics};
-use anyhow::{Result, bail};
+use anyhow::Result;
 use clap::{Args, ValueEnum};
 use serde_json::{Value, json};
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct StatusArgs {
     /// The SQLite store.
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     db: PathBuf,
 }
 
@@ -33,7 +33,7 @@ pub(crate) enum Format {
 #[derive(Debug, Args)]
 pub struct ReportArgs {
     /// The SQLite store.
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     db: PathBuf,
     /// The sweep (default: every sweep in the store).
     #[arg(long)]
@@ -67,55 +67,6 @@ pub struct ReportArgs {
     /// Reward-curve smoothing window of the HTML page's figures (episodes).
     #[arg(long, default_value_t = 20)]
     smoothing: usize,
-}
-
-/// How confidence intervals are bootstrapped.
-#[derive(Debug, Clone, Args)]
-pub struct BootstrapArgs {
-    /// Bootstrap resamples for every confidence interval.
-    #[arg(long, default_value_t = 2000)]
-    resamples: usize,
-    /// Confidence level of the intervals.
-    #[arg(long, default_value_t = 0.95)]
-    confidence: f64,
-    /// Seed of the bootstrap resampling (same seed, same intervals).
-    #[arg(long, default_value_t = 0)]
-    bootstrap_seed: u64,
-}
-
-impl BootstrapArgs {
-    pub fn bootstrap(&self) -> Result<Bootstrap> {
-        if self.resamples == 0 {
-            bail!(UsageError("--resamples must be at least 1".into()));
-        }
-        if !(self.confidence > 0.0 && self.confidence < 1.0) {
-            bail!(UsageError(format!(
-                "--confidence must be between 0 and 1 (exclusive), got {}",
-                self.confidence
-            )));
-        }
-        Ok(Bootstrap {
-            resamples: self.resamples,
-            confidence: self.confidence,
-            seed: self.bootstrap_seed,
-        })
-    }
-}
-
-/// Opens the store at `db` for reading only; a missing file, or one that is not a farm
-/// store (or of a newer schema), is the user's to fix (exit 2).
-pub(crate) fn open_existing(db: &Path) -> Result<Store> {
-    if !db.exists() {
-        bail!(UsageError(format!(
-            "no store at {}: run `farm run MANIFEST --db {}` first",
-            db.display(),
-            db.display()
-        )));
-    }
-    Store::open_read_only(db).map_err(|e| match e {
-        StoreError::NotAStore { .. } => UsageError(e.to_string()).into(),
-        e => e.into(),
-    })
 }
 
 pub fn status(args: &StatusArgs) -> Result<()> {
@@ -206,7 +157,7 @@ pub fn status(args: &StatusArgs) -> Result<()> {
                 rate, per_job, left, worker_left,
             )?;
         }
-        let checkpoints = super::run_cmd::checkpoint_dir(&args.db);
+        let checkpoints = super::common::checkpoint_dir(&args.db);
         for job in jobs.iter().filter(|j| j.status == "running") {
             let age = std::fs::metadata(crate::farm::checkpoint::path(&checkpoints, &job.key))
                 .and_then(|m| m.modified())
@@ -263,48 +214,6 @@ fn mean_std(values: &[f64]) -> (f64, f64) {
         0.0
     };
     (mean, std)
-}
-
-/// The sweeps a command is about: the one asked for, or every sweep in the store.
-pub(crate) fn chosen_sweeps(
-    store: &Store,
-    db: &Path,
-    sweep: &Option<String>,
-) -> Result<Vec<String>> {
-    let all = store.sweeps()?;
-    if all.is_empty() {
-        bail!(UsageError(format!(
-            "{} holds no sweeps yet: `farm run MANIFEST --db {}` adds one",
-            db.display(),
-            db.display()
-        )));
-    }
-    match sweep {
-        Some(name) if !all.contains(name) => bail!(UsageError(format!(
-            "no sweep `{name}` in {}; it has: {}",
-            db.display(),
-            all.join(", ")
-        ))),
-        Some(name) => Ok(vec![name.clone()]),
-        None => Ok(all),
-    }
-}
-
-/// The grouping asked for, or the default one for `jobs`.
-/// A name `--group-by` does not know (a typo pooled every job under `name=null`) is the
-/// user's to fix, with the names it knows.
-pub(crate) fn dimensions(jobs: &[JobRow], group_by: &Option<Vec<String>>) -> Result<Vec<String>> {
-    let Some(dims) = group_by else {
-        return Ok(report::default_dimensions(jobs));
-    };
-    let known = report::known_dimensions(jobs);
-    if let Some(unknown) = dims.iter().find(|d| !known.contains(d)) {
-        bail!(UsageError(format!(
-            "--group-by {unknown}: no such field; the jobs have: {}",
-            known.join(", ")
-        )));
-    }
-    Ok(dims.clone())
 }
 
 /// One row per group of `jobs`: the table behind the paper's Fig. 5.

@@ -19,7 +19,7 @@ pub struct RunArgs {
     /// The experiment manifest (JSON).
     manifest: PathBuf,
     /// The SQLite store.
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     db: PathBuf,
     /// Worker threads, one job each (default: all cores).
     #[arg(long)]
@@ -129,8 +129,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
             std::thread::available_parallelism().map_or(1, |n| n.get())
         )));
     }
-    let (manifest, jobs, text) = super::plan_cmd::load(&args.manifest)?;
-    let store = super::open_for_writing(&args.db)?;
+    let (manifest, jobs, text) = super::common::load_manifest(&args.manifest)?;
+    let store = super::common::open_for_writing(&args.db)?;
     init_logging(&args.db)?;
     tracing::info!(sweep = %manifest.name, jobs = jobs.len(), db = %args.db.display(), "run started");
     let registering = Instant::now();
@@ -191,7 +191,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         options.memory_limit = Some(available);
     }
     options.checkpoints = args.checkpoint_every.0.map(|every| CheckpointOptions {
-        dir: checkpoint_dir(&args.db),
+        dir: super::common::checkpoint_dir(&args.db),
         every,
     });
     let stop = Arc::new(AtomicBool::new(false));
@@ -515,11 +515,6 @@ fn finished_line(done: u64, total: u64, label: &str, key: &str, summary: &Summar
         &key[..12],
         summary.wall_seconds
     )
-}
-
-/// Where the checkpoints of the store at `db` live: `checkpoints/` beside it.
-pub(crate) fn checkpoint_dir(db: &std::path::Path) -> PathBuf {
-    db.with_file_name("checkpoints")
 }
 
 /// tracing to stderr, filtered by `RUST_LOG` (default: warnings), and at `info` to

@@ -1,6 +1,7 @@
 //! `farm train`: one training run from flags, with live progress, a curve and a policy.
 
 use super::UsageError;
+use super::common::choice;
 use crate::algo::eval::{Evaluator, mean_std};
 use crate::algo::{self, Algorithm, BanditPullRecord, EpisodeRecord, RunConfig, TrainEvent};
 use crate::env::EnvKind;
@@ -18,13 +19,13 @@ use std::time::Instant;
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// The learner.
-    #[arg(long, value_enum, default_value_t = Algorithm::Appo)]
+    #[arg(long, value_parser = choice(&Algorithm::ALL, Algorithm::as_str), default_value = "appo")]
     algo: Algorithm,
     /// The environment.
-    #[arg(long, value_enum, default_value_t = EnvKind::Auv)]
+    #[arg(long, value_parser = choice(&EnvKind::ALL, EnvKind::as_str), default_value = "auv")]
     env: EnvKind,
     /// AUV layout schedule.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice(&Difficulty::ALL, Difficulty::as_str))]
     difficulty: Option<Difficulty>,
     /// The run seed.
     #[arg(long, default_value_t = 0)]
@@ -51,7 +52,7 @@ pub struct TrainArgs {
 
 pub fn run(args: &TrainArgs) -> Result<()> {
     let mut overrides = match &args.config {
-        Some(path) => super::read_json(path, "config")?,
+        Some(path) => super::common::read_json(path, "config")?,
         None => json!({}),
     };
     if !overrides.is_object() {

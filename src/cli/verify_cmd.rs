@@ -3,7 +3,7 @@
 //! was produced by this code.
 
 use super::UsageError;
-use super::report_cmd::{chosen_sweeps, open_existing};
+use super::common::{chosen_sweeps, open_existing};
 use crate::algo::{self, BanditPullRecord, EpisodeRecord, RunConfig, TrainEvent};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -14,7 +14,7 @@ use std::path::PathBuf;
 #[derive(Debug, Args)]
 pub struct VerifyArgs {
     /// The store to check.
-    #[arg(long, default_value = "results/farm.sqlite")]
+    #[arg(long, default_value = super::common::DEFAULT_STORE)]
     db: PathBuf,
     /// Only this sweep (default: every sweep in the store).
     #[arg(long)]

@@ -15,13 +15,26 @@ use std::fmt;
 use std::str::FromStr;
 
 /// How jobs are dealt to shards.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Partition {
     /// By job key: stable under any manifest edit, balanced on average.
     #[default]
     Hash,
     /// By position in the manifest's expansion: balanced to one job.
     Count,
+}
+
+impl Partition {
+    /// Both ways of dealing.
+    pub const ALL: [Partition; 2] = [Partition::Hash, Partition::Count];
+
+    /// The lowercase name (what `--by` and `M/N`'s prefix spell).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Partition::Hash => "hash",
+            Partition::Count => "count",
+        }
+    }
 }
 
 /// Shard `index` of `count` (0 ≤ index < count).

@@ -216,7 +216,7 @@ pub trait Env: Send {
 }
 
 /// Which environment to build.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum EnvKind {
     /// The AUV navigation task of the paper.
@@ -226,6 +226,9 @@ pub enum EnvKind {
 }
 
 impl EnvKind {
+    /// Every environment, in the order the command line lists them.
+    pub const ALL: [EnvKind; 2] = [EnvKind::Auv, EnvKind::Pendulum];
+
     /// The lowercase name.
     pub fn as_str(self) -> &'static str {
         match self {

@@ -30,7 +30,7 @@ use serde_json::Value;
 use std::ops::ControlFlow;
 
 /// Which learner to run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Algorithm {
     /// Proximal policy optimisation with a fixed clip bound.
@@ -42,6 +42,9 @@ pub enum Algorithm {
 }
 
 impl Algorithm {
+    /// Every learner, in the order the command line lists them.
+    pub const ALL: [Algorithm; 3] = [Algorithm::Ppo, Algorithm::Appo, Algorithm::Sac];
+
     /// The lowercase name.
     pub fn as_str(self) -> &'static str {
         match self {

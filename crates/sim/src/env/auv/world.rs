@@ -15,9 +15,7 @@ use std::collections::VecDeque;
 use std::f64::consts::PI;
 
 /// How often the obstacle layout changes (the paper's three environments, §5.2).
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default, clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Difficulty {
     /// One layout for the whole run.
@@ -30,6 +28,9 @@ pub enum Difficulty {
 }
 
 impl Difficulty {
+    /// Every difficulty, easiest first.
+    pub const ALL: [Difficulty; 3] = [Difficulty::Easy, Difficulty::Medium, Difficulty::Hard];
+
     /// The lowercase name.
     pub fn as_str(self) -> &'static str {
         match self {

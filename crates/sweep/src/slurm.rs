@@ -30,7 +30,7 @@ pub struct ArrayJob {
     /// CPUs per task; the task runs that many jobs at once.
     pub cpus_per_task: u64,
     /// How jobs are dealt to the tasks.
-    pub shard_by: crate::farm::shard::Partition,
+    pub shard_by: crate::shard::Partition,
 }
 
 impl ArrayJob {
@@ -85,8 +85,8 @@ impl ArrayJob {
             quote(&self.farm),
             quote(&self.manifest),
             match self.shard_by {
-                crate::farm::shard::Partition::Hash => "",
-                crate::farm::shard::Partition::Count => "count:",
+                crate::shard::Partition::Hash => "",
+                crate::shard::Partition::Count => "count:",
             },
             self.shards,
             quote(&self.shards_dir),

@@ -8,10 +8,10 @@ pub mod bandit;
 pub mod bars;
 pub mod curves;
 pub mod diagnostics;
-pub mod png;
-pub mod svg;
 pub mod trajectories;
-pub mod world;
+
+// The SVG primitives, the site drawing and the rasteriser, shared with the Python package.
+pub use farm_draw::{png, svg, world};
 
 use crate::farm::store::{JobRow, Store, StoreError};
 use crate::report::{Group, group, stats::Bootstrap};
