@@ -224,6 +224,47 @@ fn re_registering_an_edited_manifest_keeps_results_and_follows_the_new_job_list(
 }
 
 #[test]
+fn a_job_to_run_takes_the_config_of_todays_expansion_and_a_done_one_keeps_its_own() {
+    // A key hashes only the sections its algorithm reads, so a store written by an older
+    // farm can hold, under today's key, config text that no longer parses (a renamed
+    // APPO field in a SAC job): `farm run --recompute-stale` of such a store died at its
+    // first claim. Re-registering must give jobs still to run today's text.
+    let (store, path) = fresh_store("old-config");
+    let first = store.claim("tiny", None, STALE, false).unwrap().unwrap();
+    store.record(&[(first.key.clone(), episode(0))]).unwrap();
+    let episodes = store.episodes(&first.key).unwrap();
+    store
+        .finish(&first.key, &Summary::of(&episodes, 400, 0, 1.0), b"policy")
+        .unwrap();
+    let unparsable = r#"{"written_by": "an older farm"}"#;
+    let status = sqlite_with_python(&path, &format!("UPDATE jobs SET config = '{unparsable}';"));
+    assert!(status.success());
+    let manifest = Manifest::parse(MANIFEST).unwrap();
+    store
+        .register(&manifest, MANIFEST, &manifest.expand().unwrap())
+        .unwrap();
+    let claim = store.claim("tiny", None, STALE, false).unwrap().unwrap();
+    assert_eq!(
+        claim.config.seed, 1,
+        "the next pending job, its config parsed"
+    );
+    let config_of = |key: &str| store.jobs_by_key_prefix(key).unwrap().remove(0).1;
+    assert_eq!(
+        config_of(&first.key),
+        unparsable,
+        "a done job keeps the text that made it"
+    );
+    let all = store.jobs_by_key_prefix("").unwrap();
+    assert_eq!(all.len(), 4);
+    for (key, config) in all.iter().filter(|(key, _)| *key != first.key) {
+        assert_ne!(
+            config, unparsable,
+            "job {key} still to run has today's config"
+        );
+    }
+}
+
+#[test]
 fn a_store_error_names_its_cause_once() {
     let dir = std::env::temp_dir().join(format!("farm-store-{}-notdb", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -549,7 +549,13 @@ impl Store {
                         .push_bind(&job.config)
                         .push_bind(env!("CARGO_PKG_VERSION"));
                 });
-                insert.push(" ON CONFLICT(key) DO NOTHING");
+                // A job not done here (or done under other numerics, so to be recomputed)
+                // runs from the config of today's expansion: a key hashes only the sections
+                // its algorithm reads, so an older farm's text of the others (a renamed
+                // APPO field in a SAC job) may no longer parse. A done job keeps the text
+                // that made its results.
+                insert.push(" ON CONFLICT(key) DO UPDATE SET config = excluded.config WHERE jobs.status <> 'done' OR COALESCE(jobs.numerics, 1) <> ");
+                insert.push_bind(crate::NUMERICS_REVISION as i64);
                 insert.build().execute(&mut *tx).await?;
                 let mut member = sqlx::QueryBuilder::<Sqlite>::new(
                     "INSERT INTO sweep_jobs (sweep, key, position, variant, axes) ",
