@@ -1,0 +1,227 @@
+//! Folding one store into another (`farm merge`), all or nothing.
+
+use super::queue::discard_partial;
+use super::{Store, StoreError};
+use sqlx::{Row, Sqlite, Transaction};
+use std::path::Path;
+
+/// What [`Store::merge_from`] did, job by job.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MergeStats {
+    /// Jobs new to the target store.
+    pub added: u64,
+    /// Jobs done in the source and not in the target, whose results were taken.
+    pub completed: u64,
+    /// Jobs done in both with identical results (nothing to do).
+    pub identical: u64,
+    /// Jobs the source has not finished, left as the target has them.
+    pub unfinished: u64,
+}
+
+/// The tables holding a job's results, keyed by `job`.
+pub(super) const RESULT_TABLES: [&str; 7] = [
+    "episodes",
+    "evaluations",
+    "bandit_pulls",
+    "updates",
+    "trajectories",
+    "summaries",
+    "policies",
+];
+
+/// The merge proper, on a connection with the source attached as `source`. The outer
+/// error is SQLite's; the inner one a conflict (the transaction is rolled back).
+pub(super) async fn merge_attached(
+    conn: &mut sqlx::SqliteConnection,
+) -> Result<Result<MergeStats, String>, sqlx::Error> {
+    use sqlx::Connection;
+    let mut tx = conn.begin_with("BEGIN IMMEDIATE").await?;
+    let sweeps = sqlx::query(
+        "SELECT s.name, s.manifest_hash, m.manifest_hash FROM source.sweeps s
+         LEFT JOIN main.sweeps m ON m.name = s.name",
+    )
+    .fetch_all(&mut *tx)
+    .await?;
+    for row in &sweeps {
+        let (name, theirs, ours): (String, String, Option<String>) =
+            (row.get(0), row.get(1), row.get(2));
+        match ours {
+            None => {
+                sqlx::query("INSERT INTO main.sweeps SELECT * FROM source.sweeps WHERE name = ?")
+                    .bind(&name)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+            Some(ours) if ours != theirs => {
+                return Ok(Err(format!(
+                    "sweep `{name}` was registered from different manifests (hash {theirs} there, {ours} here); merge shards of one manifest"
+                )));
+            }
+            Some(_) => {}
+        }
+    }
+    let mut stats = MergeStats::default();
+    let jobs = sqlx::query(
+        "SELECT s.key, s.status, m.status FROM source.jobs s LEFT JOIN main.jobs m ON m.key = s.key
+         ORDER BY s.key",
+    )
+    .fetch_all(&mut *tx)
+    .await?;
+    for row in &jobs {
+        let (key, theirs, ours): (String, String, Option<String>) =
+            (row.get(0), row.get(1), row.get(2));
+        match (theirs.as_str(), ours.as_deref()) {
+            (_, None) => {
+                // A job the target has never seen: as the source has it if finished (done
+                // or failed), else pending — a source's `running` owner means nothing here.
+                sqlx::query("INSERT INTO main.jobs SELECT * FROM source.jobs WHERE key = ?")
+                    .bind(&key)
+                    .execute(&mut *tx)
+                    .await?;
+                if theirs == "done" {
+                    copy_results(&mut tx, &key).await?;
+                } else if theirs != "failed" {
+                    sqlx::query(
+                        "UPDATE main.jobs SET status = 'pending', owner = NULL, heartbeat = NULL WHERE key = ?",
+                    )
+                    .bind(&key)
+                    .execute(&mut *tx)
+                    .await?;
+                }
+                stats.added += 1;
+            }
+            ("done", Some("done")) => {
+                let (theirs, ours): (Option<i64>, Option<i64>) = sqlx::query_as(
+                    "SELECT s.numerics, m.numerics FROM source.jobs s, main.jobs m
+                     WHERE s.key = ?1 AND m.key = ?1",
+                )
+                .bind(&key)
+                .fetch_one(&mut *tx)
+                .await?;
+                if theirs != ours {
+                    let name = |r: Option<i64>| r.unwrap_or(1).to_string();
+                    return Ok(Err(format!(
+                        "job {key} is done in both stores under different numerics revisions ({} there, {} here): results of two numerics never share a key; recompute the older one (`farm run --recompute-stale`) before merging",
+                        name(theirs),
+                        name(ours)
+                    )));
+                }
+                if let Some(table) = first_difference(&mut tx, &key).await? {
+                    return Ok(Err(format!(
+                        "job {key} is done in both stores with different results (table `{table}` differs); the two runs did not compute the same thing — check the farm versions and CPU types, then keep one store's copy"
+                    )));
+                }
+                stats.identical += 1;
+            }
+            ("done", Some(_)) => {
+                discard_partial(&mut tx, &key).await?;
+                sqlx::query(
+                    "UPDATE main.jobs SET (status, attempts, owner, heartbeat, error, started_at,
+                         finished_at, env_steps, episodes, farm_version, numerics) =
+                     (SELECT status, attempts, owner, heartbeat, error, started_at, finished_at,
+                         env_steps, episodes, farm_version, numerics FROM source.jobs WHERE key = ?1)
+                     WHERE key = ?1",
+                )
+                .bind(&key)
+                .execute(&mut *tx)
+                .await?;
+                copy_results(&mut tx, &key).await?;
+                stats.completed += 1;
+            }
+            _ => stats.unfinished += 1,
+        }
+    }
+    // After the jobs, which the job lists reference.
+    sqlx::query("INSERT OR IGNORE INTO main.sweep_jobs SELECT * FROM source.sweep_jobs")
+        .execute(&mut *tx)
+        .await?;
+    tx.commit().await?;
+    Ok(Ok(stats))
+}
+
+pub(super) async fn copy_results(
+    tx: &mut Transaction<'_, Sqlite>,
+    key: &str,
+) -> Result<(), sqlx::Error> {
+    for table in RESULT_TABLES {
+        // Table names come from RESULT_TABLES, never from input.
+        sqlx::query(sqlx::AssertSqlSafe(format!(
+            "INSERT INTO main.{table} SELECT * FROM source.{table} WHERE job = ?"
+        )))
+        .bind(key)
+        .execute(&mut **tx)
+        .await?;
+    }
+    Ok(())
+}
+
+/// The first result table in which job `key`'s rows differ between the stores. Summaries
+/// are compared without `wall_seconds`, which no two runs share.
+pub(super) async fn first_difference(
+    tx: &mut Transaction<'_, Sqlite>,
+    key: &str,
+) -> Result<Option<&'static str>, sqlx::Error> {
+    for table in RESULT_TABLES {
+        let columns = if table == "summaries" {
+            "job, last100_mean, last100_var, success_rate, collision_rate, episodes, env_steps, eval_steps"
+        } else {
+            "*"
+        };
+        let differing: i64 = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
+            "SELECT COUNT(*) FROM (
+                 SELECT * FROM (SELECT {columns} FROM source.{table} WHERE job = ?1
+                                EXCEPT SELECT {columns} FROM main.{table} WHERE job = ?1)
+                 UNION ALL
+                 SELECT * FROM (SELECT {columns} FROM main.{table} WHERE job = ?1
+                                EXCEPT SELECT {columns} FROM source.{table} WHERE job = ?1))"
+        )))
+        .bind(key)
+        .fetch_one(&mut **tx)
+        .await?;
+        if differing > 0 {
+            return Ok(Some(table));
+        }
+    }
+    Ok(None)
+}
+
+impl Store {
+    /// Folds the store at `source` into this one, in one transaction: sweeps and their job
+    /// lists are united, and each job done in the source and not here is copied with all
+    /// its rows. Idempotent: a job done in both is kept once, and must have the same
+    /// results in both (wall-clock times aside), else nothing is merged and the error
+    /// names the job. A sweep registered from different manifests in the two is refused.
+    pub fn merge_from(&self, source: &Path) -> Result<MergeStats, StoreError> {
+        if !source.exists() {
+            return Err(StoreError::Other {
+                path: source.to_path_buf(),
+                message: "no such store".into(),
+            });
+        }
+        // Opening migrates the source to this version's schema, so the tables line up.
+        drop(Store::open(source)?);
+        let conflict = |message: String| StoreError::Other {
+            path: self.path.clone(),
+            message,
+        };
+        let result = self.runtime.block_on(async {
+            let mut conn = self.pool.acquire().await?;
+            sqlx::query("ATTACH DATABASE ? AS source")
+                .bind(source.to_string_lossy().as_ref())
+                .execute(&mut *conn)
+                .await?;
+            let merged = merge_attached(&mut conn).await;
+            sqlx::query("DETACH DATABASE source")
+                .execute(&mut *conn)
+                .await?;
+            Ok::<_, sqlx::Error>(merged)
+        });
+        match result {
+            Ok(Ok(Ok(stats))) => Ok(stats),
+            Ok(Ok(Err(message))) => {
+                Err(conflict(format!("merging {}: {message}", source.display())))
+            }
+            Ok(Err(e)) | Err(e) => Err(self.sql(e)),
+        }
+    }
+}
