@@ -251,7 +251,7 @@ pub fn train(
             return Ok(ppo.outcome(eval_steps, true));
         }
         if ppo.collected() > 0 {
-            let update = ppo.updates;
+            let update = ppo.state.updates;
             let arm = bandit.select();
             let clip = bandit.arms()[arm];
             let starts = evaluator.next_starts();
@@ -278,7 +278,7 @@ pub fn train(
                 return Err(TrainError::NonFinite {
                     what: "evaluation return",
                     update,
-                    env_steps: ppo.env_steps,
+                    env_steps: ppo.state.env_steps,
                 });
             }
             bandit.update(arm, reward);
@@ -286,7 +286,7 @@ pub fn train(
                 TrainEvent::Update(record),
                 TrainEvent::Evaluation(EvaluationRecord {
                     update,
-                    env_steps: ppo.env_steps,
+                    env_steps: ppo.state.env_steps,
                     mean_return,
                     std_return,
                     episodes: appo.eval_episodes as u32,
