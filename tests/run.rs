@@ -1366,22 +1366,55 @@ fn a_closed_stderr_never_kills_a_run() {
     }
 }
 
+/// A store with one finished PPO job on the AUV site (three short episodes, small
+/// networks) and its key: a policy to evaluate and render, made by this farm.
+fn finished_auv_job(dir: &Path) -> (PathBuf, String) {
+    let text = r#"{"name": "auv-tiny", "base": {"algorithm": "ppo", "env": {"kind": "auv"},
+        "budget": {"episodes": 3}, "ppo": {"hidden": [16, 16], "rollout": {"steps": 256}}}}"#;
+    let manifest = dir.join("auv-tiny.json");
+    std::fs::write(&manifest, text).unwrap();
+    let db = dir.join("auv.sqlite");
+    let output = run(&manifest, &db, "1");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let key = jobs_of(&manifest).remove(0).key;
+    (db, key)
+}
+
+/// Replaces a job's stored config with the text an older farm stored for a PPO job on
+/// the easy site (`tests/fixtures/older_farm_config.json`: its APPO bandit section has a
+/// shape this farm no longer reads).
+fn store_older_farms_config(db: &Path, key: &str) {
+    let fixture =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/older_farm_config.json");
+    let status = Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3, sys; c = sqlite3.connect(sys.argv[1]); \
+             c.execute('UPDATE jobs SET config = ? WHERE key = ?', (open(sys.argv[2]).read().strip(), sys.argv[3])); c.commit()",
+        ])
+        .arg(db)
+        .arg(&fixture)
+        .arg(key)
+        .status()
+        .unwrap();
+    assert!(status.success());
+}
+
 /// A config an older farm stored (its bandit section of another shape) no longer parses
 /// as a whole; `farm eval` still evaluates the job's policy from its env and seed, and
 /// says so.
 #[test]
 fn eval_reads_a_job_an_older_farm_stored() {
-    let db = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/learning.sqlite");
+    let dir = scratch("eval-older-farm");
+    let (db, key) = finished_auv_job(&dir);
+    store_older_farms_config(&db, &key);
     let output = farm()
-        .args([
-            "eval",
-            "--db",
-            db.to_str().unwrap(),
-            "--job",
-            "c493212a",
-            "--episodes",
-            "2",
-        ])
+        .args(["eval", "--db", db.to_str().unwrap(), "--job", &key[..8]])
+        .args(["--episodes", "2"])
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr);
@@ -1396,16 +1429,11 @@ fn eval_reads_a_job_an_older_farm_stored() {
 /// layout 0 with a label that says hard.
 #[test]
 fn eval_difficulty_changes_the_layouts() {
-    let db = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/learning.sqlite");
+    let dir = scratch("eval-difficulty");
+    let (db, key) = finished_auv_job(&dir);
     let eval = |difficulty: &str, episodes: &str| {
         let output = farm()
-            .args([
-                "eval",
-                "--db",
-                db.to_str().unwrap(),
-                "--job",
-                "b12e74a90f32",
-            ])
+            .args(["eval", "--db", db.to_str().unwrap(), "--job", &key])
             .args(["--episodes", episodes, "--difficulty", difficulty])
             .output()
             .unwrap();
@@ -1426,13 +1454,13 @@ fn eval_difficulty_changes_the_layouts() {
 /// layouts (the title said the job's own difficulty whatever was asked).
 #[test]
 fn render_from_a_job_follows_the_difficulty_asked_for() {
-    let db = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/learning.sqlite");
     let dir = scratch("render-difficulty");
+    let (db, key) = finished_auv_job(&dir);
     for difficulty in ["easy", "hard"] {
         let out = dir.join(format!("{difficulty}.svg"));
         let output = farm()
             .args(["env", "render", "--db", db.to_str().unwrap()])
-            .args(["--policy-from-job", "b12e74a90f32", "--episode", "15"])
+            .args(["--policy-from-job", &key, "--episode", "15"])
             .args(["--difficulty", difficulty, "--out", out.to_str().unwrap()])
             .output()
             .unwrap();
@@ -1681,19 +1709,8 @@ fn ctrl_c_while_a_reader_polls_leaves_every_job_resumable() {
 #[test]
 fn train_explains_an_older_farms_stored_config() {
     let dir = scratch("old-config");
-    let db = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/learning.sqlite");
-    let config = dir.join("config.json");
-    let status = Command::new("python3")
-        .args([
-            "-c",
-            "import sqlite3, sys; c = sqlite3.connect('file:' + sys.argv[1] + '?mode=ro', uri=True); \
-             open(sys.argv[2], 'w').write(c.execute(\"SELECT config FROM jobs WHERE key LIKE 'c493212a%'\").fetchone()[0])",
-        ])
-        .arg(&db)
-        .arg(&config)
-        .status()
-        .unwrap();
-    assert!(status.success());
+    let config =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/older_farm_config.json");
     let output = farm()
         .args(["train", "--config", config.to_str().unwrap(), "--out"])
         .arg(dir.join("out"))
