@@ -25,6 +25,7 @@ mod output;
 pub mod plan_cmd;
 pub mod plot_cmd;
 pub mod report_cmd;
+mod reporter;
 pub mod run_cmd;
 pub mod train_cmd;
 mod verify_cmd;
