@@ -15,7 +15,7 @@ use farm_draw::world::{Scene, render_svg};
 use farm_sim::config::{self, ConfigError};
 use farm_sim::env::auv::{AuvConfig, AuvEnv};
 use farm_sim::env::pendulum::{Pendulum, PendulumConfig};
-use farm_sim::env::{Env, EnvKind, EnvSpec, Outcome, Step};
+use farm_sim::env::{Env, EnvConfig, EnvKind, EnvSpec, Outcome, ResolveError, Step};
 use farm_sim::rng::{self, ChaCha8Rng, Purpose};
 use numpy::prelude::*;
 use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
@@ -45,33 +45,26 @@ impl Resolved {
                     "unknown env kind {kind:?}: use \"auv\" or \"pendulum\""
                 ))
             })?;
-        let text = config_json.unwrap_or("{}");
-        match kind {
-            EnvKind::Auv => {
-                let mut config: AuvConfig = config::from_str(text).map_err(config_error)?;
-                if let Some(name) = difficulty {
-                    config.difficulty = serde_json::from_value(serde_json::Value::String(
-                        name.into(),
+        let difficulty = difficulty
+            .map(|name| {
+                serde_json::from_value(serde_json::Value::String(name.into())).map_err(|_| {
+                    PyValueError::new_err(format!(
+                        "unknown difficulty {name:?}: use \"easy\", \"medium\" or \"hard\""
                     ))
-                    .map_err(|_| {
-                        PyValueError::new_err(format!(
-                            "unknown difficulty {name:?}: use \"easy\", \"medium\" or \"hard\""
-                        ))
-                    })?;
-                }
-                config.validate().map_err(config_error)?;
-                Ok(Resolved::Auv(config))
-            }
-            EnvKind::Pendulum => {
-                if difficulty.is_some() {
-                    return Err(PyValueError::new_err(
-                        "difficulty applies to the AUV env only",
-                    ));
-                }
-                let config: PendulumConfig = config::from_str(text).map_err(config_error)?;
-                config.validate().map_err(config_error)?;
-                Ok(Resolved::Pendulum(config))
-            }
+                })
+            })
+            .transpose()?;
+        let overrides = config_json
+            .map(config::from_str::<serde_json::Value>)
+            .transpose()
+            .map_err(config_error)?;
+        match EnvConfig::resolve(kind, overrides, difficulty) {
+            Ok(EnvConfig::Auv(config)) => Ok(Resolved::Auv(config)),
+            Ok(EnvConfig::Pendulum(config)) => Ok(Resolved::Pendulum(config)),
+            Err(ResolveError::Parse(e) | ResolveError::Invalid(e)) => Err(config_error(e)),
+            Err(ResolveError::DifficultyNeedsAuv) => Err(PyValueError::new_err(
+                "difficulty applies to the AUV env only",
+            )),
         }
     }
 

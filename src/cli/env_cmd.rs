@@ -3,11 +3,9 @@
 use super::UsageError;
 use super::common::choice;
 use crate::algo::policy::PolicyScratch;
-use crate::config;
+use crate::env::auv::AuvEnv;
 use crate::env::auv::world::Difficulty;
-use crate::env::auv::{AuvConfig, AuvEnv};
-use crate::env::pendulum::PendulumConfig;
-use crate::env::{Env, EnvConfig, EnvKind, Step, wrap_angle};
+use crate::env::{Env, EnvConfig, EnvKind, ResolveError, Step, wrap_angle};
 use crate::plot::world::{Scene, render_svg};
 use crate::rng::{self, ChaCha8Rng, Purpose};
 use anyhow::{Context, Result, bail};
@@ -116,35 +114,28 @@ pub fn run(command: EnvCommand) -> Result<()> {
 /// The config of the selected environment, resolved from defaults, file and flags.
 fn resolve(selection: &EnvSelection) -> Result<EnvConfig> {
     let overrides = match &selection.config {
-        Some(path) => Some((path, super::common::read_json(path, "config")?)),
+        Some(path) => Some(super::common::read_json(path, "config")?),
         None => None,
     };
-    match selection.env {
-        EnvKind::Auv => {
-            let mut config: AuvConfig = match &overrides {
-                Some((path, value)) => config::from_value(value.clone())
-                    .with_context(|| format!("in config {}", path.display()))?,
-                None => AuvConfig::default(),
-            };
-            if let Some(difficulty) = selection.difficulty {
-                config.difficulty = difficulty;
-            }
-            config.validate().context("invalid AUV config")?;
-            Ok(EnvConfig::Auv(config))
+    EnvConfig::resolve(selection.env, overrides, selection.difficulty).map_err(|e| match e {
+        ResolveError::Parse(e) => {
+            let path = selection
+                .config
+                .as_ref()
+                .expect("only a file's overrides can fail to parse");
+            anyhow::Error::new(e).context(format!("in config {}", path.display()))
         }
-        EnvKind::Pendulum => {
-            if selection.difficulty.is_some() {
-                bail!(UsageError("--difficulty applies to --env auv only".into()));
-            }
-            let config: PendulumConfig = match &overrides {
-                Some((path, value)) => config::from_value(value.clone())
-                    .with_context(|| format!("in config {}", path.display()))?,
-                None => PendulumConfig::default(),
+        ResolveError::Invalid(e) => {
+            let name = match selection.env {
+                EnvKind::Auv => "AUV",
+                EnvKind::Pendulum => "Pendulum",
             };
-            config.validate().context("invalid Pendulum config")?;
-            Ok(EnvConfig::Pendulum(config))
+            anyhow::Error::new(e).context(format!("invalid {name} config"))
         }
-    }
+        ResolveError::DifficultyNeedsAuv => {
+            UsageError("--difficulty applies to --env auv only".into()).into()
+        }
+    })
 }
 
 fn info(selection: &EnvSelection) -> Result<()> {

@@ -1,6 +1,7 @@
 //! `farm status` and `farm report`: what ran, and the table behind the paper's Fig. 5.
 
 use super::common::{BootstrapArgs, chosen_sweeps, dimensions, open_existing};
+use crate::algo::eval::mean_sample_std;
 use crate::farm::store::{JobRow, Store};
 use crate::page;
 use crate::plot::{self, FigureOptions};
@@ -202,29 +203,17 @@ pub fn status(args: &StatusArgs) -> Result<()> {
     Ok(())
 }
 
-fn mean_std(values: &[f64]) -> (f64, f64) {
-    let n = values.len() as f64;
-    if values.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let mean = values.iter().sum::<f64>() / n;
-    let std = if values.len() > 1 {
-        (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-    } else {
-        0.0
-    };
-    (mean, std)
-}
-
 /// One row per group of `jobs`: the table behind the paper's Fig. 5.
 pub(crate) fn table_rows(sweep: &str, jobs: &[JobRow], dims: &[String]) -> Vec<Value> {
     report::group(jobs, dims)
         .iter()
         .map(|g| {
             let done: Vec<_> = g.jobs.iter().filter_map(|j| j.summary.as_ref()).collect();
-            let (mean, std) = mean_std(&done.iter().map(|s| s.last100_mean).collect::<Vec<_>>());
-            let (var, _) = mean_std(&done.iter().map(|s| s.last100_var).collect::<Vec<_>>());
-            let (success, _) = mean_std(&done.iter().map(|s| s.success_rate).collect::<Vec<_>>());
+            let (mean, std) =
+                mean_sample_std(&done.iter().map(|s| s.last100_mean).collect::<Vec<_>>());
+            let (var, _) = mean_sample_std(&done.iter().map(|s| s.last100_var).collect::<Vec<_>>());
+            let (success, _) =
+                mean_sample_std(&done.iter().map(|s| s.success_rate).collect::<Vec<_>>());
             let mut row = serde_json::Map::new();
             row.insert("sweep".into(), json!(sweep));
             for (d, v) in dims.iter().zip(&g.values) {
@@ -292,12 +281,12 @@ pub(crate) fn bandit_rows(
             "pulls_per_run".into(),
             json!(runs.iter().map(|r| r.clips.len()).sum::<usize>() as f64 / runs.len() as f64),
         );
-        row.insert("top_share".into(), json!(mean_std(&top).0));
+        row.insert("top_share".into(), json!(mean_sample_std(&top).0));
         row.insert(
             "top_share_min".into(),
             json!(top.iter().copied().fold(f64::INFINITY, f64::min)),
         );
-        row.insert("entropy_bits".into(), json!(mean_std(&entropy).0));
+        row.insert("entropy_bits".into(), json!(mean_sample_std(&entropy).0));
         row.insert(
             "top_clips".into(),
             json!(

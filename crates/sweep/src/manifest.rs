@@ -16,7 +16,7 @@
 //! the variant sets). Every combination is resolved into a full `RunConfig` and validated
 //! before anything runs; all errors name the JSON path they are about.
 
-use crate::algo::{Algorithm, RunConfig};
+use crate::algo::{LEARNER_SECTIONS, RunConfig};
 use crate::config::ConfigError;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -331,14 +331,11 @@ pub fn set_path(config: &mut Value, path: &str, value: Value) {
 /// the bandit's defaults change, and a PPO job when SAC's do.
 pub fn job_key(config: &RunConfig) -> String {
     let mut value = serde_json::to_value(config).expect("configs serialise");
-    let unused: &[&str] = match config.algorithm {
-        Algorithm::Ppo => &["appo", "sac"],
-        Algorithm::Appo => &["sac"],
-        Algorithm::Sac => &["ppo", "appo"],
-    };
     let sections = value.as_object_mut().expect("a run config is an object");
-    for section in unused {
-        sections.remove(*section);
+    for section in LEARNER_SECTIONS {
+        if !config.algorithm.sections().contains(&section) {
+            sections.remove(section);
+        }
     }
     let mut canonical = Vec::with_capacity(4096);
     write_canonical(&value, &mut canonical);

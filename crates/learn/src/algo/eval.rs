@@ -218,13 +218,28 @@ pub fn evaluate_again(
     Ok(result)
 }
 
-/// Mean and (population) standard deviation.
+/// Mean and population standard deviation (the sum of squares ÷ n): the spread of one
+/// run's evaluation episodes, as stored with every evaluation.
 pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    mean_and_spread(values, 0)
+}
+
+/// Mean and sample standard deviation (÷ n − 1; 0 for a single value): the spread of a
+/// group's seeds in `farm report`.
+pub fn mean_sample_std(values: &[f64]) -> (f64, f64) {
+    mean_and_spread(values, 1)
+}
+
+/// Mean and √(Σ(v − mean)² ÷ (n − `lost`)), NaN for no values.
+fn mean_and_spread(values: &[f64], lost: usize) -> (f64, f64) {
     if values.is_empty() {
         return (f64::NAN, f64::NAN);
     }
     let n = values.len() as f64;
     let mean = values.iter().sum::<f64>() / n;
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
-    (mean, var.sqrt())
+    if values.len() <= lost {
+        return (mean, 0.0);
+    }
+    let squares = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
+    (mean, (squares / (values.len() - lost) as f64).sqrt())
 }

@@ -41,9 +41,23 @@ pub enum Algorithm {
     Sac,
 }
 
+/// The learner sections of a [`RunConfig`], each read by some algorithm.
+pub const LEARNER_SECTIONS: [&str; 3] = ["ppo", "appo", "sac"];
+
 impl Algorithm {
     /// Every learner, in the order the command line lists them.
     pub const ALL: [Algorithm; 3] = [Algorithm::Ppo, Algorithm::Appo, Algorithm::Sac];
+
+    /// The learner sections of a [`RunConfig`] this algorithm reads (APPO is PPO with a
+    /// bandit). The others never touch its run: they are not validated for it and stay
+    /// out of its job key.
+    pub fn sections(self) -> &'static [&'static str] {
+        match self {
+            Algorithm::Ppo => &["ppo"],
+            Algorithm::Appo => &["ppo", "appo"],
+            Algorithm::Sac => &["sac"],
+        }
+    }
 
     /// The lowercase name.
     pub fn as_str(self) -> &'static str {
@@ -266,14 +280,16 @@ impl RunConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.env.validate().map_err(|e| e.within("env"))?;
         self.budget.validate().map_err(|e| e.within("budget"))?;
-        match self.algorithm {
-            Algorithm::Ppo => self.ppo.validate().map_err(|e| e.within("ppo")),
-            Algorithm::Appo => {
-                self.ppo.validate().map_err(|e| e.within("ppo"))?;
-                self.appo.validate().map_err(|e| e.within("appo"))
+        for &section in self.algorithm.sections() {
+            match section {
+                "ppo" => self.ppo.validate(),
+                "appo" => self.appo.validate(),
+                "sac" => self.sac.validate(),
+                other => unreachable!("no learner section `{other}`"),
             }
-            Algorithm::Sac => self.sac.validate().map_err(|e| e.within("sac")),
+            .map_err(|e| e.within(section))?;
         }
+        Ok(())
     }
 }
 

@@ -295,6 +295,20 @@ pub enum EnvConfig {
     Pendulum(pendulum::PendulumConfig),
 }
 
+/// Why [`EnvConfig::resolve`] refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ResolveError {
+    /// The overrides do not parse as the env's config.
+    #[error("{0}")]
+    Parse(crate::config::ConfigError),
+    /// The resolved config has a value out of range.
+    #[error("{0}")]
+    Invalid(crate::config::ConfigError),
+    /// A difficulty was given for an env that has none (Pendulum).
+    #[error("a difficulty applies to the AUV env only")]
+    DifficultyNeedsAuv,
+}
+
 impl<'de> Deserialize<'de> for EnvConfig {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         let value = serde_json::Value::deserialize(deserializer)?;
@@ -321,6 +335,37 @@ impl EnvConfig {
             EnvKind::Auv => EnvConfig::Auv(from_value(rest)?),
             EnvKind::Pendulum => EnvConfig::Pendulum(from_value(rest)?),
         })
+    }
+
+    /// The config of a `kind` env as a user asks for it: its defaults, overridden by
+    /// `overrides` (an object of that env's fields, from a file or a string), with
+    /// `difficulty` if given (AUV only), validated. The `farm env` commands and the Python
+    /// package both resolve through here.
+    pub fn resolve(
+        kind: EnvKind,
+        overrides: Option<serde_json::Value>,
+        difficulty: Option<auv::world::Difficulty>,
+    ) -> Result<Self, ResolveError> {
+        use crate::config::from_value;
+        let overrides = overrides.unwrap_or_else(|| serde_json::json!({}));
+        let config = match kind {
+            EnvKind::Auv => {
+                let mut config: auv::AuvConfig =
+                    from_value(overrides).map_err(ResolveError::Parse)?;
+                if let Some(difficulty) = difficulty {
+                    config.difficulty = difficulty;
+                }
+                EnvConfig::Auv(config)
+            }
+            EnvKind::Pendulum => {
+                if difficulty.is_some() {
+                    return Err(ResolveError::DifficultyNeedsAuv);
+                }
+                EnvConfig::Pendulum(from_value(overrides).map_err(ResolveError::Parse)?)
+            }
+        };
+        config.validate().map_err(ResolveError::Invalid)?;
+        Ok(config)
     }
 
     /// The default config of `kind`.
