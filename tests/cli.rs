@@ -1,18 +1,17 @@
 //! The `farm env` commands through the real binary.
 
+mod common;
+
 use serde_json::Value;
 use std::io::Write;
 use std::process::{Command, Output, Stdio};
 
 fn farm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_farm"))
-        .args(args)
-        .output()
-        .expect("farm runs")
+    common::farm_output(args)
 }
 
 fn farm_with_stdin(args: &[&str], stdin: &str) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_farm"))
+    let mut child = common::farm()
         .args(args)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
@@ -207,7 +206,7 @@ fn bad_action_lines_are_reported_with_their_line_number() {
 
 #[test]
 fn render_draws_every_obstacle_and_target() {
-    let dir = std::env::temp_dir().join(format!("farm-render-{}", std::process::id()));
+    let dir = common::scratch("render");
     let out = dir.join("world.svg");
     let output = farm(&[
         "env",
@@ -254,7 +253,7 @@ fn a_python_program_driving_pendulum_over_stdin_agrees_with_gymnasium() {
 
 #[test]
 fn train_writes_its_curve_policy_and_a_json_summary() {
-    let dir = std::env::temp_dir().join(format!("farm-train-{}", std::process::id()));
+    let dir = common::scratch("train");
     let output = farm(&[
         "train",
         "--algo",

@@ -2,6 +2,9 @@
 //! conflicts, and a sweep run as shards (by hand or as a real Slurm job array) merges into
 //! exactly the store a local `farm run` makes.
 
+mod common;
+
+use common::scratch;
 use farm::farm::manifest::Manifest;
 use farm::farm::shard::{Partition, Shard};
 use farm::farm::store::Store;
@@ -9,27 +12,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn farm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_farm"))
-        .args(args)
-        .output()
-        .unwrap()
+    common::farm_output(args)
 }
 
+/// `farm ARGS`, which must succeed; its stderr (where the commands report).
 fn farm_ok(args: &[&str]) -> String {
-    let output = farm(args);
-    assert!(
-        output.status.success(),
-        "farm {args:?} failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    String::from_utf8_lossy(&output.stderr).into_owned()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("farm-cluster-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    String::from_utf8_lossy(&common::farm_ok(args).stderr).into_owned()
 }
 
 fn keys(seeds: u64) -> Vec<String> {

@@ -1,23 +1,17 @@
 //! `farm plot` and `farm report --stats/--html` on a fixture store made by real tiny runs
 //! (APPO and PPO on the easy and hard AUV site, three seeds each).
 
+mod common;
+
 use resvg::{tiny_skia, usvg};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
+/// `farm ARGS`, which must succeed; its stdout.
 fn farm(args: &[&str]) -> String {
-    let output = Command::new(env!("CARGO_BIN_EXE_farm"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "farm {args:?} failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    String::from_utf8(output.stdout).unwrap()
+    String::from_utf8(common::farm_ok(args).stdout).unwrap()
 }
 
 /// The groups as the legends and tables name them: the algorithm, then the difficulty.

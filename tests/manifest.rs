@@ -1,5 +1,7 @@
 //! Manifest expansion, job identity and validation.
 
+mod common;
+
 use farm::algo::RunConfig;
 use farm::farm::manifest::{Manifest, job_key};
 use std::collections::BTreeSet;
@@ -257,7 +259,8 @@ fn plan_lists_jobs_and_rejects_bad_manifests_with_exit_2() {
         assert_eq!(job_key(&config), job["key"].as_str().unwrap());
     }
 
-    let bad = std::env::temp_dir().join(format!("farm-bad-manifest-{}.json", std::process::id()));
+    let dir = common::scratch("bad-manifest");
+    let bad = dir.join("bad.json");
     std::fs::write(&bad, r#"{"name": "x", "grid": {"seed": []}}"#).unwrap();
     let output = Command::new(farm)
         .args(["plan", bad.to_str().unwrap()])

@@ -1,22 +1,14 @@
 //! `farm run` through the real binary: determinism across pool sizes, kill -9 and resume,
 //! concurrent runs on one store, and a failing job.
 
+mod common;
+
+use common::{farm, scratch};
 use farm::farm::manifest::Manifest;
 use farm::farm::store::Store;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::Duration;
-
-fn farm() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_farm"))
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("farm-run-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 /// PPO and APPO on Pendulum, small nets; `steps` sets how long each job takes.
 fn manifest(dir: &Path, steps: u64) -> PathBuf {
@@ -522,7 +514,7 @@ fn every_class_of_bad_manifest_exits_2_with_its_message_and_leaves_the_store_alo
     std::fs::write(&not_utf8, b"{\"name\": \"caf\xe9\"}").unwrap();
     for (manifest, jobs, expected) in [
         (dir.join("missing.json"), "1", "no such file"),
-        (dir.clone(), "1", "is a directory"),
+        (dir.to_path_buf(), "1", "is a directory"),
         (not_utf8, "1", "is not UTF-8 text"),
         (good.clone(), "0", "--jobs must be at least 1"),
     ] {

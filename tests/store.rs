@@ -1,5 +1,7 @@
 //! The store's claim, record, finish and recovery rules.
 
+mod common;
+
 use farm::algo::{EpisodeRecord, TrainEvent};
 use farm::env::Outcome;
 use farm::farm::manifest::Manifest;
@@ -266,8 +268,7 @@ fn a_job_to_run_takes_the_config_of_todays_expansion_and_a_done_one_keeps_its_ow
 
 #[test]
 fn a_store_error_names_its_cause_once() {
-    let dir = std::env::temp_dir().join(format!("farm-store-{}-notdb", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch("store-notdb");
     let path = dir.join("not-a-store.sqlite");
     std::fs::write(
         &path,
@@ -411,8 +412,7 @@ fn shard_counts_and_claims_cover_exactly_the_shards_jobs() {
     use farm::farm::shard::{Partition, Shard};
     let text = r#"{"name": "tiny", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
       "budget": {"env_steps": 400}}, "grid": {"seed": {"range": [0, 11]}}}"#;
-    let dir = std::env::temp_dir().join(format!("farm-store-{}-shards", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = common::scratch("store-shards");
     let store = Store::open(&dir.join("farm.sqlite")).unwrap();
     let manifest = Manifest::parse(text).unwrap();
     let jobs = manifest.expand().unwrap();

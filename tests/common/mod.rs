@@ -1,0 +1,66 @@
+//! What the integration tests share: the `farm` binary, scratch directories that remove
+//! themselves, and running a command that must succeed.
+
+// Each test binary compiles this module and uses a part of it.
+#![allow(dead_code)]
+
+use std::ops::Deref;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The `farm` binary of this build, not yet run.
+pub fn farm() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_farm"))
+}
+
+/// Runs `farm ARGS` to completion.
+pub fn farm_output(args: &[&str]) -> Output {
+    farm().args(args).output().expect("the farm binary runs")
+}
+
+/// Runs `farm ARGS`, which must succeed; returns its output.
+pub fn farm_ok(args: &[&str]) -> Output {
+    let output = farm_output(args);
+    assert!(
+        output.status.success(),
+        "farm {args:?} failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
+
+/// A fresh directory under cargo's scratch space for integration tests
+/// (`target/tmp`), named after the test binary's process and `name`. It is removed when
+/// dropped, unless the test is failing, so that what a failed test left can be read.
+pub struct Scratch(PathBuf);
+
+/// A new, empty [`Scratch`] directory.
+pub fn scratch(name: &str) -> Scratch {
+    let dir =
+        Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("farm-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("a scratch directory");
+    Scratch(dir)
+}
+
+impl Deref for Scratch {
+    type Target = Path;
+
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
