@@ -220,5 +220,5 @@ fn sac_actor_loss_gradient_through_the_squashed_gaussian() {
 }
 
 // The composed updates — PPO's minibatch loss, SAC's actor, critic and α steps — are
-// checked on the learners' own code paths in the unit tests of src/algo/ppo.rs and
-// src/algo/sac.rs, which can reach their private buffers.
+// checked on the learners' own code paths in the unit tests of crates/learn/src/algo/ppo/tests.rs and
+// crates/learn/src/algo/sac/tests.rs, which can reach their private buffers.
