@@ -4,31 +4,21 @@
 //! summed in f64; a wrong term shows up as an O(1) relative error, far above the
 //! tolerance of 1e-3·(1 + |g|) + 1e-3.
 
+use farm::algo::gradient_check::{assert_mostly_checked, check_gradient, check_smooth_gradient};
 use farm::algo::ppo::{clipped_surrogate, value_loss};
 use farm::nn::dist::{gaussian, squashed};
 use farm::nn::{Activation, Mlp, MlpScratch};
 use farm::rng::{Purpose, stream};
 use rand::RngExt;
 
-const STEP: f32 = 1e-2;
-
-fn assert_close(analytic: f64, numeric: f64, what: &str) {
-    let tolerance = 1e-3 * (1.0 + analytic.abs()) + 1e-3;
-    assert!(
-        (analytic - numeric).abs() <= tolerance,
-        "{what}: analytic {analytic}, numeric {numeric}"
-    );
-}
-
-/// Central difference of `f` with respect to `x[i]`.
-fn numeric(x: &mut [f32], i: usize, f: &mut dyn FnMut(&[f32]) -> f64) -> f64 {
+/// The loss `f` with `x[i]` moved by `delta`, `x` put back exactly afterwards: what the
+/// checkers difference.
+fn shifted(x: &mut [f32], i: usize, delta: f32, f: &mut dyn FnMut(&[f32]) -> f64) -> f64 {
     let saved = x[i];
-    x[i] = saved + STEP;
-    let plus = f(x);
-    x[i] = saved - STEP;
-    let minus = f(x);
+    x[i] = saved + delta;
+    let loss = f(x);
     x[i] = saved;
-    (plus - minus) / (2.0 * STEP as f64)
+    loss
 }
 
 fn random_vec(n: usize, scale: f32, seed: u64) -> Vec<f32> {
@@ -56,20 +46,19 @@ fn check_mlp(activation: Activation) {
     let mut d_input = vec![0.0; batch * 3];
     mlp.backward(&mut scratch, &weights, Some(&mut grads), Some(&mut d_input));
 
-    for i in 0..mlp.num_params() {
-        let mut params = mlp.params.clone();
-        let n = numeric(&mut params, i, &mut |p| {
-            let mut probe = mlp.clone();
-            probe.params.copy_from_slice(p);
-            loss(&probe, &input)
-        });
-        assert_close(grads[i] as f64, n, &format!("{activation:?} param {i}"));
-    }
+    let mut probe = mlp.clone();
+    let what = format!("{activation:?} params");
+    check_smooth_gradient(&grads, &what, |i, delta| {
+        probe.params[i] += delta;
+        let l = loss(&probe, &input);
+        probe.params[i] = mlp.params[i];
+        l
+    });
     let mut x = input.clone();
-    for i in 0..x.len() {
-        let n = numeric(&mut x, i, &mut |x| loss(&mlp, x));
-        assert_close(d_input[i] as f64, n, &format!("{activation:?} input {i}"));
-    }
+    let what = format!("{activation:?} inputs");
+    check_smooth_gradient(&d_input, &what, |i, delta| {
+        shifted(&mut x, i, delta, &mut |x| loss(&mlp, x))
+    });
     // A second backward reuses the scratch and overwrites (not accumulates) the grads.
     mlp.forward(&input, batch, &mut scratch);
     let mut again = vec![0.0; mlp.num_params()];
@@ -95,21 +84,20 @@ fn gaussian_log_prob_gradients() {
     let (mut d_mean, mut d_log_std) = (vec![0.0; 3], vec![0.0; 3]);
     gaussian::add_log_prob_grad(&mean, &log_std, &action, 1.0, &mut d_mean, &mut d_log_std);
     let mut m = mean.clone();
-    for i in 0..3 {
-        let n = numeric(&mut m, i, &mut |m| {
+    check_smooth_gradient(&d_mean, "d log π / d μ", |i, delta| {
+        shifted(&mut m, i, delta, &mut |m| {
             gaussian::log_prob(m, &log_std, &action) as f64
-        });
-        assert_close(d_mean[i] as f64, n, "d log π / d μ");
-    }
+        })
+    });
     let mut l = log_std.clone();
-    for i in 0..3 {
-        let n = numeric(&mut l, i, &mut |l| {
+    check_smooth_gradient(&d_log_std, "d log π / d log σ", |i, delta| {
+        shifted(&mut l, i, delta, &mut |l| {
             gaussian::log_prob(&mean, l, &action) as f64
-        });
-        assert_close(d_log_std[i] as f64, n, "d log π / d log σ");
-        let n = numeric(&mut l, i, &mut |l| gaussian::entropy(l) as f64);
-        assert_close(1.0, n, "d H / d log σ");
-    }
+        })
+    });
+    check_smooth_gradient(&[1.0; 3], "d H / d log σ", |i, delta| {
+        shifted(&mut l, i, delta, &mut |l| gaussian::entropy(l) as f64)
+    });
 }
 
 #[test]
@@ -126,12 +114,11 @@ fn ppo_surrogate_gradient() {
     let mut grad = vec![0.0; batch];
     clipped_surrogate(&new, &old, &advantages, 0.2, &mut grad);
     let mut scratch = vec![0.0; batch];
-    for i in 0..batch {
-        let n = numeric(&mut new, i, &mut |x| {
+    check_smooth_gradient(&grad, "surrogate", |i, delta| {
+        shifted(&mut new, i, delta, &mut |x| {
             clipped_surrogate(x, &old, &advantages, 0.2, &mut scratch).loss as f64
-        });
-        assert_close(grad[i] as f64, n, &format!("surrogate sample {i}"));
-    }
+        })
+    });
     assert!(
         grad.contains(&0.0) && grad.iter().any(|&g| g != 0.0),
         "both regimes are exercised"
@@ -152,32 +139,15 @@ fn value_loss_gradients_clipped_and_not() {
         let mut grad = vec![0.0; batch];
         value_loss(&values, &returns, &old, clip, &mut grad);
         let mut scratch = vec![0.0; batch];
-        let mut checked = 0;
-        for i in 0..batch {
-            // The clipped loss has kinks (|V − V_old| = ε, and where the max switches);
-            // a difference straddling one is no test of the gradient: skip it, but only it.
-            let mut f = |v: &[f32]| value_loss(v, &returns, &old, clip, &mut scratch) as f64;
-            let centre = f(&values);
-            let saved = values[i];
-            values[i] = saved + STEP;
-            let right = (f(&values) - centre) / STEP as f64;
-            values[i] = saved - STEP;
-            let left = (centre - f(&values)) / STEP as f64;
-            values[i] = saved;
-            if (right - left).abs() > 0.02 * (right.abs() + left.abs()) + 1e-4 {
-                continue;
-            }
-            assert_close(
-                grad[i] as f64,
-                0.5 * (left + right),
-                &format!("value loss {clip:?} sample {i}"),
-            );
-            checked += 1;
-        }
-        assert!(
-            checked >= batch * 2 / 3,
-            "only {checked} of {batch} samples were away from a kink"
-        );
+        let what = format!("value loss {clip:?}");
+        // The clipped loss has kinks (|V − V_old| = ε, and where the max switches); a
+        // difference straddling one is no test of the gradient and is skipped.
+        let tally = check_gradient(&grad, 1, &what, |i, delta| {
+            shifted(&mut values, i, delta, &mut |v| {
+                value_loss(v, &returns, &old, clip, &mut scratch) as f64
+            })
+        });
+        assert_mostly_checked(tally, [2, 3], &what);
     }
 }
 
@@ -213,10 +183,11 @@ fn sac_actor_loss_gradient_through_the_squashed_gaussian() {
         .collect();
     let mut d_out = [0.0f32; 4];
     squashed::backward(&cache, &scale, &d_action, alpha, &mut d_out);
-    for i in 0..4 {
-        let n = numeric(&mut out, i, &mut |o| sac_actor_loss(o, &noise, alpha));
-        assert_close(d_out[i] as f64, n, &format!("actor output {i}"));
-    }
+    check_smooth_gradient(&d_out, "actor output", |i, delta| {
+        shifted(&mut out, i, delta, &mut |o| {
+            sac_actor_loss(o, &noise, alpha)
+        })
+    });
 }
 
 // The composed updates — PPO's minibatch loss, SAC's actor, critic and α steps — are

@@ -1,17 +1,41 @@
-//! Central-difference checks of the learners' hand-written gradients, for their unit
-//! tests (which can reach the learners' private buffers).
+//! Central-difference checks of the hand-written gradients: for the learners' unit tests
+//! (which can reach their private buffers) and, with the `gradient-check` feature, for
+//! `tests/gradients.rs` (the networks, distributions and losses).
 //!
 //! The networks compute in f32, so the step is 1e-2 and a wrong term shows as an O(1)
 //! relative error, far above the tolerance 1e-3·(1 + |g|) + 1e-3.
 
 /// The finite-difference step.
-pub(crate) const STEP: f32 = 1e-2;
+pub const STEP: f32 = 1e-2;
+
+/// Asserts that `analytic` is within 1e-3·(1 + |g|) + 1e-3 of `numeric`.
+fn assert_close(analytic: f64, numeric: f64, what: &str, i: usize) {
+    assert!(
+        (analytic - numeric).abs() <= 1e-3 * (1.0 + analytic.abs()) + 1e-3,
+        "{what}[{i}]: analytic {analytic}, numeric {numeric}"
+    );
+}
+
+/// Compares every `analytic[i]` with the central difference of `shifted_loss(i, δ)` —
+/// the loss with parameter i moved by δ (and put back): for a function smooth around
+/// the point, where every difference tests the gradient. Returns how many were checked.
+pub fn check_smooth_gradient(
+    analytic: &[f32],
+    what: &str,
+    mut shifted_loss: impl FnMut(usize, f32) -> f64,
+) -> usize {
+    for (i, &g) in analytic.iter().enumerate() {
+        let numeric = (shifted_loss(i, STEP) - shifted_loss(i, -STEP)) / (2.0 * STEP as f64);
+        assert_close(g as f64, numeric, what, i);
+    }
+    analytic.len()
+}
 
 /// Compares `analytic[i]`, for every `stride`-th i, with the central difference of
 /// `shifted_loss(i, δ)` — the loss with parameter i moved by δ (and put back). A
 /// difference whose left and right slopes disagree straddles a kink (ReLU, min, clip)
 /// and tests nothing: it is skipped. Returns (checked, skipped).
-pub(crate) fn check_gradient(
+pub fn check_gradient(
     analytic: &[f32],
     stride: usize,
     what: &str,
@@ -26,11 +50,7 @@ pub(crate) fn check_gradient(
             skipped += 1;
             continue;
         }
-        let (g, numeric) = (analytic[i] as f64, 0.5 * (left + right));
-        assert!(
-            (g - numeric).abs() <= 1e-3 * (1.0 + g.abs()) + 1e-3,
-            "{what}[{i}]: analytic {g}, numeric {numeric}"
-        );
+        assert_close(analytic[i] as f64, 0.5 * (left + right), what, i);
         checked += 1;
     }
     (checked, skipped)
@@ -38,7 +58,7 @@ pub(crate) fn check_gradient(
 
 /// Asserts that at least `parts`/`whole` of the differences (rounded down) were away
 /// from a kink.
-pub(crate) fn assert_mostly_checked(
+pub fn assert_mostly_checked(
     (checked, skipped): (usize, usize),
     [parts, whole]: [usize; 2],
     what: &str,

@@ -14,8 +14,10 @@
 pub mod appo;
 pub mod bandit;
 pub mod eval;
-#[cfg(test)]
-mod gradient_check;
+// The central-difference checker of the hand-written gradients: the learners' unit tests
+// and tests/gradients.rs (through the `gradient-check` feature) share it.
+#[cfg(any(test, feature = "gradient-check"))]
+pub mod gradient_check;
 pub mod policy;
 pub mod ppo;
 pub mod sac;
