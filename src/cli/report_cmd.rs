@@ -1,12 +1,13 @@
 //! `farm status` and `farm report`: what ran, and the table behind the paper's Fig. 5.
 
 use super::common::{BootstrapArgs, chosen_sweeps, dimensions, open_existing};
-use crate::algo::eval::mean_sample_std;
-use crate::farm::store::{JobRow, Store};
+use crate::farm::store::JobRow;
 use crate::page;
 use crate::plot::{self, FigureOptions};
-use crate::report::bandit::RunPulls;
-use crate::report::stats::{Bootstrap, Interval};
+use crate::report::tables::{
+    self, BanditArmRow, BanditRow, DiagnosticsRow, GroupRow, GroupStats, ImprovementRow,
+    StatisticsRow,
+};
 use crate::report::{self, Statistics};
 use anyhow::Result;
 use clap::{Args, ValueEnum};
@@ -203,165 +204,6 @@ pub fn status(args: &StatusArgs) -> Result<()> {
     Ok(())
 }
 
-/// One row per group of `jobs`: the table behind the paper's Fig. 5.
-pub(crate) fn table_rows(sweep: &str, jobs: &[JobRow], dims: &[String]) -> Vec<Value> {
-    report::group(jobs, dims)
-        .iter()
-        .map(|g| {
-            let done: Vec<_> = g.jobs.iter().filter_map(|j| j.summary.as_ref()).collect();
-            let (mean, std) =
-                mean_sample_std(&done.iter().map(|s| s.last100_mean).collect::<Vec<_>>());
-            let (var, _) = mean_sample_std(&done.iter().map(|s| s.last100_var).collect::<Vec<_>>());
-            let (success, _) =
-                mean_sample_std(&done.iter().map(|s| s.success_rate).collect::<Vec<_>>());
-            let mut row = serde_json::Map::new();
-            row.insert("sweep".into(), json!(sweep));
-            for (d, v) in dims.iter().zip(&g.values) {
-                row.insert(d.clone(), v.clone());
-            }
-            row.insert("seeds_done".into(), json!(done.len()));
-            row.insert("jobs".into(), json!(g.jobs.len()));
-            row.insert("last100_mean".into(), json!(mean));
-            row.insert("last100_mean_std".into(), json!(std));
-            row.insert("last100_var".into(), json!(var));
-            row.insert("success_rate".into(), json!(success));
-            row.insert(
-                "env_steps".into(),
-                json!(g.jobs.iter().map(|j| j.env_steps).sum::<i64>()),
-            );
-            row.insert(
-                "eval_steps".into(),
-                json!(done.iter().map(|s| s.eval_steps).sum::<u64>()),
-            );
-            row.insert(
-                "wall_seconds".into(),
-                // A fold from +0: an empty f64 sum is −0, which printed as "-0.00".
-                json!(done.iter().fold(0.0, |total, s| total + s.wall_seconds)),
-            );
-            Value::Object(row)
-        })
-        .collect()
-}
-
-/// What the bandit did in each group of `jobs` that pulled arms: one row per group
-/// (concentration over each run's second half), and one per group and arm.
-pub(crate) fn bandit_rows(
-    store: &Store,
-    sweep: &str,
-    jobs: &[JobRow],
-    dims: &[String],
-    bootstrap: &Bootstrap,
-) -> Result<(Vec<Value>, Vec<Value>)> {
-    let (mut groups, mut arms) = (Vec::new(), Vec::new());
-    for g in report::group(jobs, dims) {
-        let mut runs = Vec::new();
-        for job in g.jobs.iter().filter(|j| j.summary.is_some()) {
-            let pulls = store.bandit_pulls(&job.key)?;
-            if !pulls.is_empty() {
-                runs.push(RunPulls {
-                    clips: pulls.iter().map(|p| p.clip).collect(),
-                    rewards: pulls.iter().map(|p| p.reward).collect(),
-                });
-            }
-        }
-        let concentrations: Vec<_> = runs
-            .iter()
-            .filter_map(|r| report::bandit::concentration(&r.clips))
-            .collect();
-        if concentrations.is_empty() {
-            continue;
-        }
-        let top: Vec<f64> = concentrations.iter().map(|c| c.top_share).collect();
-        let entropy: Vec<f64> = concentrations.iter().map(|c| c.entropy_bits).collect();
-        let mut row = serde_json::Map::new();
-        row.insert("sweep".into(), json!(sweep));
-        row.insert("group".into(), json!(g.label));
-        row.insert("runs".into(), json!(concentrations.len()));
-        row.insert(
-            "pulls_per_run".into(),
-            json!(runs.iter().map(|r| r.clips.len()).sum::<usize>() as f64 / runs.len() as f64),
-        );
-        row.insert("top_share".into(), json!(mean_sample_std(&top).0));
-        row.insert(
-            "top_share_min".into(),
-            json!(top.iter().copied().fold(f64::INFINITY, f64::min)),
-        );
-        row.insert("entropy_bits".into(), json!(mean_sample_std(&entropy).0));
-        row.insert(
-            "top_clips".into(),
-            json!(
-                concentrations
-                    .iter()
-                    .map(|c| c.top_clip.to_string())
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            ),
-        );
-        groups.push(Value::Object(row));
-        for arm in report::bandit::arm_evidence(&runs, bootstrap) {
-            let mut row = serde_json::Map::new();
-            row.insert("sweep".into(), json!(sweep));
-            row.insert("group".into(), json!(g.label));
-            // As text: the tables print numbers to two decimals, and arms6 has 0.005.
-            row.insert("clip".into(), json!(arm.clip.to_string()));
-            row.insert("pulls".into(), json!(arm.pulls));
-            row.insert("share".into(), json!(arm.share));
-            row.insert("share_second_half".into(), json!(arm.share_second_half));
-            row.insert("reward".into(), json!(arm.reward.estimate));
-            row.insert("reward_low".into(), json!(arm.reward.low));
-            row.insert("reward_high".into(), json!(arm.reward.high));
-            arms.push(Value::Object(row));
-        }
-    }
-    Ok((groups, arms))
-}
-
-/// The diagnostics of each group of `jobs` whose runs stored update records, as rows:
-/// PPO-family groups, then SAC groups (their columns differ); values to three
-/// significant digits.
-pub(crate) fn diagnostics_rows(
-    store: &Store,
-    sweep: &str,
-    jobs: &[JobRow],
-    dims: &[String],
-) -> Result<(Vec<Value>, Vec<Value>)> {
-    use crate::report::diagnostics::{Learner, TAIL, group_diagnostics, significant};
-    let (mut ppo, mut sac) = (Vec::new(), Vec::new());
-    for g in report::group(jobs, dims) {
-        let runs = g
-            .jobs
-            .iter()
-            .filter(|j| j.summary.is_some())
-            .map(|j| store.updates(&j.key))
-            .collect::<Result<Vec<_>, _>>()?;
-        let Some(summary) = group_diagnostics(&runs, TAIL) else {
-            continue;
-        };
-        let mut row = serde_json::Map::new();
-        row.insert("sweep".into(), json!(sweep));
-        row.insert("group".into(), json!(g.label));
-        row.insert("runs".into(), json!(summary.runs));
-        row.insert("updates_per_run".into(), json!(summary.records_per_run));
-        for (name, value) in &summary.means {
-            // NaN has no JSON form: an empty cell.
-            let value = significant(*value, 3);
-            row.insert(
-                (*name).into(),
-                if value.is_finite() {
-                    json!(value)
-                } else {
-                    Value::Null
-                },
-            );
-        }
-        match summary.learner {
-            Learner::Ppo => ppo.push(Value::Object(row)),
-            Learner::Sac => sac.push(Value::Object(row)),
-        }
-    }
-    Ok((ppo, sac))
-}
-
 /// The diagnostics columns of each learner's table, after sweep, group, runs and
 /// updates per run (the counters per record are left out).
 const PPO_DIAGNOSTICS: [&str; 10] = [
@@ -386,82 +228,40 @@ const SAC_DIAGNOSTICS: [&str; 7] = [
     "mean_log_prob",
 ];
 
-/// The statistics of one sweep as rows: one per group, then one per ordered pair.
-pub(crate) fn statistics_rows(sweep: &str, statistics: &Statistics) -> (Vec<Value>, Vec<Value>) {
-    let interval = |row: &mut serde_json::Map<String, Value>, name: &str, i: &Interval| {
-        row.insert(name.into(), json!(i.estimate));
-        row.insert(format!("{name}_low"), json!(i.low));
-        row.insert(format!("{name}_high"), json!(i.high));
-    };
-    let groups = statistics
-        .groups
-        .iter()
-        .map(|g| {
-            let mut row = serde_json::Map::new();
-            row.insert("sweep".into(), json!(sweep));
-            row.insert("group".into(), json!(g.label));
-            row.insert("tasks".into(), json!(g.tasks));
-            row.insert("runs".into(), json!(g.runs));
-            interval(&mut row, "mean", &g.mean);
-            interval(&mut row, "median", &g.median);
-            interval(&mut row, "iqm", &g.iqm);
-            interval(&mut row, "success", &g.success_mean);
-            interval(&mut row, "success_iqm", &g.success_iqm);
-            row.insert("success_min".into(), json!(g.success_min));
-            row.insert("success_drop_max".into(), json!(g.success_drop_max));
-            Value::Object(row)
-        })
-        .collect();
-    let pairs = statistics
-        .improvements
-        .iter()
-        .map(|p| {
-            let mut row = serde_json::Map::new();
-            row.insert("sweep".into(), json!(sweep));
-            row.insert("x".into(), json!(p.x));
-            row.insert("y".into(), json!(p.y));
-            row.insert("tasks".into(), json!(p.tasks));
-            interval(&mut row, "p_x_greater_y", &p.probability);
-            Value::Object(row)
-        })
-        .collect();
-    (groups, pairs)
-}
-
 pub fn report(args: &ReportArgs) -> Result<()> {
     if let Some(path) = &args.html {
         super::output::check_output(path, Some(&args.db))?;
     }
     let store = open_existing(&args.db)?;
     let bootstrap = args.bootstrap.bootstrap()?;
-    let mut rows: Vec<Value> = Vec::new();
-    let mut group_stats: Vec<Value> = Vec::new();
-    let mut pair_stats: Vec<Value> = Vec::new();
-    let mut bandit_groups: Vec<Value> = Vec::new();
-    let mut bandit_arms: Vec<Value> = Vec::new();
+    let mut rows: Vec<GroupRow> = Vec::new();
+    let mut group_stats: Vec<StatisticsRow> = Vec::new();
+    let mut pair_stats: Vec<ImprovementRow> = Vec::new();
+    let mut bandit_groups: Vec<BanditRow> = Vec::new();
+    let mut bandit_arms: Vec<BanditArmRow> = Vec::new();
     let (mut ppo_diagnostics, mut sac_diagnostics) = (Vec::new(), Vec::new());
     let mut sections = Vec::new();
     for sweep in chosen_sweeps(&store, &args.db, &args.sweep)? {
         let jobs = store.jobs(&sweep)?;
         let dims = dimensions(&jobs, &args.group_by)?;
-        let sweep_rows = table_rows(&sweep, &jobs, &dims);
+        let sweep_rows = tables::group_rows(&sweep, &jobs, &dims);
         let statistics = if args.stats || args.html.is_some() {
             report::statistics(&jobs, &dims, &bootstrap)
         } else {
             Statistics::default()
         };
         if args.stats {
-            let (groups, pairs) = statistics_rows(&sweep, &statistics);
+            let (groups, pairs) = tables::statistics_rows(&sweep, &statistics);
             group_stats.extend(groups);
             pair_stats.extend(pairs);
         }
         if args.bandit {
-            let (groups, arms) = bandit_rows(&store, &sweep, &jobs, &dims, &bootstrap)?;
+            let (groups, arms) = tables::bandit_rows(&store, &sweep, &jobs, &dims, &bootstrap)?;
             bandit_groups.extend(groups);
             bandit_arms.extend(arms);
         }
         if args.diagnostics {
-            let (ppo, sac) = diagnostics_rows(&store, &sweep, &jobs, &dims)?;
+            let (ppo, sac) = tables::diagnostics_rows(&store, &sweep, &jobs, &dims)?;
             ppo_diagnostics.extend(ppo);
             sac_diagnostics.extend(sac);
         }
@@ -475,7 +275,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
             sections.push(page::Section {
                 manifest: store.manifest(&sweep)?.unwrap_or_default(),
                 table_columns: table_columns(&sweep_rows, &args.group_by),
-                table: sweep_rows.clone(),
+                table: tables::objects(&sweep_rows),
                 statistics,
                 figures,
                 skipped,
@@ -503,16 +303,27 @@ pub fn report(args: &ReportArgs) -> Result<()> {
             }
             writeln!(out, "{}", serde_json::to_string_pretty(&object)?)?
         }
-        Format::Json => writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?,
+        Format::Json => writeln!(
+            out,
+            "{}",
+            serde_json::to_string_pretty(&tables::objects(&rows))?
+        )?,
         Format::Csv | Format::Md => {
             let markdown = args.format == Format::Md;
             let columns = table_columns(&rows, &args.group_by);
+            let stats = tables::header::<GroupStats>();
             let grouping: Vec<String> = columns
                 .iter()
-                .filter(|c| !TABLE_STATS.contains(&c.as_str()))
+                .filter(|c| !stats.contains(c))
                 .cloned()
                 .collect();
-            write_table(&mut out, &rows, &columns, markdown, &grouping)?;
+            write_table(
+                &mut out,
+                &tables::objects(&rows),
+                &columns,
+                markdown,
+                &grouping,
+            )?;
             let mut blocks = Vec::new();
             if args.stats {
                 blocks.extend([
@@ -522,20 +333,13 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                             100.0 * bootstrap.confidence,
                             bootstrap.resamples
                         ),
-                        &group_stats,
-                        [
-                            interval_columns(
-                                &["sweep", "group", "tasks", "runs"],
-                                &["mean", "median", "iqm", "success", "success_iqm"],
-                            ),
-                            vec!["success_min".into(), "success_drop_max".into()],
-                        ]
-                        .concat(),
+                        tables::objects(&group_stats),
+                        tables::header::<StatisticsRow>(),
                     ),
                     (
                         "Probability of improvement P(X > Y), averaged over shared tasks:".into(),
-                        &pair_stats,
-                        interval_columns(&["sweep", "x", "y", "tasks"], &["p_x_greater_y"]),
+                        tables::objects(&pair_stats),
+                        tables::header::<ImprovementRow>(),
                     ),
                 ]);
             }
@@ -543,27 +347,22 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                 blocks.extend([
                     (
                         "Bandit pulls over the second half of each run: the most pulled arm's share (mean and lowest over runs), the entropy of the pull distribution (bits; uniform over 9 arms is 3.17) and each run's most pulled clip bound:".into(),
-                        &bandit_groups,
-                        ["sweep", "group", "runs", "pulls_per_run", "top_share", "top_share_min", "entropy_bits", "top_clips"]
-                            .map(String::from)
-                            .to_vec(),
+                        tables::objects(&bandit_groups),
+                        tables::header::<BanditRow>(),
                     ),
                     (
                         format!(
                             "Per arm, pooled over the group's runs: share of all pulls and of the second halves', and the mean reward paid with a {:.0} % bootstrap interval over pulls:",
                             100.0 * bootstrap.confidence
                         ),
-                        &bandit_arms,
-                        interval_columns(
-                            &["sweep", "group", "clip", "pulls", "share", "share_second_half"],
-                            &["reward"],
-                        ),
+                        tables::objects(&bandit_arms),
+                        tables::header::<BanditArmRow>(),
                     ),
                 ]);
             }
             let mut diagnostics_columns = Vec::new();
             if args.diagnostics {
-                let leading = ["sweep", "group", "runs", "updates_per_run"];
+                let leading = tables::header::<DiagnosticsRow>();
                 for (learner, rows, names) in [
                     ("PPO and APPO", &ppo_diagnostics, &PPO_DIAGNOSTICS[..]),
                     ("SAC", &sac_diagnostics, &SAC_DIAGNOSTICS[..]),
@@ -571,15 +370,18 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                     if rows.is_empty() {
                         continue;
                     }
-                    let columns: Vec<String> =
-                        leading.iter().chain(names).map(|c| c.to_string()).collect();
+                    let columns: Vec<String> = leading
+                        .iter()
+                        .cloned()
+                        .chain(names.iter().map(|c| c.to_string()))
+                        .collect();
                     diagnostics_columns.extend(names.iter().map(|c| c.to_string()));
                     blocks.push((
                         format!(
                             "{learner} diagnostics: each run's mean over its last {:.0} % of updates, averaged over the group's runs (docs/STORE.md, `updates`):",
                             100.0 * crate::report::diagnostics::TAIL
                         ),
-                        rows,
+                        tables::objects(rows),
                         columns,
                     ));
                 }
@@ -597,7 +399,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
                 } else {
                     writeln!(out)?;
                 }
-                write_table(&mut out, rows, &columns, markdown, &diagnostics_columns)?;
+                write_table(&mut out, &rows, &columns, markdown, &diagnostics_columns)?;
             }
         }
     }
@@ -608,24 +410,12 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     Ok(())
 }
 
-const TABLE_STATS: [&str; 9] = [
-    "seeds_done",
-    "jobs",
-    "last100_mean",
-    "last100_mean_std",
-    "last100_var",
-    "success_rate",
-    "env_steps",
-    "eval_steps",
-    "wall_seconds",
-];
-
 /// sweep, then the grouping dimensions in the order asked, then the statistics.
-pub(crate) fn table_columns(rows: &[Value], group_by: &Option<Vec<String>>) -> Vec<String> {
+pub(crate) fn table_columns(rows: &[GroupRow], group_by: &Option<Vec<String>>) -> Vec<String> {
     let mut columns: Vec<String> = vec!["sweep".into()];
     for row in rows {
-        for key in row.as_object().expect("rows are objects").keys() {
-            if key != "sweep" && !TABLE_STATS.contains(&key.as_str()) && !columns.contains(key) {
+        for key in row.dims.keys() {
+            if !columns.contains(key) {
                 columns.push(key.clone());
             }
         }
@@ -633,7 +423,7 @@ pub(crate) fn table_columns(rows: &[Value], group_by: &Option<Vec<String>>) -> V
     if let Some(dims) = group_by {
         columns[1..].sort_by_key(|c| dims.iter().position(|d| d == c).unwrap_or(usize::MAX));
     }
-    columns.extend(TABLE_STATS.iter().map(|s| s.to_string()));
+    columns.extend(tables::header::<GroupStats>());
     columns
 }
 

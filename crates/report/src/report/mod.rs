@@ -7,6 +7,7 @@ pub mod bandit;
 pub mod compare;
 pub mod diagnostics;
 pub mod stats;
+pub mod tables;
 
 use crate::farm::store::JobRow;
 use rayon::prelude::*;

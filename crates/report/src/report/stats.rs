@@ -16,7 +16,7 @@ use crate::rng::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
 
 /// A point estimate with a confidence interval.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Interval {
     /// The statistic on the data as observed.
     pub estimate: f64,
