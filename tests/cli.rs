@@ -2,13 +2,11 @@
 
 mod common;
 
+use common::farm_output as farm;
+
 use serde_json::Value;
 use std::io::Write;
 use std::process::{Command, Output, Stdio};
-
-fn farm(args: &[&str]) -> Output {
-    common::farm_output(args)
-}
 
 fn farm_with_stdin(args: &[&str], stdin: &str) -> Output {
     let mut child = common::farm()

@@ -4,16 +4,14 @@
 
 mod common;
 
+use common::farm_output as farm;
+
 use common::scratch;
 use farm::farm::manifest::Manifest;
 use farm::farm::shard::{Partition, Shard};
 use farm::farm::store::Store;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn farm(args: &[&str]) -> Output {
-    common::farm_output(args)
-}
+use std::process::Command;
 
 /// `farm ARGS`, which must succeed; its stderr (where the commands report).
 fn farm_ok(args: &[&str]) -> String {

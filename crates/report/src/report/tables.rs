@@ -376,6 +376,11 @@ impl std::fmt::Display for NotARow {
 
 impl std::error::Error for NotARow {}
 
+/// What every kind of value but a struct or a map gets.
+fn not_a_row() -> NotARow {
+    NotARow("a report row is a struct or a map".into())
+}
+
 impl ser::Error for NotARow {
     fn custom<T: std::fmt::Display>(message: T) -> Self {
         NotARow(message.to_string())
@@ -385,7 +390,7 @@ impl ser::Error for NotARow {
 macro_rules! not_a_row {
     ($($method:ident($($arg:ty),*)),* $(,)?) => {$(
         fn $method(self, $(_: $arg),*) -> Result<(), NotARow> {
-            Err(NotARow("a report row is a struct or a map".into()))
+            Err(not_a_row())
         }
     )*};
 }
@@ -423,7 +428,7 @@ impl<'a> ser::Serializer for FieldNames<'a> {
     );
 
     fn serialize_some<T: ?Sized + Serialize>(self, _: &T) -> Result<(), NotARow> {
-        Err(NotARow("a report row is a struct or a map".into()))
+        Err(not_a_row())
     }
 
     fn serialize_newtype_struct<T: ?Sized + Serialize>(
@@ -441,15 +446,15 @@ impl<'a> ser::Serializer for FieldNames<'a> {
         _: &'static str,
         _: &T,
     ) -> Result<(), NotARow> {
-        Err(NotARow("a report row is a struct or a map".into()))
+        Err(not_a_row())
     }
 
     fn serialize_seq(self, _: Option<usize>) -> Result<Self::SerializeSeq, NotARow> {
-        Err(NotARow("a report row is a struct or a map".into()))
+        Err(not_a_row())
     }
 
     fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, NotARow> {
-        Err(NotARow("a report row is a struct or a map".into()))
+        Err(not_a_row())
     }
 
     fn serialize_tuple_struct(
@@ -457,7 +462,7 @@ impl<'a> ser::Serializer for FieldNames<'a> {
         _: &'static str,
         _: usize,
     ) -> Result<Self::SerializeTupleStruct, NotARow> {
-        Err(NotARow("a report row is a struct or a map".into()))
+        Err(not_a_row())
     }
 
     fn serialize_tuple_variant(
@@ -467,7 +472,7 @@ impl<'a> ser::Serializer for FieldNames<'a> {
         _: &'static str,
         _: usize,
     ) -> Result<Self::SerializeTupleVariant, NotARow> {
-        Err(NotARow("a report row is a struct or a map".into()))
+        Err(not_a_row())
     }
 
     fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, NotARow> {
@@ -485,7 +490,7 @@ impl<'a> ser::Serializer for FieldNames<'a> {
         _: &'static str,
         _: usize,
     ) -> Result<Self::SerializeStructVariant, NotARow> {
-        Err(NotARow("a report row is a struct or a map".into()))
+        Err(not_a_row())
     }
 }
 
