@@ -132,7 +132,7 @@ fn plot_writes_every_figure_as_valid_svg_and_png_with_the_groups_in_the_legends(
     );
     assert_eq!(paths.matches("a layout never seen").count(), 4);
     assert_eq!(
-        paths.matches("r=\"5\" fill=\"white\"").count(),
+        paths.matches("r=\"5.0\" fill=\"white\"").count(),
         24,
         "a start mark per path"
     );

@@ -132,7 +132,7 @@ class AuvEnv(_FarmEnv):
     path), unknown keys refused with the field's path as ``ValueError``. The observation
     is the env's own, done flag χ included (``spec_farm["episode_flags"]``: learners
     should ignore it, as the farm's do). ``render_mode="rgb_array"`` draws the site as
-    ``farm env render`` does (about 10 ms a frame).
+    ``farm env render`` does, without its text, cropped to the site (about 17 ms a frame).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}

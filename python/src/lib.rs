@@ -11,7 +11,7 @@
 //! `seed(s, training_env=i)` draws them from `rng::substream(s, EnvReset, i)` instead,
 //! which is env `i` of a `farm train`/`farm run` job with seed `s`.
 
-use farm_draw::world::{Scene, render_svg};
+use farm_draw::world::{Scene, render_frame};
 use farm_sim::config::{self, ConfigError};
 use farm_sim::env::auv::{AuvConfig, AuvEnv};
 use farm_sim::env::pendulum::{Pendulum, PendulumConfig};
@@ -256,24 +256,17 @@ impl Sim {
         Ok(PyArray1::from_slice(py, &self.observation))
     }
 
-    /// The site as `farm env render` draws it, as an RGB array (height, width, 3), at
-    /// `scale` pixels per drawing pixel. AUV only.
+    /// The site as `farm env render` draws it, without its text (title, grid labels,
+    /// legend), as an RGB array (height, width, 3), at `scale` pixels per drawing pixel.
+    /// AUV only.
     #[pyo3(signature = (scale=1.0))]
     fn render_rgb<'py>(&self, py: Python<'py>, scale: f32) -> PyResult<Bound<'py, PyArray3<u8>>> {
         let Built::Auv(env) = &self.env else {
             return Err(PyValueError::new_err("only the AUV env can be rendered"));
         };
         let scene = Scene::from_env(env, format!("episode {}", env.episodes_started()));
-        let pixmap =
-            farm_draw::png::rasterise(&render_svg(&scene), scale).map_err(PyValueError::new_err)?;
-        let (width, height) = (pixmap.width() as usize, pixmap.height() as usize);
-        // The drawing paints an opaque white background, so dropping alpha is exact.
-        let rgb: Vec<u8> = pixmap
-            .data()
-            .chunks_exact(4)
-            .flat_map(|p| [p[0], p[1], p[2]])
-            .collect();
-        PyArray1::from_vec(py, rgb).reshape([height, width, 3])
+        let frame = render_frame(&scene, scale).map_err(PyValueError::new_err)?;
+        PyArray1::from_vec(py, frame.rgb).reshape([frame.height, frame.width, 3])
     }
 }
 

@@ -245,8 +245,14 @@ def test_rgb_array_render_is_an_image():
     env = farm_env.AuvEnv(render_mode="rgb_array")
     env.reset(seed=0)
     frame = env.render()
-    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
-    assert frame.min() < 100 and frame.max() == 255  # drawn content on a white page
+    # The default 40 m site at 20 px a metre, and its 4 px walls' outer half.
+    assert frame.dtype == np.uint8 and frame.shape == (804, 804, 3)
+    assert (frame[0, 0] == [0x1D, 0x35, 0x57]).all()  # a wall
+    water = (frame == [0xEA, 0xF4, 0xFA]).all(axis=2).mean()
+    assert 0.3 < water < 0.95, f"water covers {water:.0%} of the frame"
+    for _ in range(20):
+        env.step(np.ones(env.action_space.shape, dtype=np.float32))
+    assert not np.array_equal(env.render(), frame), "the vehicle moved, the frame did not"
 
 
 def test_an_env_steps_from_another_thread():

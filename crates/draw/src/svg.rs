@@ -1,6 +1,6 @@
 //! A small SVG writer for charts: a canvas, linear scales with round ticks, axes, legends.
 //!
-//! Text is set in DejaVu Sans, which [`super::png`] bundles, so a chart looks the same as
+//! Text is set in DejaVu Sans, which farm-report's `plot::png` bundles, so a chart looks the same as
 //! SVG in a browser and as PNG on a machine without fonts.
 
 use std::fmt::Write;

@@ -4,11 +4,10 @@
 //! The SVG is written by hand (it is a few dozen elements) so that it needs no fonts or
 //! libraries to produce, and opens in any browser.
 
-use super::svg::escape;
+use super::marks::{self, Anchor, Frame, Mark, Paint, Style, solid};
 use crate::env::Env;
 use crate::env::auv::AuvEnv;
 use crate::env::auv::world::Obstacle;
-use std::fmt::Write;
 
 /// Everything drawn in one picture of the site, in world coordinates (m, y up).
 #[derive(Debug, Clone)]
@@ -146,221 +145,234 @@ pub fn render_svg(scene: &Scene) -> String {
 /// The elements of `scene`'s picture, from (0, 0) to [`scene_size`], for a document of
 /// its own or a panel of a larger one.
 pub fn scene_elements(scene: &Scene) -> String {
+    marks::to_svg(&scene_marks(scene))
+}
+
+/// `scene` as an RGB frame of the site and its walls (the title, grid labels and legend
+/// are text and stay in the SVG), at `scale` pixels per drawing pixel: Gymnasium's
+/// `rgb_array` frames.
+pub fn render_frame(scene: &Scene, scale: f32) -> Result<Frame, String> {
+    let [w, h] = scene.size;
+    // The walls are drawn 4 px wide on the site's edge: keep their outer half.
+    let wall = 2.0;
+    let region = [
+        MARGIN - wall,
+        header(scene) + MARGIN - wall,
+        w * SCALE + 2.0 * wall,
+        h * SCALE + 2.0 * wall,
+    ];
+    marks::paint(&scene_marks(scene), region, scale)
+}
+
+const INK: Paint = solid("#1d3557");
+const TEAL: Paint = solid("#2a9d8f");
+
+/// The marks of `scene`'s picture, from (0, 0) to [`scene_size`].
+pub fn scene_marks(scene: &Scene) -> Vec<Mark> {
     let [w, h] = scene.size;
     let (width, height) = scene_size(scene);
     let px = |x: f64| MARGIN + x * SCALE;
     let header = header(scene);
     let py = |y: f64| header + MARGIN + (h - y) * SCALE;
-    let mut svg = String::new();
-    let out = &mut svg;
-    let _ = writeln!(
-        out,
-        r#"<rect width="{width:.0}" height="{height:.0}" fill="white"/>"#
-    );
+    let at = |x: f64, y: f64| [px(x), py(y)];
+    let mut marks = vec![Mark::Rect {
+        rect: [0.0, 0.0, width, height],
+        style: Style::filled(solid("white")),
+    }];
     for (i, line) in scene.title.lines().enumerate() {
-        let _ = writeln!(
-            out,
-            r##"<text x="{MARGIN}" y="{:.0}" font-size="16" fill="#1d3557">{}</text>"##,
-            24.0 + TITLE_LINE * i as f64,
-            escape(line)
-        );
+        marks.push(Mark::Text {
+            at: [MARGIN, 24.0 + TITLE_LINE * i as f64],
+            size: 16.0,
+            anchor: Anchor::Start,
+            fill: "#1d3557",
+            text: line.to_string(),
+        });
     }
 
-    // Water and grid, 5 m apart, labelled every 10 m.
-    let _ = writeln!(
-        out,
-        r##"<rect x="{}" y="{}" width="{}" height="{}" fill="#eaf4fa"/>"##,
-        px(0.0),
-        py(h),
-        w * SCALE,
-        h * SCALE
-    );
+    let site = [px(0.0), py(h), w * SCALE, h * SCALE];
+    marks.push(Mark::Rect {
+        rect: site,
+        style: Style::filled(solid("#eaf4fa")),
+    });
     // Grid lines every 5 m, labelled every 10 m, first along x then along y.
     for (extent, vertical) in [(w, true), (h, false)] {
-        let mut at = 0.0;
-        while at <= extent + 1e-9 {
-            let ((x1, y1), (x2, y2)) = if vertical {
-                ((px(at), py(0.0)), (px(at), py(h)))
+        let mut along = 0.0;
+        while along <= extent + 1e-9 {
+            let (from, to) = if vertical {
+                (at(along, 0.0), at(along, h))
             } else {
-                ((px(0.0), py(at)), (px(w), py(at)))
+                (at(0.0, along), at(w, along))
             };
-            let _ = writeln!(
-                out,
-                r##"<line x1="{x1:.1}" y1="{y1:.1}" x2="{x2:.1}" y2="{y2:.1}" stroke="#c9dde8" stroke-width="0.5"/>"##
-            );
-            if (at / 10.0).fract().abs() < 1e-9 {
-                let (tx, ty, anchor) = if vertical {
-                    (px(at), py(0.0) + 16.0, "middle")
+            marks.push(Mark::Line {
+                from,
+                to,
+                style: Style::stroked(solid("#c9dde8"), 0.5),
+            });
+            if (along / 10.0).fract().abs() < 1e-9 {
+                let (label_at, anchor) = if vertical {
+                    ([px(along), py(0.0) + 16.0], Anchor::Middle)
                 } else {
-                    (px(0.0) - 6.0, py(at) + 4.0, "end")
+                    ([px(0.0) - 6.0, py(along) + 4.0], Anchor::End)
                 };
-                let _ = writeln!(
-                    out,
-                    r##"<text x="{tx:.1}" y="{ty:.1}" font-size="11" text-anchor="{anchor}" fill="#555">{at:.0}</text>"##
-                );
+                marks.push(Mark::Text {
+                    at: label_at,
+                    size: 11.0,
+                    anchor,
+                    fill: "#555",
+                    text: format!("{along:.0}"),
+                });
             }
-            at += 5.0;
+            along += 5.0;
         }
     }
-    let _ = writeln!(
-        out,
-        r##"<rect x="{}" y="{}" width="{}" height="{}" fill="none" stroke="#1d3557" stroke-width="4"/>"##,
-        px(0.0),
-        py(h),
-        w * SCALE,
-        h * SCALE
-    );
+    marks.push(Mark::Rect {
+        rect: site,
+        style: Style::stroked(INK, 4.0),
+    });
 
     // Sonar fan under everything else, clipped to the site like the sound it stands for.
     let [vx, vy, psi] = scene.pose;
     if !scene.beams.is_empty() {
-        let _ = writeln!(
-            out,
-            r#"<clipPath id="site"><rect x="{}" y="{}" width="{}" height="{}"/></clipPath>"#,
-            px(0.0),
-            py(h),
-            w * SCALE,
-            h * SCALE
-        );
-        let _ = writeln!(
-            out,
-            r##"<circle cx="{:.1}" cy="{:.1}" r="{:.1}" fill="#457b9d" fill-opacity="0.06" stroke="#457b9d" stroke-dasharray="2 4" clip-path="url(#site)"/>"##,
-            px(vx),
-            py(vy),
-            scene.detection_range * SCALE
-        );
+        let blue = solid("#457b9d");
+        marks.push(Mark::Circle {
+            centre: at(vx, vy),
+            radius: scene.detection_range * SCALE,
+            style: Style {
+                clip: Some(site),
+                ..Style::filled(Paint {
+                    opacity: 0.06,
+                    ..blue
+                })
+                .with_stroke(blue, 1.0)
+                .dashed(2.0, 4.0)
+            },
+        });
         for &(angle, reading) in &scene.beams {
             let a = psi + angle;
-            let (ex, ey) = (
+            let end = at(
                 vx + reading * crate::math::cos(a),
                 vy + reading * crate::math::sin(a),
             );
             let hit = reading < scene.detection_range - 1e-9;
-            let colour = if hit { "#e76f51" } else { "#8ecae6" };
-            let _ = writeln!(
-                out,
-                r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{colour}" stroke-width="1"/>"#,
-                px(vx),
-                py(vy),
-                px(ex),
-                py(ey)
-            );
+            let colour = solid(if hit { "#e76f51" } else { "#8ecae6" });
+            marks.push(Mark::Line {
+                from: at(vx, vy),
+                to: end,
+                style: Style::stroked(colour, 1.0),
+            });
             if hit {
-                let _ = writeln!(
-                    out,
-                    r#"<circle cx="{:.1}" cy="{:.1}" r="2" fill="{colour}"/>"#,
-                    px(ex),
-                    py(ey)
-                );
+                marks.push(Mark::Circle {
+                    centre: end,
+                    radius: 2.0,
+                    style: Style::filled(colour),
+                });
             }
         }
     }
 
     for o in &scene.obstacles {
-        let (cx, cy) = (px(o.center[0]), py(o.center[1]));
-        let _ = writeln!(
-            out,
-            r##"<circle cx="{cx:.1}" cy="{cy:.1}" r="{:.1}" fill="none" stroke="#e63946" stroke-opacity="0.5" stroke-dasharray="4 3"/>"##,
-            (o.radius + scene.l_safe) * SCALE
-        );
-        let _ = writeln!(
-            out,
-            r##"<circle cx="{cx:.1}" cy="{cy:.1}" r="{:.1}" fill="#6c757d" stroke="#343a40"/>"##,
-            o.radius * SCALE
-        );
+        let centre = at(o.center[0], o.center[1]);
+        marks.push(Mark::Circle {
+            centre,
+            radius: (o.radius + scene.l_safe) * SCALE,
+            style: Style::stroked(
+                Paint {
+                    colour: "#e63946",
+                    opacity: 0.5,
+                },
+                1.0,
+            )
+            .dashed(4.0, 3.0),
+        });
+        marks.push(Mark::Circle {
+            centre,
+            radius: o.radius * SCALE,
+            style: Style::filled(solid("#6c757d")).with_stroke(solid("#343a40"), 1.0),
+        });
     }
 
     for (i, t) in scene.targets.iter().enumerate() {
-        let (cx, cy) = (px(t[0]), py(t[1]));
-        let _ = writeln!(
-            out,
-            r##"<circle cx="{cx:.1}" cy="{cy:.1}" r="{:.1}" fill="#2a9d8f" fill-opacity="0.12" stroke="#2a9d8f" stroke-width="2" stroke-dasharray="6 3"/>"##,
-            scene.l_max * SCALE
-        );
-        let _ = writeln!(
-            out,
-            r##"<circle cx="{cx:.1}" cy="{cy:.1}" r="4" fill="#2a9d8f"/>"##
-        );
-        let _ = writeln!(
-            out,
-            r##"<text x="{:.1}" y="{:.1}" font-size="13" fill="#1b6f65">{}</text>"##,
-            cx + 7.0,
-            cy - 7.0,
-            escape(
-                &scene
-                    .target_labels
-                    .get(i)
-                    .cloned()
-                    .unwrap_or_else(|| format!("T{}", i + 1))
-            )
-        );
+        let centre = at(t[0], t[1]);
+        marks.push(Mark::Circle {
+            centre,
+            radius: scene.l_max * SCALE,
+            style: Style::filled(Paint {
+                opacity: 0.12,
+                ..TEAL
+            })
+            .with_stroke(TEAL, 2.0)
+            .dashed(6.0, 3.0),
+        });
+        marks.push(Mark::Circle {
+            centre,
+            radius: 4.0,
+            style: Style::filled(TEAL),
+        });
+        marks.push(Mark::Text {
+            at: [centre[0] + 7.0, centre[1] - 7.0],
+            size: 13.0,
+            anchor: Anchor::Start,
+            fill: "#1b6f65",
+            text: scene
+                .target_labels
+                .get(i)
+                .cloned()
+                .unwrap_or_else(|| format!("T{}", i + 1)),
+        });
     }
 
     for path in &scene.paths {
+        let colour = solid(path.colour);
         if path.points.len() > 1 {
-            let points: Vec<String> = path
-                .points
-                .iter()
-                .map(|p| format!("{:.1},{:.1}", px(p[0]), py(p[1])))
-                .collect();
-            let _ = writeln!(
-                out,
-                r##"<polyline points="{}" fill="none" stroke="{}" stroke-width="2.5" stroke-linejoin="round"/>"##,
-                points.join(" "),
-                path.colour
-            );
+            marks.push(Mark::Polyline {
+                points: path.points.iter().map(|p| at(p[0], p[1])).collect(),
+                style: Style {
+                    round_join: true,
+                    ..Style::stroked(colour, 2.5)
+                },
+            });
         }
         if let (true, Some(start)) = (path.start_mark, path.points.first()) {
-            let _ = writeln!(
-                out,
-                r##"<circle cx="{:.1}" cy="{:.1}" r="5" fill="white" stroke="{}" stroke-width="2.5"/>"##,
-                px(start[0]),
-                py(start[1]),
-                path.colour
-            );
+            marks.push(Mark::Circle {
+                centre: at(start[0], start[1]),
+                radius: 5.0,
+                style: Style::filled(solid("white")).with_stroke(colour, 2.5),
+            });
         }
     }
 
     // The vehicle: a triangle along its heading, 1.2 m long.
-    let nose = (
-        vx + 0.8 * crate::math::cos(psi),
-        vy + 0.8 * crate::math::sin(psi),
-    );
-    let left = (
-        vx + 0.5 * crate::math::cos(psi + 2.5),
-        vy + 0.5 * crate::math::sin(psi + 2.5),
-    );
-    let right = (
-        vx + 0.5 * crate::math::cos(psi - 2.5),
-        vy + 0.5 * crate::math::sin(psi - 2.5),
-    );
-    let _ = writeln!(
-        out,
-        r##"<polygon points="{:.1},{:.1} {:.1},{:.1} {:.1},{:.1}" fill="#1d3557" stroke="white" stroke-width="1"/>"##,
-        px(nose.0),
-        py(nose.1),
-        px(left.0),
-        py(left.1),
-        px(right.0),
-        py(right.1)
-    );
+    let corner = |length: f64, angle: f64| {
+        at(
+            vx + length * crate::math::cos(angle),
+            vy + length * crate::math::sin(angle),
+        )
+    };
+    marks.push(Mark::Polygon {
+        points: vec![
+            corner(0.8, psi),
+            corner(0.5, psi + 2.5),
+            corner(0.5, psi - 2.5),
+        ],
+        style: Style::filled(INK).with_stroke(solid("white"), 1.0),
+    });
 
     // Legend.
     let ly = header + 2.0 * MARGIN + h * SCALE + 10.0;
     let items = legend_items(scene);
-    for (i, (colour, label)) in items.iter().enumerate() {
+    for (i, (colour, label)) in items.into_iter().enumerate() {
         let (lx, row) = (MARGIN + (i % 3) as f64 * 270.0, ly + (i / 3) as f64 * 22.0);
-        let _ = writeln!(
-            out,
-            r#"<rect x="{lx:.1}" y="{row:.1}" width="14" height="14" fill="{colour}"/>"#
-        );
-        let _ = writeln!(
-            out,
-            r##"<text x="{:.1}" y="{:.1}" font-size="12" fill="#333">{}</text>"##,
-            lx + 20.0,
-            row + 12.0,
-            escape(label)
-        );
+        marks.push(Mark::Rect {
+            rect: [lx, row, 14.0, 14.0],
+            style: Style::filled(solid(colour)),
+        });
+        marks.push(Mark::Text {
+            at: [lx + 20.0, row + 12.0],
+            size: 12.0,
+            anchor: Anchor::Start,
+            fill: "#333",
+            text: label,
+        });
     }
-    svg
+    marks
 }

@@ -8,10 +8,11 @@ pub mod bandit;
 pub mod bars;
 pub mod curves;
 pub mod diagnostics;
+pub mod png;
 pub mod trajectories;
 
-// The SVG primitives, the site drawing and the rasteriser, shared with the Python package.
-pub use farm_draw::{png, svg, world};
+// The SVG primitives and the site drawing, shared with the Python package.
+pub use farm_draw::{marks, svg, world};
 
 use crate::farm::store::{JobRow, Store, StoreError};
 use crate::report::{Group, group, stats::Bootstrap};
