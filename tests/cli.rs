@@ -38,12 +38,13 @@ fn json_lines(output: &Output) -> Vec<Value> {
         .collect()
 }
 
-fn temp_file(name: &str, contents: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("farm-cli-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+/// `contents` written to `name` in a scratch directory of its own (removed when the
+/// returned guard drops: keep it bound).
+fn temp_file(name: &str, contents: &str) -> (common::Scratch, std::path::PathBuf) {
+    let dir = common::scratch(&format!("cli-{name}"));
     let path = dir.join(name);
     std::fs::write(&path, contents).unwrap();
-    path
+    (dir, path)
 }
 
 #[test]
@@ -62,7 +63,7 @@ fn info_reports_the_resolved_config_and_derived_values() {
 
 #[test]
 fn info_applies_a_config_file_and_the_difficulty_flag() {
-    let path = temp_file(
+    let (_dir, path) = temp_file(
         "remus.json",
         r#"{"vehicle": "remus100", "sonar": {"beams": 8}}"#,
     );
@@ -100,7 +101,7 @@ fn unknown_keys_and_bad_values_name_the_field_and_exit_2() {
         (r#"{"dt": "fast"}"#, "dt"),
         ("{not json", "not valid JSON"),
     ] {
-        let path = temp_file("bad.json", contents);
+        let (_dir, path) = temp_file("bad.json", contents);
         let output = farm(&["env", "info", "--config", path.to_str().unwrap()]);
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert_eq!(output.status.code(), Some(2), "{contents}: {stderr}");
@@ -303,7 +304,7 @@ fn train_writes_its_curve_policy_and_a_json_summary() {
 
 #[test]
 fn train_rejects_a_bad_config_with_exit_2() {
-    let path = temp_file("run.json", r#"{"ppo": {"clip_coef": -1}}"#);
+    let (_dir, path) = temp_file("run.json", r#"{"ppo": {"clip_coef": -1}}"#);
     let output = farm(&[
         "train",
         "--algo",
@@ -318,8 +319,8 @@ fn train_rejects_a_bad_config_with_exit_2() {
 }
 
 /// `farm run --quiet` of a manifest written to a temp file, into a fresh store beside it.
-fn run_manifest(name: &str, manifest: &str) -> (Output, std::path::PathBuf) {
-    let manifest = temp_file(&format!("{name}.json"), manifest);
+fn run_manifest(name: &str, manifest: &str) -> (Output, std::path::PathBuf, common::Scratch) {
+    let (dir, manifest) = temp_file(&format!("{name}.json"), manifest);
     let db = manifest.with_file_name(format!("{name}.sqlite"));
     let _ = std::fs::remove_file(&db);
     let run = farm(&[
@@ -329,7 +330,7 @@ fn run_manifest(name: &str, manifest: &str) -> (Output, std::path::PathBuf) {
         db.to_str().unwrap(),
         "--quiet",
     ]);
-    (run, db)
+    (run, db, dir)
 }
 
 /// A job that cannot fit in the machine's memory fails before it allocates anything,
@@ -338,7 +339,7 @@ fn run_manifest(name: &str, manifest: &str) -> (Output, std::path::PathBuf) {
 /// refused the whole sweep).
 #[test]
 fn a_job_larger_than_the_machines_memory_fails_alone_and_the_sweep_goes_on() {
-    let (run, db) = run_manifest(
+    let (run, db, _dir) = run_manifest(
         "huge",
         r#"{"name": "huge", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
             "budget": {"env_steps": 64},
@@ -364,7 +365,7 @@ fn a_job_larger_than_the_machines_memory_fails_alone_and_the_sweep_goes_on() {
 
 #[test]
 fn a_job_shorter_than_an_episode_says_so_instead_of_a_negative_zero_return() {
-    let (run, _) = run_manifest(
+    let (run, _, _dir) = run_manifest(
         "one-step",
         r#"{"name": "one_step", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
             "budget": {"env_steps": 1},
@@ -383,7 +384,7 @@ fn a_job_shorter_than_an_episode_says_so_instead_of_a_negative_zero_return() {
 /// refused (exit 2).
 #[test]
 fn compare_pairs_runs_by_seed_in_windows_with_corrected_p_values() {
-    let (run, db) = run_manifest(
+    let (run, db, _dir) = run_manifest(
         "compare",
         r#"{"name": "compare", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
             "budget": {"env_steps": 800},
@@ -428,7 +429,7 @@ fn compare_pairs_runs_by_seed_in_windows_with_corrected_p_values() {
 /// its groups instead.
 #[test]
 fn groups_are_named_in_words_and_a_variant_label_overrides_them() {
-    let (run, db) = run_manifest(
+    let (run, db, _dir) = run_manifest(
         "labels",
         r#"{"name": "labels", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
             "budget": {"env_steps": 64},

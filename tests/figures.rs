@@ -17,11 +17,13 @@ fn farm(args: &[&str]) -> String {
 /// The groups as the legends and tables name them: the algorithm, then the difficulty.
 const GROUPS: [&str; 4] = ["APPO, easy", "APPO, hard", "PPO, easy", "PPO, hard"];
 
-/// The fixture store, built once per test binary by `farm run`.
+/// The fixture store, built once per test binary by `farm run`. Every test of the binary
+/// reads it and a static is never dropped, so it stays in cargo's scratch space
+/// (`target/tmp`), replaced by the next run, rather than in the system's temp dir.
 fn fixture() -> &'static Path {
     static STORE: OnceLock<PathBuf> = OnceLock::new();
     STORE.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("farm-figures-{}", std::process::id()));
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("farm-figures-fixture");
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let manifest = dir.join("fixture.json");

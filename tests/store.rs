@@ -13,16 +13,17 @@ const MANIFEST: &str = r#"{"name": "tiny", "base": {"algorithm": "ppo", "env": {
   "budget": {"env_steps": 400}}, "grid": {"seed": {"range": [0, 4]}}}"#;
 const STALE: Duration = Duration::from_secs(60);
 
-fn fresh_store(name: &str) -> (Store, std::path::PathBuf) {
-    let dir = std::env::temp_dir().join(format!("farm-store-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+/// A store with MANIFEST registered, its path, and the scratch directory that holds it
+/// (removed when the guard drops: keep it bound).
+fn fresh_store(name: &str) -> (Store, std::path::PathBuf, common::Scratch) {
+    let dir = common::scratch(&format!("store-{name}"));
     let path = dir.join("farm.sqlite");
     let store = Store::open(&path).unwrap();
     let manifest = Manifest::parse(MANIFEST).unwrap();
     store
         .register(&manifest, MANIFEST, &manifest.expand().unwrap())
         .unwrap();
-    (store, path)
+    (store, path, dir)
 }
 
 fn episode(index: u64) -> TrainEvent {
@@ -39,7 +40,7 @@ fn episode(index: u64) -> TrainEvent {
 
 #[test]
 fn claim_record_finish() {
-    let (store, _) = fresh_store("basic");
+    let (store, _, _dir) = fresh_store("basic");
     assert_eq!(
         store.counts("tiny", None).unwrap(),
         JobCounts {
@@ -83,7 +84,7 @@ fn claim_record_finish() {
 
 #[test]
 fn a_released_job_is_redone_from_scratch() {
-    let (store, _) = fresh_store("release");
+    let (store, _, _dir) = fresh_store("release");
     let claim = store.claim("tiny", None, STALE, false).unwrap().unwrap();
     store.record(&[(claim.key.clone(), episode(0))]).unwrap();
     store.release(&claim.key).unwrap();
@@ -98,7 +99,7 @@ fn a_released_job_is_redone_from_scratch() {
 
 #[test]
 fn jobs_of_a_dead_or_silent_owner_are_taken_back_and_cleaned() {
-    let (store, _) = fresh_store("recover");
+    let (store, _, _dir) = fresh_store("recover");
     let mut claims = vec![];
     while let Some(claim) = store.claim("tiny", None, STALE, false).unwrap() {
         store.record(&[(claim.key.clone(), episode(0))]).unwrap();
@@ -150,7 +151,7 @@ fn jobs_of_a_dead_or_silent_owner_are_taken_back_and_cleaned() {
 
 #[test]
 fn failed_jobs_keep_their_reason_and_are_retried_only_when_asked() {
-    let (store, _) = fresh_store("fail");
+    let (store, _, _dir) = fresh_store("fail");
     let claim = store.claim("tiny", None, STALE, false).unwrap().unwrap();
     store
         .fail(&claim.key, "non-finite PPO loss at update 3")
@@ -171,7 +172,7 @@ fn failed_jobs_keep_their_reason_and_are_retried_only_when_asked() {
 
 #[test]
 fn two_writers_on_one_file_never_claim_the_same_job() {
-    let (_, path) = fresh_store("race");
+    let (_, path, _dir) = fresh_store("race");
     let claimed: Vec<Vec<String>> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..2)
             .map(|_| {
@@ -194,7 +195,7 @@ fn two_writers_on_one_file_never_claim_the_same_job() {
 
 #[test]
 fn re_registering_an_edited_manifest_keeps_results_and_follows_the_new_job_list() {
-    let (store, _) = fresh_store("edit");
+    let (store, _, _dir) = fresh_store("edit");
     let claim = store.claim("tiny", None, STALE, false).unwrap().unwrap();
     store.record(&[(claim.key.clone(), episode(0))]).unwrap();
     store
@@ -231,7 +232,7 @@ fn a_job_to_run_takes_the_config_of_todays_expansion_and_a_done_one_keeps_its_ow
     // farm can hold, under today's key, config text that no longer parses (a renamed
     // APPO field in a SAC job): `farm run --recompute-stale` of such a store died at its
     // first claim. Re-registering must give jobs still to run today's text.
-    let (store, path) = fresh_store("old-config");
+    let (store, path, _dir) = fresh_store("old-config");
     let first = store.claim("tiny", None, STALE, false).unwrap().unwrap();
     store.record(&[(first.key.clone(), episode(0))]).unwrap();
     let episodes = store.episodes(&first.key).unwrap();
@@ -346,7 +347,7 @@ fn best_windows(store: &Store) -> Vec<(String, f64)> {
 
 #[test]
 fn the_best_100_episode_success_window_is_kept_with_each_summary() {
-    let (store, _) = fresh_store("window");
+    let (store, _, _dir) = fresh_store("window");
     let (a, b) = window_jobs(&store);
     assert_eq!(best_windows(&store), vec![(a, 0.9), (b, 0.25)]);
 }
@@ -356,7 +357,7 @@ fn the_best_100_episode_success_window_is_kept_with_each_summary() {
 /// with the same numbers Summary::of gives.
 #[test]
 fn stores_before_schema_5_get_the_same_best_windows() {
-    let (store, path) = fresh_store("window-old");
+    let (store, path, _dir) = fresh_store("window-old");
     let expected = {
         let (a, b) = window_jobs(&store);
         vec![(a, 0.9), (b, 0.25)]
