@@ -1,7 +1,8 @@
 //! Learner throughput on one core, with the FLOP rate it implies.
 //!
 //! `cargo bench --bench learners`. Prints, for 256-256 networks on Pendulum:
-//! * single-thread sgemm GFLOP/s of this machine (our `linalg::matmul`, the gemm crate),
+//! * single-thread sgemm GFLOP/s of this machine (our `linalg::matmul`), at 64 and 256
+//!   rows and at the few rows of acting (1) and of APPO's lockstep evaluation (5),
 //! * PPO env steps/s (1 env, 2048-step rollouts, 10 epochs, minibatch 64) and GFLOP/s,
 //! * APPO at the same settings with 5 lockstep evaluation episodes per update, and its
 //!   throughput as a fraction of PPO's,
@@ -59,6 +60,12 @@ fn main() {
         "single-thread sgemm:  64x256x256 {:.1} GFLOP/s, 256x256x256 {:.1} GFLOP/s",
         sgemm(64, 256, 256),
         sgemm(256, 256, 256)
+    );
+    // Acting on one observation and APPO's five lockstep evaluation episodes.
+    println!(
+        "few rows:  1x256x256 {:.1} GFLOP/s, 5x256x256 {:.1} GFLOP/s",
+        sgemm(1, 256, 256),
+        sgemm(5, 256, 256)
     );
 
     // PPO, Pendulum (obs 3, action 1), 256-256, 2048-step rollouts, 10 epochs × 32 minibatches.

@@ -243,23 +243,7 @@ fn product_body<F: Fma>(
     panel: &mut [f32],
 ) {
     if m < PACK_MIN_ROWS && b.strides.1 == 1 && c_strides.1 == 1 {
-        // Few rows (acting on one observation): the same chains, computed row by row in
-        // axpy order — each k step updates the whole output row, so the row's n/16
-        // independent chains keep the FMA units busy where one 16-column block would wait
-        // on its own latency.
-        for i in 0..m {
-            let row = &mut c[i * c_strides.0..i * c_strides.0 + n];
-            if !accumulate {
-                row.fill(0.0);
-            }
-            for p in 0..k {
-                let x = a.at(i, p);
-                let weights = &b.data[p * b.strides.0..p * b.strides.0 + n];
-                for (value, &w) in row.iter_mut().zip(weights) {
-                    *value = F::fma(x, w, *value);
-                }
-            }
-        }
+        few_rows::<F>(m, k, n, a, b, c, c_strides.0, accumulate);
         return;
     }
     // A in blocks of MR rows, each k×MR: the kernel reads MR values per k step, adjacent.
@@ -352,6 +336,132 @@ fn product_body<F: Fma>(
                 _ => block.run::<F, 1>(out, c_strides, accumulate),
             }
         }
+    }
+}
+
+/// Few rows (acting on one observation, a lockstep evaluation), B and C row-major: the
+/// same chains with nothing packed, in tiles of ROWS rows × BLOCKS·NR columns held in
+/// registers across all of k. A tile has 8–12 AVX2 registers of independent chains, enough
+/// to hide the FMA latency, and each row of B it loads serves all its rows (the axpy
+/// order this replaces loaded and stored C at every k step). Columns past the last whole
+/// NR run in axpy order.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn few_rows<F: Fma>(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: Operand,
+    b: Operand,
+    c: &mut [f32],
+    c_row: usize,
+    accumulate: bool,
+) {
+    let whole = n / NR * NR;
+    let mut i0 = 0;
+    while i0 < m {
+        let rows = (m - i0).min(MR);
+        let tiles = Tiles {
+            k,
+            a,
+            i0,
+            b,
+            c_row,
+            accumulate,
+        };
+        // Wide tiles where the rows are few, then single blocks up to the last whole NR.
+        let mut j0 = match rows {
+            1 => tiles.run::<F, 1, 4>(c, 0, whole),
+            2 => tiles.run::<F, 2, 2>(c, 0, whole),
+            3 => tiles.run::<F, 3, 2>(c, 0, whole),
+            _ => 0,
+        };
+        j0 = match rows {
+            1 => tiles.run::<F, 1, 1>(c, j0, whole),
+            2 => tiles.run::<F, 2, 1>(c, j0, whole),
+            3 => tiles.run::<F, 3, 1>(c, j0, whole),
+            4 => tiles.run::<F, 4, 1>(c, j0, whole),
+            5 => tiles.run::<F, 5, 1>(c, j0, whole),
+            _ => tiles.run::<F, 6, 1>(c, j0, whole),
+        };
+        debug_assert_eq!(j0, whole);
+        for i in i0..i0 + rows {
+            let row = &mut c[i * c_row + whole..i * c_row + n];
+            if !accumulate {
+                row.fill(0.0);
+            }
+            for p in 0..k {
+                let x = a.at(i, p);
+                let weights = &b.data[p * b.strides.0 + whole..p * b.strides.0 + n];
+                for (value, &w) in row.iter_mut().zip(weights) {
+                    *value = F::fma(x, w, *value);
+                }
+            }
+        }
+        i0 += rows;
+    }
+}
+
+/// The rows from `i0` of [`few_rows`]' product, tiled along C's columns.
+struct Tiles<'a> {
+    k: usize,
+    a: Operand<'a>,
+    i0: usize,
+    b: Operand<'a>,
+    c_row: usize,
+    accumulate: bool,
+}
+
+impl Tiles<'_> {
+    /// Tiles of ROWS × BLOCKS·NR from column `j0` while one fits before `end`; returns
+    /// the first column not computed.
+    #[inline(always)]
+    fn run<F: Fma, const ROWS: usize, const BLOCKS: usize>(
+        &self,
+        c: &mut [f32],
+        mut j0: usize,
+        end: usize,
+    ) -> usize {
+        let (k, b_row) = (self.k, self.b.strides.0);
+        while j0 + BLOCKS * NR <= end {
+            assert!((k - 1) * b_row + j0 + BLOCKS * NR <= self.b.data.len());
+            let mut acc = [[[0.0f32; NR]; BLOCKS]; ROWS];
+            for (r, row) in acc.iter_mut().enumerate() {
+                let start = (self.i0 + r) * self.c_row + j0;
+                let out: &[f32] = &c[start..start + BLOCKS * NR];
+                if self.accumulate {
+                    for (block, values) in row.iter_mut().zip(out.chunks_exact(NR)) {
+                        *block = values.try_into().unwrap();
+                    }
+                }
+            }
+            let b = self.b.data.as_ptr();
+            for p in 0..k {
+                // SAFETY: asserted above: row p of B holds BLOCKS·NR values from j0.
+                let b_values: [[f32; NR]; BLOCKS] = unsafe {
+                    b.add(p * b_row + j0)
+                        .cast::<[[f32; NR]; BLOCKS]>()
+                        .read_unaligned()
+                };
+                for (r, row) in acc.iter_mut().enumerate() {
+                    let x = self.a.at(self.i0 + r, p);
+                    for (block, weights) in row.iter_mut().zip(&b_values) {
+                        for (value, &w) in block.iter_mut().zip(weights) {
+                            *value = F::fma(x, w, *value);
+                        }
+                    }
+                }
+            }
+            for (r, row) in acc.iter().enumerate() {
+                let start = (self.i0 + r) * self.c_row + j0;
+                for (out, block) in c[start..start + BLOCKS * NR].chunks_exact_mut(NR).zip(row) {
+                    let out: &mut [f32; NR] = out.try_into().unwrap();
+                    *out = *block;
+                }
+            }
+            j0 += BLOCKS * NR;
+        }
+        j0
     }
 }
 
@@ -458,6 +568,13 @@ mod tests {
             (64, 20, 1),
             (37, 11, 5),
             (3, 4, 1),
+            // The few-rows tiles: wide ones, single blocks, a tail under NR.
+            (1, 33, 140),
+            (2, 9, 70),
+            (3, 6, 99),
+            (4, 5, 40),
+            (6, 12, 33),
+            (7, 8, 81),
         ] {
             let a = wave(m * k, 0.37);
             let b = wave(k * n, 0.11);
