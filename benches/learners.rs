@@ -12,7 +12,7 @@
 
 use farm::algo::{self, Algorithm, RunConfig};
 use farm::env::EnvKind;
-use farm::nn::linalg::matmul;
+use farm::nn::linalg::{matmul, matmul_a_bt, matmul_at_b};
 use std::hint::black_box;
 use std::ops::ControlFlow;
 use std::time::Instant;
@@ -29,18 +29,26 @@ fn best_seconds(mut f: impl FnMut()) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-fn sgemm(m: usize, k: usize, n: usize) -> f64 {
+/// One of `linalg`'s three products.
+type Product = fn(usize, usize, usize, &[f32], &[f32], &mut [f32], bool);
+
+/// GFLOP/s of one of the three products, C (m×n) from A and B of m·k and k·n values.
+fn rate(m: usize, k: usize, n: usize, product: Product) -> f64 {
     let a = vec![0.5f32; m * k];
     let b = vec![0.25f32; k * n];
     let mut c = vec![0.0f32; m * n];
     let iters = 2000;
     let seconds = best_seconds(|| {
         for _ in 0..iters {
-            matmul(m, k, n, &a, &b, &mut c, false);
+            product(m, k, n, &a, &b, &mut c, false);
             black_box(&c);
         }
     });
     2.0 * (m * k * n * iters) as f64 / seconds / 1e9
+}
+
+fn sgemm(m: usize, k: usize, n: usize) -> f64 {
+    rate(m, k, n, matmul)
 }
 
 fn train_seconds(config: &RunConfig) -> f64 {
@@ -60,6 +68,12 @@ fn main() {
         "single-thread sgemm:  64x256x256 {:.1} GFLOP/s, 256x256x256 {:.1} GFLOP/s",
         sgemm(64, 256, 256),
         sgemm(256, 256, 256)
+    );
+    // A minibatch's weight gradients (Aᵀ·B) and input gradients (A·Bᵀ).
+    println!(
+        "transposed, 64-row minibatch: A^T.B 256x64x256 {:.1} GFLOP/s, A.B^T 64x256x256 {:.1} GFLOP/s",
+        rate(256, 64, 256, matmul_at_b),
+        rate(64, 256, 256, matmul_a_bt)
     );
     // Acting on one observation and APPO's five lockstep evaluation episodes.
     println!(

@@ -28,6 +28,9 @@ const MR: usize = 6;
 /// Below this many rows, a row-major B is read in place, row by row, instead of packed
 /// (packing copies all of B, which at one row costs as much as the product).
 const PACK_MIN_ROWS: usize = 8;
+/// Nor is anything packed for a short k (an input layer of three observations, the
+/// outer product of a one-output head's gradient): B's few rows stay in L1 anyway.
+const PACK_MIN_K: usize = 16;
 
 /// C (m×n) = A (m×k) · B (k×n), or C += … when `accumulate`.
 pub fn matmul(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32], accumulate: bool) {
@@ -117,10 +120,29 @@ fn product(
         strides: b_strides,
     };
     let (mut m, mut n, mut c_strides) = (m, n, (n, 1));
-    if n < NR / 2 && m > n {
+    if n < NR / 2 && a.strides.1 == 1 {
+        // A narrow C with A's rows in memory (a value head): `product_body` runs the
+        // chains scalar, many at once, with no packing.
+    } else if n < NR / 2 && m > n {
         // A narrow C (a value head, one action) would fill one of NR lanes: compute
         // Cᵀ = Bᵀ·Aᵀ instead, lanes across C's rows. The chains are the same, since
         // fma(a, b, c) = fma(b, a, c) exactly.
+        (a, b) = (
+            Operand {
+                data: b.data,
+                strides: (b.strides.1, b.strides.0),
+            },
+            Operand {
+                data: a.data,
+                strides: (a.strides.1, a.strides.0),
+            },
+        );
+        (m, n, c_strides) = (n, m, (1, n));
+    } else if b.strides.1 != 1 && a.strides.1 == 1 && m < n && m >= PACK_MIN_ROWS {
+        // A·Bᵀ with B the larger (a minibatch's input gradient through a weight matrix):
+        // packing transposes B value by value, k·n of them. Computing Cᵀ = B·Aᵀ instead
+        // transposes A's k·m and writes C's m·n by stride: fewer scattered moves when m < n.
+        // The chains are the same, as above.
         (a, b) = (
             Operand {
                 data: b.data,
@@ -242,7 +264,11 @@ fn product_body<F: Fma>(
     a_packed: &mut [f32],
     panel: &mut [f32],
 ) {
-    if m < PACK_MIN_ROWS && b.strides.1 == 1 && c_strides.1 == 1 {
+    if n < NR / 2 && a.strides.1 == 1 && c_strides.1 == 1 {
+        narrow::<F>(m, k, n, a, b, c, c_strides.0, accumulate);
+        return;
+    }
+    if (m < PACK_MIN_ROWS || k < PACK_MIN_K) && b.strides.1 == 1 && c_strides.1 == 1 {
         few_rows::<F>(m, k, n, a, b, c, c_strides.0, accumulate);
         return;
     }
@@ -335,6 +361,74 @@ fn product_body<F: Fma>(
                 2 => block.run::<F, 2>(out, c_strides, accumulate),
                 _ => block.run::<F, 1>(out, c_strides, accumulate),
             }
+        }
+    }
+}
+
+/// A narrow C (fewer than NR/2 columns: a value head, one action) with A's rows in
+/// memory: each element's chain in scalar FMAs, eight rows at a time so that eight
+/// independent chains hide the latency, A's rows read in place. Lanes across C's few
+/// columns would sit mostly empty, and lanes across its rows would need A transposed,
+/// as many moves as there are multiply-adds.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn narrow<F: Fma>(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: Operand,
+    b: Operand,
+    c: &mut [f32],
+    c_row: usize,
+    accumulate: bool,
+) {
+    let mut i0 = 0;
+    while i0 < m {
+        if i0 + NARROW_ROWS <= m {
+            narrow_rows::<F, NARROW_ROWS>(i0, k, n, a, b, c, c_row, accumulate);
+            i0 += NARROW_ROWS;
+        } else {
+            narrow_rows::<F, 1>(i0, k, n, a, b, c, c_row, accumulate);
+            i0 += 1;
+        }
+    }
+}
+
+/// Rows of A per [`narrow`] step: eight chains in flight, two FMA units of latency four.
+const NARROW_ROWS: usize = 8;
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn narrow_rows<F: Fma, const ROWS: usize>(
+    i0: usize,
+    k: usize,
+    n: usize,
+    a: Operand,
+    b: Operand,
+    c: &mut [f32],
+    c_row: usize,
+    accumulate: bool,
+) {
+    let rows: [*const f32; ROWS] =
+        std::array::from_fn(|r| a.data[(i0 + r) * a.strides.0..][..k].as_ptr());
+    for j in 0..n {
+        let mut acc: [f32; ROWS] = if accumulate {
+            std::array::from_fn(|r| c[(i0 + r) * c_row + j])
+        } else {
+            [0.0; ROWS]
+        };
+        let column = &b.data[j * b.strides.1..];
+        assert!(column.len() > (k - 1) * b.strides.0);
+        for p in 0..k {
+            // SAFETY: asserted above (B's column j holds k values at its stride) and
+            // each row pointer starts a slice of exactly k values.
+            let w = unsafe { *column.get_unchecked(p * b.strides.0) };
+            for (value, row) in acc.iter_mut().zip(&rows) {
+                *value = F::fma(unsafe { *row.add(p) }, w, *value);
+            }
+        }
+        for (r, &value) in acc.iter().enumerate() {
+            c[(i0 + r) * c_row + j] = value;
         }
     }
 }
@@ -575,6 +669,18 @@ mod tests {
             (4, 5, 40),
             (6, 12, 33),
             (7, 8, 81),
+            // A·Bᵀ computed as (B·Aᵀ)ᵀ: m ≥ 8 rows and fewer rows than columns.
+            (9, 17, 40),
+            // Narrow C from row-major A: eight-row steps and single rows.
+            (19, 30, 1),
+            (8, 3, 7),
+            (1, 40, 2),
+            // Short k, many rows: the few-rows tiles without packing.
+            (20, 3, 50),
+            (13, 1, 33),
+            // Packed blocks with a last panel under NR on either side of 64 rows.
+            (64, 20, 40),
+            (65, 20, 40),
         ] {
             let a = wave(m * k, 0.37);
             let b = wave(k * n, 0.11);
