@@ -2,8 +2,10 @@
 # The paper's three experiments (Table 1 scale, five seeds) into results/paper.sqlite
 # (or $FARM_PAPER_DB), then their figures, the statistics tables and the HTML report of
 # the whole store; then the other readings of the paper (experiments/reading_*.json,
-# experiments/paper_faithful_*.json) into results/readings.sqlite (or $FARM_READINGS_DB)
-# and their paired comparisons (results/readings_tables.md). FARM_SKIP_READINGS=1 stops
+# experiments/paper_faithful_ablation.json) into results/readings.sqlite (or
+# $FARM_READINGS_DB), the paper-faithful comparison and generalisation into
+# results/paper_faithful.sqlite (or $FARM_PAPER_FAITHFUL_DB), and their paired
+# comparisons (results/readings_tables.md). FARM_SKIP_READINGS=1 stops
 # after the first part.
 # Rerun the same command after any interruption: finished jobs are kept, running ones
 # continue from their checkpoints (results/checkpoints/). Extra arguments go to every
@@ -55,10 +57,15 @@ echo "wrote results/figures/, results/reproduction_tables.md and results/report.
 
 readings_db=${FARM_READINGS_DB:-results/readings.sqlite}
 readings=(reading_targets reading_episode_updates reading_no_target_kl reading_bandit_bonus
-    reading_obstacles paper_faithful_comparison paper_faithful_ablation
-    paper_faithful_generalization)
+    reading_obstacles paper_faithful_ablation)
 for sweep in "${readings[@]}"; do
     "$farm" run "experiments/$sweep.json" --db "$readings_db" "$@"
 done
-scripts/readings_tables.sh "$readings_db" > results/readings_tables.md
+# The paper-faithful comparison and generalisation (SAC and two targets: the largest
+# sweeps) in a store of their own, so that no committed store passes ~100 MB.
+faithful_db=${FARM_PAPER_FAITHFUL_DB:-results/paper_faithful.sqlite}
+for sweep in paper_faithful_comparison paper_faithful_generalization; do
+    "$farm" run "experiments/$sweep.json" --db "$faithful_db" "$@"
+done
+scripts/readings_tables.sh "$readings_db" "$faithful_db" > results/readings_tables.md
 echo "wrote results/readings_tables.md"
