@@ -4,11 +4,11 @@
 # (`farm compare`), every claim's comparisons one Holm family. Each sweep is read from the
 # first store that holds it; sweeps in none yet are skipped with a note.
 #
-#   scripts/readings_tables.sh [STORE ...]   (default: results/readings.sqlite
-#                                             results/paper_faithful.sqlite)
+#   scripts/readings_tables.sh [STORE ...]   (default: results/paper_faithful.sqlite
+#                                             results/readings.sqlite)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if (($#)); then stores=("$@"); else stores=(results/readings.sqlite results/paper_faithful.sqlite); fi
+if (($#)); then stores=("$@"); else stores=(results/paper_faithful.sqlite results/readings.sqlite); fi
 farm=./target/release/farm
 # The store holding sweep $1, or nothing.
 store_of() {

@@ -1,11 +1,10 @@
 #!/usr/bin/env bash
 # The paper's three experiments (Table 1 scale, five seeds) into results/paper.sqlite
 # (or $FARM_PAPER_DB), then their figures, the statistics tables and the HTML report of
-# the whole store; then the other readings of the paper (experiments/reading_*.json,
-# experiments/paper_faithful_ablation.json) into results/readings.sqlite (or
-# $FARM_READINGS_DB), the paper-faithful comparison and generalisation into
-# results/paper_faithful.sqlite (or $FARM_PAPER_FAITHFUL_DB), and their paired
-# comparisons (results/readings_tables.md). FARM_SKIP_READINGS=1 stops
+# the whole store; then the other readings of the paper (experiments/reading_*.json)
+# into results/readings.sqlite (or $FARM_READINGS_DB), the paper-faithful reading
+# (experiments/paper_faithful_*.json) into results/paper_faithful.sqlite (or
+# $FARM_PAPER_FAITHFUL_DB), and their paired comparisons (results/readings_tables.md). FARM_SKIP_READINGS=1 stops
 # after the first part.
 # Rerun the same command after any interruption: finished jobs are kept, running ones
 # continue from their checkpoints (results/checkpoints/). Extra arguments go to every
@@ -57,15 +56,16 @@ echo "wrote results/figures/, results/reproduction_tables.md and results/report.
 
 readings_db=${FARM_READINGS_DB:-results/readings.sqlite}
 readings=(reading_targets reading_episode_updates reading_no_target_kl reading_bandit_bonus
-    reading_obstacles paper_faithful_ablation)
+    reading_obstacles)
 for sweep in "${readings[@]}"; do
     "$farm" run "experiments/$sweep.json" --db "$readings_db" "$@"
 done
-# The paper-faithful comparison and generalisation (SAC and two targets: the largest
-# sweeps) in a store of their own, so that no committed store passes ~100 MB.
+# The paper-faithful reading (two targets, an update per episode, SAC: the largest
+# sweeps) in a store of its own, so that no committed store passes ~100 MB. Its
+# comparison shares the ablation's 9-arm jobs.
 faithful_db=${FARM_PAPER_FAITHFUL_DB:-results/paper_faithful.sqlite}
-for sweep in paper_faithful_comparison paper_faithful_generalization; do
+for sweep in paper_faithful_ablation paper_faithful_comparison paper_faithful_generalization; do
     "$farm" run "experiments/$sweep.json" --db "$faithful_db" "$@"
 done
-scripts/readings_tables.sh "$readings_db" "$faithful_db" > results/readings_tables.md
+scripts/readings_tables.sh "$faithful_db" "$readings_db" > results/readings_tables.md
 echo "wrote results/readings_tables.md"

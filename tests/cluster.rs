@@ -479,3 +479,65 @@ fn merging_into_or_from_a_foreign_database_is_refused() {
         );
     }
 }
+
+/// `farm merge --sweep S` moves one sweep of a store, with its jobs and their results,
+/// and nothing else; a sweep the input lacks is a usage error that writes nothing.
+#[test]
+fn merge_of_one_sweep_takes_that_sweep_and_its_jobs_alone() {
+    let dir = scratch("merge-sweep");
+    let source = dir.join("source.sqlite");
+    // Seeds 2-3 and 3-5: one job (seed 3) is in both sweeps.
+    for (name, first, end) in [("kept", 2, 4), ("left", 3, 6)] {
+        let manifest = dir.join(format!("{name}.json"));
+        std::fs::write(
+            &manifest,
+            format!(
+                r#"{{"name": "{name}", "base": {{"algorithm": "ppo", "env": {{"kind": "pendulum"}},
+                    "budget": {{"env_steps": 400}},
+                    "ppo": {{"rollout": {{"steps": 32}}, "num_envs": 1, "minibatch_size": 32, "hidden": [4]}}}},
+                    "grid": {{"seed": {{"range": [{first}, {end}]}}}}}}"#
+            ),
+        )
+        .unwrap();
+        farm_ok(&[
+            "run",
+            manifest.to_str().unwrap(),
+            "--db",
+            source.to_str().unwrap(),
+            "--quiet",
+        ]);
+    }
+    let target = dir.join("target.sqlite");
+    let (target_arg, source_arg) = (target.to_str().unwrap(), source.to_str().unwrap());
+    let printed = farm_ok(&["merge", "--sweep", "kept", "--into", target_arg, source_arg]);
+    assert!(printed.contains("2 new jobs"), "{printed}");
+    let (from, into) = (Store::open(&source).unwrap(), Store::open(&target).unwrap());
+    assert_eq!(into.sweeps().unwrap(), vec!["kept".to_string()]);
+    let (kept, copied) = (from.jobs("kept").unwrap(), into.jobs("kept").unwrap());
+    assert_eq!(copied.len(), 2);
+    for (a, b) in kept.iter().zip(&copied) {
+        assert_eq!((&a.key, &a.status), (&b.key, &b.status));
+        let episodes = from.episodes(&a.key).unwrap();
+        assert_eq!(episodes.len(), 2, "400 steps of Pendulum");
+        assert_eq!(episodes, into.episodes(&b.key).unwrap());
+    }
+    // The job both sweeps share came (as `kept`'s); `left`'s own seeds 4 and 5 did not.
+    let left_only: Vec<String> = from
+        .jobs("left")
+        .unwrap()
+        .into_iter()
+        .map(|j| j.key)
+        .filter(|key| !kept.iter().any(|k| &k.key == key))
+        .collect();
+    assert_eq!(left_only.len(), 2);
+    for key in &left_only {
+        assert_eq!(from.episodes(key).unwrap().len(), 2);
+        assert!(into.episodes(key).unwrap().is_empty(), "{key} came along");
+    }
+
+    let output = farm(&["merge", "--sweep", "nope", "--into", target_arg, source_arg]);
+    assert_eq!(output.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("has no sweep `nope` (it has: "), "{stderr}");
+    assert_eq!(into.sweeps().unwrap(), vec!["kept".to_string()]);
+}

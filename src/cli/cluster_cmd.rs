@@ -16,13 +16,16 @@ pub struct MergeArgs {
     /// The store to merge into (created if absent).
     #[arg(long, default_value = super::common::DEFAULT_STORE)]
     into: PathBuf,
+    /// Only this sweep of each input and its jobs (repeat for several; default: all)
+    #[arg(long = "sweep", value_name = "NAME")]
+    sweeps: Vec<String>,
     /// The shard stores to fold in.
     #[arg(required = true)]
     shards: Vec<PathBuf>,
 }
 
 pub fn merge(args: &MergeArgs) -> Result<()> {
-    merge_into(&args.into, &args.shards)?;
+    merge_into(&args.into, &args.shards, &args.sweeps)?;
     Ok(())
 }
 
@@ -30,7 +33,7 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
 /// is a farm store, is not the target), and several inputs are first folded into a
 /// staging store beside the target, where a conflict between two of them is found before
 /// the target is touched; the target then takes everything in one transaction.
-fn merge_into(into: &Path, shards: &[PathBuf]) -> Result<MergeStats> {
+fn merge_into(into: &Path, shards: &[PathBuf], only: &[String]) -> Result<MergeStats> {
     for shard in shards {
         if !shard.exists() {
             bail!(UsageError(format!("no store at {}", shard.display())));
@@ -42,7 +45,15 @@ fn merge_into(into: &Path, shards: &[PathBuf]) -> Result<MergeStats> {
             )));
         }
         // Refuses a file that is not a farm store before anything is written anywhere.
-        super::common::open_existing(shard)?;
+        let store = super::common::open_existing(shard)?;
+        let present = store.sweeps()?;
+        if let Some(missing) = only.iter().find(|name| !present.contains(name)) {
+            bail!(UsageError(format!(
+                "{} has no sweep `{missing}` (it has: {})",
+                shard.display(),
+                present.join(", ")
+            )));
+        }
     }
     if let Some(dir) = into.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
@@ -50,12 +61,12 @@ fn merge_into(into: &Path, shards: &[PathBuf]) -> Result<MergeStats> {
     }
     let target = super::common::open_for_writing(into)?;
     let stats = if let [shard] = shards {
-        target.merge_from(shard)?
+        target.merge_sweeps_from(shard, only)?
     } else {
         let staging = Staging::beside(into);
         let store = Store::open(&staging.path)?;
         for shard in shards {
-            store.merge_from(shard).map_err(|e| {
+            store.merge_sweeps_from(shard, only).map_err(|e| {
                 anyhow::Error::new(e).context(format!(
                     "nothing was merged into {}: the inputs conflict",
                     into.display()
@@ -252,7 +263,7 @@ pub fn slurm(args: &SlurmArgs) -> Result<()> {
         .map(|m| array.shard_store(m))
         .filter(|p| p.exists())
         .collect();
-    merge_into(&args.into, &shards)?;
+    merge_into(&args.into, &shards, &[])?;
     let mut unfinished = Vec::new();
     for m in 0..args.shards {
         let expected = members(m);

@@ -29,16 +29,45 @@ pub(super) const RESULT_TABLES: [&str; 7] = [
     "policies",
 ];
 
-/// The merge proper, on a connection with the source attached as `source`. The outer
-/// error is SQLite's; the inner one a conflict (the transaction is rolled back).
+/// The merge proper, on a connection with the source attached as `source`: every sweep
+/// of the source, or only those named in `only` and their jobs. The outer error is
+/// SQLite's; the inner one a conflict (the transaction is rolled back).
 pub(super) async fn merge_attached(
     conn: &mut sqlx::SqliteConnection,
+    only: &[String],
 ) -> Result<Result<MergeStats, String>, sqlx::Error> {
     use sqlx::Connection;
     let mut tx = conn.begin_with("BEGIN IMMEDIATE").await?;
+    // The sweeps taken, as a table the queries below read (temporary: this connection's).
+    sqlx::query("CREATE TEMP TABLE IF NOT EXISTS merged_sweeps (name TEXT PRIMARY KEY)")
+        .execute(&mut *tx)
+        .await?;
+    sqlx::query("DELETE FROM temp.merged_sweeps")
+        .execute(&mut *tx)
+        .await?;
+    if only.is_empty() {
+        sqlx::query("INSERT INTO temp.merged_sweeps SELECT name FROM source.sweeps")
+            .execute(&mut *tx)
+            .await?;
+    }
+    for name in only {
+        let known: Option<String> =
+            sqlx::query_scalar("SELECT name FROM source.sweeps WHERE name = ?")
+                .bind(name)
+                .fetch_optional(&mut *tx)
+                .await?;
+        if known.is_none() {
+            return Ok(Err(format!("it has no sweep `{name}`")));
+        }
+        sqlx::query("INSERT OR IGNORE INTO temp.merged_sweeps VALUES (?)")
+            .bind(name)
+            .execute(&mut *tx)
+            .await?;
+    }
     let sweeps = sqlx::query(
         "SELECT s.name, s.manifest_hash, m.manifest_hash FROM source.sweeps s
-         LEFT JOIN main.sweeps m ON m.name = s.name",
+         LEFT JOIN main.sweeps m ON m.name = s.name
+         WHERE s.name IN (SELECT name FROM temp.merged_sweeps)",
     )
     .fetch_all(&mut *tx)
     .await?;
@@ -61,10 +90,18 @@ pub(super) async fn merge_attached(
         }
     }
     let mut stats = MergeStats::default();
-    let jobs = sqlx::query(
+    // A whole store brings its jobs in no sweep too (a manifest edited since); a choice of
+    // sweeps brings their jobs alone.
+    let jobs_taken = if only.is_empty() {
+        ""
+    } else {
+        "WHERE s.key IN (SELECT key FROM source.sweep_jobs
+                         WHERE sweep IN (SELECT name FROM temp.merged_sweeps))"
+    };
+    let jobs = sqlx::query(sqlx::AssertSqlSafe(format!(
         "SELECT s.key, s.status, m.status FROM source.jobs s LEFT JOIN main.jobs m ON m.key = s.key
-         ORDER BY s.key",
-    )
+         {jobs_taken} ORDER BY s.key"
+    )))
     .fetch_all(&mut *tx)
     .await?;
     for row in &jobs {
@@ -132,9 +169,12 @@ pub(super) async fn merge_attached(
         }
     }
     // After the jobs, which the job lists reference.
-    sqlx::query("INSERT OR IGNORE INTO main.sweep_jobs SELECT * FROM source.sweep_jobs")
-        .execute(&mut *tx)
-        .await?;
+    sqlx::query(
+        "INSERT OR IGNORE INTO main.sweep_jobs SELECT * FROM source.sweep_jobs
+         WHERE sweep IN (SELECT name FROM temp.merged_sweeps)",
+    )
+    .execute(&mut *tx)
+    .await?;
     tx.commit().await?;
     Ok(Ok(stats))
 }
@@ -192,6 +232,16 @@ impl Store {
     /// results in both (wall-clock times aside), else nothing is merged and the error
     /// names the job. A sweep registered from different manifests in the two is refused.
     pub fn merge_from(&self, source: &Path) -> Result<MergeStats, StoreError> {
+        self.merge_sweeps_from(source, &[])
+    }
+
+    /// [`Store::merge_from`] of the sweeps named in `only` (every sweep if empty) and
+    /// their jobs: a store's sweeps moved into another without the rest.
+    pub fn merge_sweeps_from(
+        &self,
+        source: &Path,
+        only: &[String],
+    ) -> Result<MergeStats, StoreError> {
         if !source.exists() {
             return Err(StoreError::Other {
                 path: source.to_path_buf(),
@@ -210,7 +260,7 @@ impl Store {
                 .bind(source.to_string_lossy().as_ref())
                 .execute(&mut *conn)
                 .await?;
-            let merged = merge_attached(&mut conn).await;
+            let merged = merge_attached(&mut conn, only).await;
             sqlx::query("DETACH DATABASE source")
                 .execute(&mut *conn)
                 .await?;
