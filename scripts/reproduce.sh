@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The paper's three experiments (Table 1 scale, five seeds) into results/paper.sqlite
+# The paper's three experiments (Table 1 scale, five seeds; APPO and PPO with ten, where
+# C1 final needed them) into results/paper.sqlite
 # (or $FARM_PAPER_DB), then their figures, the statistics tables and the HTML report of
 # the whole store; then the other readings of the paper (experiments/reading_*.json)
 # into results/readings.sqlite (or $FARM_READINGS_DB), the paper-faithful reading
@@ -15,7 +16,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 # FARM_PAPER_DB: another store for the paper's experiments.
 db=${FARM_PAPER_DB:-results/paper.sqlite}
-sweeps=(paper_comparison ablation_arms generalization)
+sweeps=(paper_comparison ablation_arms generalization paper_comparison_ten_seeds)
 cargo build --release --quiet
 farm=./target/release/farm
 for sweep in "${sweeps[@]}"; do
@@ -36,6 +37,11 @@ done
     echo
     "$farm" compare --db "$db" --sweep paper_comparison --baseline PPO \
         --window 0-149 --window 150-299 --window 450-549 --window last100
+    echo
+    echo "paper_comparison_ten_seeds, APPO against PPO with ten seeds:"
+    echo
+    "$farm" compare --db "$db" --sweep paper_comparison_ten_seeds \
+        --window 0-149 --window 450-549 --window last100
     echo
     echo "paper_comparison, every group against APPO:"
     echo
