@@ -45,6 +45,8 @@ windows=(--window 0-149 --window 150-299 --window 450-549 --window last100)
 # APPO against PPO with the target count as a task: pairs share targets and seed.
 section reading_targets "C1: algorithms, paired by target count and seed" \
     --group-by variant,algorithm "${windows[@]}"
+section reading_targets_ten_seeds "C1 with ten seeds: algorithms, paired by target count and seed" \
+    --group-by variant,algorithm "${windows[@]}"
 for sweep in reading_episode_updates reading_no_target_kl reading_bandit_bonus \
     paper_faithful_comparison paper_faithful_ablation; do
     section "$sweep" "C1/C2: each group against the others" "${windows[@]}"
@@ -55,8 +57,8 @@ for sweep in reading_obstacles paper_faithful_generalization; do
     section "$sweep" "C3: difficulties, in training and on held-out layouts" \
         --window last100 --held-out 1000
 done
-for sweep in reading_targets reading_episode_updates reading_no_target_kl reading_bandit_bonus \
-    reading_obstacles paper_faithful_comparison paper_faithful_ablation \
+for sweep in reading_targets reading_targets_ten_seeds reading_episode_updates \
+    reading_no_target_kl reading_bandit_bonus reading_obstacles paper_faithful_comparison paper_faithful_ablation \
     paper_faithful_generalization; do
     db=$(store_of "$sweep")
     if [[ -n $db ]]; then

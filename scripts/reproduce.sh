@@ -61,8 +61,8 @@ echo "wrote results/figures/, results/reproduction_tables.md and results/report.
 [[ ${FARM_SKIP_READINGS:-} == 1 ]] && exit 0
 
 readings_db=${FARM_READINGS_DB:-results/readings.sqlite}
-readings=(reading_targets reading_episode_updates reading_no_target_kl reading_bandit_bonus
-    reading_obstacles)
+readings=(reading_targets reading_targets_ten_seeds reading_episode_updates
+    reading_no_target_kl reading_bandit_bonus reading_obstacles)
 for sweep in "${readings[@]}"; do
     "$farm" run "experiments/$sweep.json" --db "$readings_db" "$@"
 done
