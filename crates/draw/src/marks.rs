@@ -330,20 +330,24 @@ pub fn paint(marks: &[Mark], region: [f64; 4], scale: f32) -> Result<Frame, Stri
         let mask = match style.clip {
             None => None,
             Some(rect) => {
-                if !masks.iter().any(|(r, _)| *r == rect) {
-                    let mut mask = Mask::new(w, h).ok_or("frame too large to render")?;
-                    let [x, y, cw, ch] = rect;
-                    if let Some(r) = Rect::from_xywh(x as f32, y as f32, cw as f32, ch as f32) {
-                        mask.fill_path(
-                            &PathBuilder::from_rect(r),
-                            FillRule::Winding,
-                            true,
-                            transform,
-                        );
+                let index = match masks.iter().position(|(r, _)| *r == rect) {
+                    Some(index) => index,
+                    None => {
+                        let mut mask = Mask::new(w, h).ok_or("frame too large to render")?;
+                        let [x, y, cw, ch] = rect;
+                        if let Some(r) = Rect::from_xywh(x as f32, y as f32, cw as f32, ch as f32) {
+                            mask.fill_path(
+                                &PathBuilder::from_rect(r),
+                                FillRule::Winding,
+                                true,
+                                transform,
+                            );
+                        }
+                        masks.push((rect, mask));
+                        masks.len() - 1
                     }
-                    masks.push((rect, mask));
-                }
-                masks.iter().find(|(r, _)| *r == rect).map(|(_, m)| m)
+                };
+                Some(&masks[index].1)
             }
         };
         if let Some(fill) = style.fill {

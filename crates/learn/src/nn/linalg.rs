@@ -80,6 +80,14 @@ impl Operand<'_> {
     fn at(&self, row: usize, col: usize) -> f32 {
         self.data[row * self.strides.0 + col * self.strides.1]
     }
+
+    /// The same values read as the transpose.
+    fn transposed(self) -> Self {
+        Operand {
+            data: self.data,
+            strides: (self.strides.1, self.strides.0),
+        }
+    }
 }
 
 thread_local! {
@@ -120,39 +128,21 @@ fn product(
         strides: b_strides,
     };
     let (mut m, mut n, mut c_strides) = (m, n, (n, 1));
-    if n < NR / 2 && a.strides.1 == 1 {
-        // A narrow C with A's rows in memory (a value head): `product_body` runs the
+    // Some shapes are cheaper as Cᵀ = Bᵀ·Aᵀ, with C written by stride. The chains are the
+    // same, since fma(a, b, c) = fma(b, a, c) exactly.
+    let transpose = if n < NR / 2 {
+        // A narrow C (a value head, one action) would fill one of NR lanes: lanes across
+        // C's rows instead — unless A's rows are in memory, where `product_body` runs the
         // chains scalar, many at once, with no packing.
-    } else if n < NR / 2 && m > n {
-        // A narrow C (a value head, one action) would fill one of NR lanes: compute
-        // Cᵀ = Bᵀ·Aᵀ instead, lanes across C's rows. The chains are the same, since
-        // fma(a, b, c) = fma(b, a, c) exactly.
-        (a, b) = (
-            Operand {
-                data: b.data,
-                strides: (b.strides.1, b.strides.0),
-            },
-            Operand {
-                data: a.data,
-                strides: (a.strides.1, a.strides.0),
-            },
-        );
-        (m, n, c_strides) = (n, m, (1, n));
-    } else if b.strides.1 != 1 && a.strides.1 == 1 && m < n && m >= PACK_MIN_ROWS {
+        a.strides.1 != 1 && m > n
+    } else {
         // A·Bᵀ with B the larger (a minibatch's input gradient through a weight matrix):
-        // packing transposes B value by value, k·n of them. Computing Cᵀ = B·Aᵀ instead
-        // transposes A's k·m and writes C's m·n by stride: fewer scattered moves when m < n.
-        // The chains are the same, as above.
-        (a, b) = (
-            Operand {
-                data: b.data,
-                strides: (b.strides.1, b.strides.0),
-            },
-            Operand {
-                data: a.data,
-                strides: (a.strides.1, a.strides.0),
-            },
-        );
+        // packing transposes B value by value, k·n of them; transposed, the product
+        // packs A's k·m and writes C's m·n by stride, fewer scattered moves when m < n.
+        b.strides.1 != 1 && a.strides.1 == 1 && m < n && m >= PACK_MIN_ROWS
+    };
+    if transpose {
+        (a, b) = (b.transposed(), a.transposed());
         (m, n, c_strides) = (n, m, (1, n));
     }
     SCRATCH.with_borrow_mut(|(a_packed, panel)| {
