@@ -48,7 +48,8 @@ section reading_targets "C1: algorithms, paired by target count and seed" \
 section reading_targets_ten_seeds "C1 with ten seeds: algorithms, paired by target count and seed" \
     --group-by variant,algorithm "${windows[@]}"
 for sweep in reading_episode_updates reading_no_target_kl reading_bandit_bonus \
-    paper_faithful_comparison paper_faithful_ablation; do
+    paper_faithful_comparison paper_faithful_comparison_ten_seeds paper_faithful_ablation \
+    paper_faithful_ablation_ten_seeds; do
     section "$sweep" "C1/C2: each group against the others" "${windows[@]}"
 done
 for sweep in reading_obstacles paper_faithful_generalization; do
@@ -58,7 +59,8 @@ for sweep in reading_obstacles paper_faithful_generalization; do
         --window last100 --held-out 1000
 done
 for sweep in reading_targets reading_targets_ten_seeds reading_episode_updates \
-    reading_no_target_kl reading_bandit_bonus reading_obstacles paper_faithful_comparison paper_faithful_ablation \
+    reading_no_target_kl reading_bandit_bonus reading_obstacles paper_faithful_comparison \
+    paper_faithful_comparison_ten_seeds paper_faithful_ablation paper_faithful_ablation_ten_seeds \
     paper_faithful_generalization; do
     db=$(store_of "$sweep")
     if [[ -n $db ]]; then

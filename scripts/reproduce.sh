@@ -68,9 +68,11 @@ for sweep in "${readings[@]}"; do
 done
 # The paper-faithful reading (two targets, an update per episode, SAC: the largest
 # sweeps) in a store of its own, so that no committed store passes ~100 MB. Its
-# comparison shares the ablation's 9-arm jobs.
+# comparison shares the generalisation's easy APPO and PPO jobs, the ten-seed comparison
+# the ten-seed ablation's 9-arm ones.
 faithful_db=${FARM_PAPER_FAITHFUL_DB:-results/paper_faithful.sqlite}
-for sweep in paper_faithful_ablation paper_faithful_comparison paper_faithful_generalization; do
+for sweep in paper_faithful_ablation paper_faithful_generalization paper_faithful_comparison \
+    paper_faithful_ablation_ten_seeds paper_faithful_comparison_ten_seeds; do
     "$farm" run "experiments/$sweep.json" --db "$faithful_db" "$@"
 done
 scripts/readings_tables.sh "$faithful_db" "$readings_db" > results/readings_tables.md
