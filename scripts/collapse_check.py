@@ -6,25 +6,13 @@ The learners issue's "no collapse" goal: for every run, last-100 success >= best
 
     scripts/collapse_check.py results/learning.sqlite learnability
 """
-import sqlite3
 import sys
+
+from sweep_runs import finished_runs
 
 
 def main() -> int:
-    if len(sys.argv) != 3:
-        print(__doc__.strip(), file=sys.stderr)
-        return 2
-    db, sweep = sys.argv[1], sys.argv[2]
-    con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
-    jobs = con.execute(
-        """SELECT j.key, COALESCE(s.variant, j.algorithm), j.difficulty, j.seed
-           FROM sweep_jobs s JOIN jobs j ON j.key = s.key
-           WHERE s.sweep = ? AND j.status = 'done' ORDER BY s.position""",
-        (sweep,),
-    ).fetchall()
-    if not jobs:
-        print(f"no finished jobs in sweep {sweep!r} of {db}", file=sys.stderr)
-        return 1
+    con, jobs = finished_runs(__doc__)
     print("| group | difficulty | seed | best 100-window success | at episodes | last-100 success | collapsed (> 10 points down) |")
     print("|---|---|---|---|---|---|---|")
     collapsed = 0
