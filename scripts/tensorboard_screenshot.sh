@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The TensorBoard screenshot of docs/REPORTING.md, taken in a real browser: a small
-# Pendulum sweep (experiments/diagnostics_demo.json) run with `farm run --tensorboard`, served by
+# Pendulum sweep (experiments/diag.json) run with `farm run --tensorboard`, served by
 # `tensorboard --logdir`, photographed by headless Chromium (Debian's `chromium`).
 #
 #   scripts/tensorboard_screenshot.sh [OUT.png]     (default docs/figures/tensorboard.png)
@@ -19,7 +19,7 @@ browser=${FARM_CHROMIUM:-$(command -v chromium || true)}
 cargo build --release --quiet
 work=$(mktemp -d)
 trap 'kill "${server:-0}" 2>/dev/null || true; rm -rf "$work"' EXIT
-"$farm" run experiments/diagnostics_demo.json --db "$work/diag.sqlite" --quiet --tensorboard "$work/tb"
+"$farm" run experiments/diag.json --db "$work/diag.sqlite" --quiet --tensorboard "$work/tb"
 port=$((20000 + RANDOM % 20000))
 "$venv/bin/tensorboard" --logdir "$work/tb" --port "$port" > "$work/tensorboard.log" 2>&1 &
 server=$!

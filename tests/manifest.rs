@@ -272,3 +272,29 @@ fn plan_lists_jobs_and_rejects_bad_manifests_with_exit_2() {
             .contains("grid.seed: an axis needs at least one value")
     );
 }
+
+#[test]
+fn every_shipped_manifest_expands_under_the_name_of_its_file() {
+    // `farm run experiments/X.json` is what the docs tell users to type: each must parse,
+    // expand to jobs, and name its sweep after its file (the stores are read by sweep name).
+    // Ten-seed extensions and shared jobs rely on keys, so a manifest that expands to the
+    // same keys as another under another name is fine; an empty one is not.
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/experiments");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().and_then(|e| e.to_str()) != Some("json") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        let manifest = Manifest::parse(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let stem = path.file_stem().unwrap().to_str().unwrap();
+        assert_eq!(manifest.name, stem, "{}", path.display());
+        let jobs = manifest
+            .expand()
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert!(!jobs.is_empty(), "{} expands to no job", path.display());
+        checked += 1;
+    }
+    assert!(checked >= 25, "only {checked} manifests in {dir}");
+}
