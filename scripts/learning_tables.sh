@@ -8,7 +8,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 db=${1:-results/learning.sqlite}
 farm=(cargo run --release --quiet --)
-for sweep in ppo_auv_hypotheses ppo_auv_round3 ppo_auv_rollout ppo_auv_round4 learnability ppo_generalization; do
+for sweep in ppo_auv_hypotheses ppo_auv_round3 ppo_auv_rollout ppo_auv_rollout_minibatch ppo_auv_round4 \
+    learnability ppo_generalization; do
     echo "## $sweep"
     echo
     "${farm[@]}" report --db "$db" --sweep "$sweep" --stats |

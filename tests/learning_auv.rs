@@ -4,10 +4,12 @@
 //! It guards the defects of the learners issue: with the done flag χ fed to the critic
 //! (every time-limit bootstrap was noise) and PPO's Gaussian centred on v = v_min (half of
 //! all exploratory speed commands clipped to standing still), this run succeeded in 49 %
-//! of episodes 100–199; with both fixed and today's defaults, 79 %. The threshold sits
-//! between the two, so either defect coming back fails it (checked: the code before the
-//! fixes fails it with 49). (A run is a function of its config on one machine
-//! type; a different CPU may pick another GEMM kernel and land elsewhere in that gap.)
+//! of episodes 100–199; with both fixed and today's defaults, 81 % (the first 200 episodes
+//! of `learnability`'s PPO seed 0 in results/learning.sqlite, the same job). The threshold
+//! sits between the two, so either defect coming back fails it (checked: the code before
+//! the fixes fails it with 49). Since numerics revision 2 the run is the same on every CPU,
+//! so the margin does not depend on the machine; a change of numerics moves it, and
+//! `tests/numerics.rs`' fingerprints say so first.
 
 use farm::algo::{Algorithm, RunConfig, TrainEvent, train};
 use farm::env::{EnvKind, Outcome};
