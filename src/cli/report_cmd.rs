@@ -123,7 +123,30 @@ pub fn status(args: &StatusArgs) -> Result<()> {
             // Wall time at the rate jobs have lately been finishing (all workers, claims
             // and writes included), which is what a person waits for.
             let finish_times: Vec<f64> = finished.iter().filter_map(|j| j.finished_at).collect();
+            let timed: Vec<(&str, f64)> = finished
+                .iter()
+                .map(|j| {
+                    (
+                        j.algorithm.as_str(),
+                        j.summary.as_ref().unwrap().wall_seconds,
+                    )
+                })
+                .collect();
+            let estimate = crate::report::worker_time_left(
+                &timed,
+                jobs.iter()
+                    .filter(|j| j.status == "pending" || j.status == "running")
+                    .map(|j| j.algorithm.as_str()),
+            );
+            let unestimated: Vec<String> = estimate
+                .unestimated
+                .iter()
+                .map(|(algorithm, n)| format!("{n} {algorithm}"))
+                .collect();
+            // The recent finishing rate is of other algorithms' jobs where one has none
+            // finished, so it says nothing of how long the sweep will take.
             let wall = match crate::report::recent_job_rate(&finish_times) {
+                _ if !unestimated.is_empty() => "wall time: unknown".to_string(),
                 Some(jobs_per_second) => format!(
                     "≈ {:.0} s of wall time at the rate of the last {} finishes ({:.3} jobs/s)",
                     left as f64 / jobs_per_second,
@@ -132,31 +155,24 @@ pub fn status(args: &StatusArgs) -> Result<()> {
                 ),
                 None => "wall time: estimating… (needs two finishes apart in time)".to_string(),
             };
-            // Each job left at the mean time of finished jobs of its own algorithm (a SAC
-            // job takes ten times a PPO one: the sweep's mean promised minutes for hours),
-            // or of all finished jobs where none of its algorithm has finished.
-            let mean_of = |algorithm: &str| {
-                let times: Vec<f64> = finished
-                    .iter()
-                    .filter(|j| j.algorithm == algorithm)
-                    .map(|j| j.summary.as_ref().unwrap().wall_seconds)
-                    .collect();
-                if times.is_empty() {
-                    per_job
-                } else {
-                    times.iter().sum::<f64>() / times.len() as f64
-                }
+            let worker = if unestimated.is_empty() {
+                format!(
+                    "≈ {:.0} s of worker time (each at its algorithm's mean)",
+                    estimate.seconds
+                )
+            } else {
+                let timed_jobs = left - estimate.unestimated.values().sum::<usize>();
+                format!(
+                    "≈ {:.0} s of worker time for {timed_jobs} of them (each at its \
+                     algorithm's mean) and unknown for {}, of algorithms none of whose \
+                     jobs has finished yet",
+                    estimate.seconds,
+                    unestimated.join(", ")
+                )
             };
-            // A fold from +0: an empty f64 sum is −0, printed "-0 s".
-            let worker_left = jobs
-                .iter()
-                .filter(|j| j.status == "pending" || j.status == "running")
-                .map(|j| mean_of(&j.algorithm))
-                .fold(0.0, |total, t| total + t);
             writeln!(
                 out,
-                "  throughput {:.0} env steps/s overall; {:.1} s per job; {} left ≈ {:.0} s of worker time (each at its algorithm's mean), {wall}",
-                rate, per_job, left, worker_left,
+                "  throughput {rate:.0} env steps/s overall; {per_job:.1} s per job; {left} left {worker}, {wall}",
             )?;
         }
         let checkpoints = super::common::checkpoint_dir(&args.db);

@@ -224,6 +224,45 @@ pub fn recent_job_rate(finished_at: &[f64]) -> Option<f64> {
 /// How many of the latest finishes [`recent_job_rate`] looks at.
 pub const RATE_WINDOW: usize = 20;
 
+/// The worker time the unfinished jobs of a sweep will take, each at the mean wall time of
+/// the finished jobs of its own algorithm (a SAC job takes ten times a PPO one: the sweep's
+/// mean would promise minutes for hours).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorkerTimeLeft {
+    /// Seconds for the jobs whose algorithm has finished jobs.
+    pub seconds: f64,
+    /// Jobs left whose algorithm has none finished, by algorithm: no honest estimate.
+    pub unestimated: std::collections::BTreeMap<String, usize>,
+}
+
+/// [`WorkerTimeLeft`] of the jobs `left` (their algorithms), from the `finished` jobs'
+/// algorithms and wall seconds.
+pub fn worker_time_left<'a>(
+    finished: &[(&str, f64)],
+    left: impl IntoIterator<Item = &'a str>,
+) -> WorkerTimeLeft {
+    // A fold from +0: an empty f64 sum is −0, printed "-0 s".
+    let mut estimate = WorkerTimeLeft {
+        seconds: 0.0,
+        unestimated: Default::default(),
+    };
+    for algorithm in left {
+        let (count, total) = finished
+            .iter()
+            .filter(|(a, _)| *a == algorithm)
+            .fold((0usize, 0.0f64), |(n, sum), (_, s)| (n + 1, sum + s));
+        if count == 0 {
+            *estimate
+                .unestimated
+                .entry(algorithm.to_string())
+                .or_default() += 1;
+        } else {
+            estimate.seconds += total / count as f64;
+        }
+    }
+    estimate
+}
+
 /// A dimension value as a person reads it: strings bare, `null` as `-`.
 pub fn value_text(value: &Value) -> String {
     match value {
@@ -462,6 +501,20 @@ mod tests {
             started_at: None,
             finished_at: None,
         }
+    }
+
+    #[test]
+    fn worker_time_left_times_each_job_by_its_own_algorithm() {
+        let finished = [("ppo", 100.0), ("ppo", 300.0), ("appo", 50.0)];
+        let estimate = worker_time_left(&finished, ["ppo", "appo", "ppo"]);
+        assert_eq!(estimate.seconds, 200.0 + 50.0 + 200.0);
+        assert!(estimate.unestimated.is_empty());
+        // SAC has no finished job: it is not timed at PPO's pace but counted apart.
+        let estimate = worker_time_left(&finished, ["sac", "ppo", "sac"]);
+        assert_eq!(estimate.seconds, 200.0);
+        assert_eq!(estimate.unestimated.get("sac"), Some(&2));
+        let none = worker_time_left(&finished, []);
+        assert!(none.seconds == 0.0 && none.seconds.is_sign_positive());
     }
 
     /// A base group that does not sweep the difficulty still shows the one it ran on,
