@@ -411,6 +411,45 @@ fn compare_pairs_runs_by_seed_in_windows_with_corrected_p_values() {
         assert!(c["return_diff_low"].as_f64().unwrap() <= d, "{c}");
         assert!(d <= c["return_diff_high"].as_f64().unwrap(), "{c}");
     }
+    // With --variance, the last 100 episodes' return variance of each group is the mean
+    // of its runs' stored `last100_var` (the summaries compute it on their own).
+    let with_variance = farm(&["compare", "--db", db, "--variance", "--format", "json"]);
+    assert!(with_variance.status.success(), "{with_variance:?}");
+    let out: serde_json::Value = serde_json::from_slice(&with_variance.stdout).unwrap();
+    let sorted = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    let compared = sorted(
+        out["levels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|l| l["variance"].as_f64().unwrap())
+            .collect(),
+    );
+    let report = farm(&["report", "--db", db, "--format", "json"]);
+    let rows: Vec<serde_json::Value> = serde_json::from_slice(&report.stdout).unwrap();
+    let stored = sorted(
+        rows.iter()
+            .map(|r| r["last100_var"].as_f64().unwrap())
+            .collect(),
+    );
+    assert_eq!(compared.len(), 2, "{out}");
+    for (c, s) in compared.iter().zip(&stored) {
+        assert!(
+            (c - s).abs() <= 1e-9 * s.abs().max(1.0),
+            "{compared:?} vs {stored:?}"
+        );
+    }
+    let c = &out["comparisons"][0];
+    let d = c["variance_diff"].as_f64().unwrap();
+    assert!(c["variance_diff_low"].as_f64().unwrap() <= d, "{c}");
+    assert!(d <= c["variance_diff_high"].as_f64().unwrap(), "{c}");
+    // Every run pairs, so the mean paired difference is the difference of the means.
+    let spread = (compared[0] - compared[1]).abs();
+    assert!((spread - d.abs()).abs() < 1e-6 * spread.max(1.0), "{c}");
+    assert!(c["variance_p"].as_f64().unwrap() > 0.0, "{c}");
     for (args, says) in [
         (vec!["--window", "9-3"], "window `9-3`"),
         (vec!["--baseline", "nobody"], "no such group"),

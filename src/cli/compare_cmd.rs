@@ -8,7 +8,7 @@ use super::report_cmd::{Format, interval_columns, write_table};
 use crate::algo::eval::evaluate_again;
 use crate::env::{EnvConfig, Outcome};
 use crate::farm::store::JobRow;
-use crate::report::compare::{self, Comparison, GroupScores, RunScore, Window};
+use crate::report::compare::{self, Comparison, GroupScores, RunScore, Window, WindowScore};
 use crate::report::{self, stats::Interval};
 use anyhow::{Result, bail};
 use clap::Args;
@@ -45,6 +45,10 @@ pub struct CompareArgs {
     /// Episodes of each held-out evaluation.
     #[arg(long, default_value_t = 100)]
     held_out_episodes: usize,
+    /// Also compare the variance of the runs' returns in each window (the paper's
+    /// "lowest variance", C4): more columns, and a Holm family of its own.
+    #[arg(long)]
+    variance: bool,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Md)]
     format: Format,
@@ -58,7 +62,7 @@ fn window_scores(
     store: &crate::farm::store::Store,
     jobs: &[&JobRow],
     window: Window,
-) -> Result<Vec<Option<(f64, f64)>>> {
+) -> Result<Vec<Option<WindowScore>>> {
     jobs.iter()
         .map(|job| {
             let episodes = store.episodes(&job.key)?;
@@ -137,12 +141,13 @@ pub fn run(args: &CompareArgs) -> Result<()> {
                         .iter()
                         .zip(scores)
                         .filter_map(|(job, score)| {
-                            let (mean_return, success) = score?;
+                            let score = score?;
                             Some(RunScore {
                                 task: task_of(job),
                                 seed: job.seed,
-                                mean_return,
-                                success,
+                                mean_return: score.mean_return,
+                                success: score.success,
+                                variance: score.variance,
                             })
                         })
                         .collect(),
@@ -183,11 +188,17 @@ pub fn run(args: &CompareArgs) -> Result<()> {
                             policy.as_ref(),
                             args.held_out_episodes,
                         )?;
+                        let score = WindowScore::of(
+                            &again.returns,
+                            again.outcomes.iter().map(|&o| o == Outcome::Goal),
+                        )
+                        .expect("at least one held-out episode");
                         Ok(RunScore {
                             task: task_of(job),
                             seed: job.seed,
-                            mean_return: report::stats::mean(&again.returns),
-                            success: again.share(Outcome::Goal),
+                            mean_return: score.mean_return,
+                            success: score.success,
+                            variance: score.variance,
                         })
                     })
                     .collect::<Result<Vec<_>, crate::config::ConfigError>>()?;
@@ -245,6 +256,9 @@ pub fn run(args: &CompareArgs) -> Result<()> {
             row.insert("runs".into(), json!(l.runs));
             interval(&mut row, "mean_return", &l.mean_return);
             interval(&mut row, "success", &l.success);
+            if args.variance {
+                interval(&mut row, "variance", &l.variance);
+            }
             Value::Object(row)
         })
         .collect();
@@ -270,6 +284,15 @@ pub fn run(args: &CompareArgs) -> Result<()> {
             interval(&mut row, "success_diff", &c.success_difference);
             row.insert("success_p".into(), p_cell(c.success_p.p));
             row.insert("success_p_holm".into(), p_cell(c.success_p_holm));
+            if args.variance {
+                interval(&mut row, "variance_diff", &c.variance_difference);
+                row.insert("variance_p".into(), p_cell(c.variance_p.p));
+                row.insert("variance_p_holm".into(), p_cell(c.variance_p_holm));
+                row.insert(
+                    "variance_p_unpaired".into(),
+                    p_cell(c.variance_p_unpaired.p),
+                );
+            }
             Value::Object(row)
         })
         .collect();
@@ -283,21 +306,33 @@ pub fn run(args: &CompareArgs) -> Result<()> {
     if markdown {
         writeln!(
             out,
-            "Per window and group: the runs' mean return and success rate, with {:.0} % stratified bootstrap intervals:\n",
+            "Per window and group: the runs' mean return{}, with {:.0} % stratified bootstrap intervals:\n",
+            if args.variance {
+                ", success rate and return variance"
+            } else {
+                " and success rate"
+            },
             100.0 * bootstrap.confidence
         )?;
     }
-    let level_columns = interval_columns(
-        &["sweep", "window", "group", "runs"],
-        &["mean_return", "success"],
-    );
+    let measures: &[&str] = if args.variance {
+        &["mean_return", "success", "variance"]
+    } else {
+        &["mean_return", "success"]
+    };
+    let level_columns = interval_columns(&["sweep", "window", "group", "runs"], measures);
     let level_text: Vec<String> = ["window", "group", "runs"].map(String::from).to_vec();
     write_table(&mut out, &level_rows, &level_columns, markdown, &level_text)?;
     writeln!(out)?;
     if markdown {
         writeln!(
             out,
-            "X − Y paired by task and seed: mean difference of the window's mean return and success rate with {:.0} % stratified bootstrap intervals ({} resamples); two-sided permutation p-values, paired (sign flips) and unpaired, exact unless p_exact is false; Holm's correction across all {} comparisons below.\n",
+            "X − Y paired by task and seed: mean difference of the window's mean return{} with {:.0} % stratified bootstrap intervals ({} resamples); two-sided permutation p-values, paired (sign flips) and unpaired, exact unless p_exact is false; Holm's correction across all {} comparisons below.\n",
+            if args.variance {
+                ", success rate and return variance"
+            } else {
+                " and success rate"
+            },
             100.0 * bootstrap.confidence,
             bootstrap.resamples,
             rows.len()
@@ -310,6 +345,10 @@ pub fn run(args: &CompareArgs) -> Result<()> {
     columns.extend(["p", "p_holm", "p_unpaired", "p_exact"].map(String::from));
     columns.extend(interval_columns(&[], &["success_diff"]));
     columns.extend(["success_p", "success_p_holm"].map(String::from));
+    if args.variance {
+        columns.extend(interval_columns(&[], &["variance_diff"]));
+        columns.extend(["variance_p", "variance_p_holm", "variance_p_unpaired"].map(String::from));
+    }
     let as_written: Vec<String> = [
         "window",
         "x",
@@ -322,6 +361,9 @@ pub fn run(args: &CompareArgs) -> Result<()> {
         "p_exact",
         "success_p",
         "success_p_holm",
+        "variance_p",
+        "variance_p_holm",
+        "variance_p_unpaired",
     ]
     .map(String::from)
     .to_vec();

@@ -4,8 +4,8 @@
 //! stratified bootstrap interval, the exact paired permutation p-value, the unpaired one
 //! beside it, and Holm's correction across the family of comparisons asked for together.
 //!
-//! A *window* says which score of a run is compared: the mean return and success rate
-//! over a range of its training episodes (e.g. 0–149 for "improves faster early"), its
+//! A *window* says which score of a run is compared: the mean return, success rate and
+//! return variance (the paper's "variance", C4) over a range of its training episodes (e.g. 0–149 for "improves faster early"), its
 //! last 100, or an evaluation of its final policy on layouts it never trained on.
 
 use super::stats::{self, Bootstrap, Interval, PValue};
@@ -21,6 +21,41 @@ pub struct RunScore {
     pub mean_return: f64,
     /// Share of the window's episodes that reached the (last) target.
     pub success: f64,
+    /// Population variance of the window's returns (as the summaries' `last100_var`).
+    pub variance: f64,
+}
+
+/// What one window says of one run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowScore {
+    /// Mean return.
+    pub mean_return: f64,
+    /// Share of episodes that reached the (last) target.
+    pub success: f64,
+    /// Population variance of the returns.
+    pub variance: f64,
+}
+
+impl WindowScore {
+    /// The score of these episodes' returns and goals (`None` without episodes).
+    pub fn of(returns: &[f64], successes: impl IntoIterator<Item = bool>) -> Option<Self> {
+        if returns.is_empty() {
+            return None;
+        }
+        let count = returns.len() as f64;
+        let mean_return = returns.iter().sum::<f64>() / count;
+        let variance = returns
+            .iter()
+            .map(|r| (r - mean_return).powi(2))
+            .sum::<f64>()
+            / count;
+        let success = successes.into_iter().filter(|&s| s).count() as f64 / count;
+        Some(WindowScore {
+            mean_return,
+            success,
+            variance,
+        })
+    }
 }
 
 /// A group's runs in one window.
@@ -59,6 +94,14 @@ pub struct Comparison {
     pub success_p: PValue,
     /// `success_p` after Holm's correction across the family.
     pub success_p_holm: f64,
+    /// Mean of X − Y over the pairs (return variance), with its interval.
+    pub variance_difference: Interval,
+    /// Paired permutation p of the variance difference.
+    pub variance_p: PValue,
+    /// Unpaired permutation p of the variance difference.
+    pub variance_p_unpaired: PValue,
+    /// `variance_p` after Holm's correction across the family.
+    pub variance_p_holm: f64,
 }
 
 /// Compares group `x` with group `y` in `window`: pairs by (task, seed), the paired
@@ -89,14 +132,19 @@ pub fn compare(
         .iter()
         .filter(|(a, b)| a.mean_return > b.mean_return)
         .count();
-    // Per task, in X's order: the paired differences of return and of success.
-    let (returns, successes) = by_task(pairs.iter().map(|(a, b)| {
+    // Per task, in X's order: the paired differences of return, success and variance.
+    let [returns, successes, variances] = by_task(pairs.iter().map(|(a, b)| {
         (
             a.task.as_str(),
-            a.mean_return - b.mean_return,
-            a.success - b.success,
+            [
+                a.mean_return - b.mean_return,
+                a.success - b.success,
+                a.variance - b.variance,
+            ],
         )
     }));
+    let x_variances: Vec<f64> = pairs.iter().map(|(a, _)| a.variance).collect();
+    let y_variances: Vec<f64> = pairs.iter().map(|(_, b)| b.variance).collect();
     let flat = |v: &[Vec<f64>]| v.iter().flatten().copied().collect::<Vec<f64>>();
     Some(Comparison {
         window: window.to_string(),
@@ -111,10 +159,19 @@ pub fn compare(
         success_difference: stats::aggregate_interval(&successes, stats::mean, bootstrap),
         success_p: stats::paired_permutation_p(&flat(&successes), bootstrap.seed),
         success_p_holm: f64::NAN,
+        variance_difference: stats::aggregate_interval(&variances, stats::mean, bootstrap),
+        variance_p: stats::paired_permutation_p(&flat(&variances), bootstrap.seed),
+        variance_p_unpaired: stats::unpaired_permutation_p(
+            &x_variances,
+            &y_variances,
+            bootstrap.seed,
+        ),
+        variance_p_holm: f64::NAN,
     })
 }
 
-/// One group's level in one window: mean return and success rate over its runs, with
+/// One group's level in one window: mean return, success rate and return variance over
+/// its runs, with
 /// stratified bootstrap intervals (runs resampled within tasks).
 #[derive(Debug, Clone)]
 pub struct Level {
@@ -128,6 +185,8 @@ pub struct Level {
     pub mean_return: Interval,
     /// Mean of the runs' success rates.
     pub success: Interval,
+    /// Mean of the runs' return variances.
+    pub variance: Interval,
 }
 
 /// The level of `group` in `window` (`None` without runs).
@@ -135,11 +194,11 @@ pub fn level(window: &str, group: &GroupScores, bootstrap: &Bootstrap) -> Option
     if group.runs.is_empty() {
         return None;
     }
-    let (returns, successes) = by_task(
+    let [returns, successes, variances] = by_task(
         group
             .runs
             .iter()
-            .map(|r| (r.task.as_str(), r.mean_return, r.success)),
+            .map(|r| (r.task.as_str(), [r.mean_return, r.success, r.variance])),
     );
     Some(Level {
         window: window.to_string(),
@@ -147,37 +206,41 @@ pub fn level(window: &str, group: &GroupScores, bootstrap: &Bootstrap) -> Option
         runs: group.runs.len(),
         mean_return: stats::aggregate_interval(&returns, stats::mean, bootstrap),
         success: stats::aggregate_interval(&successes, stats::mean, bootstrap),
+        variance: stats::aggregate_interval(&variances, stats::mean, bootstrap),
     })
 }
 
-/// (task, return, success) values laid out as `[task][run]` twice — returns, successes —
-/// tasks in order of first appearance: the layout the stratified bootstrap resamples.
-fn by_task<'a>(
-    values: impl Iterator<Item = (&'a str, f64, f64)>,
-) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+/// (task, measures) values laid out as `[measure][task][run]`, tasks in order of first
+/// appearance: the layout the stratified bootstrap resamples.
+fn by_task<'a, const N: usize>(
+    values: impl Iterator<Item = (&'a str, [f64; N])>,
+) -> [Vec<Vec<f64>>; N] {
     let mut tasks: Vec<&str> = Vec::new();
-    let (mut returns, mut successes): (Vec<Vec<f64>>, Vec<Vec<f64>>) = (Vec::new(), Vec::new());
-    for (task, r, s) in values {
+    let mut measures: [Vec<Vec<f64>>; N] = std::array::from_fn(|_| Vec::new());
+    for (task, values) in values {
         let index = tasks.iter().position(|&t| t == task).unwrap_or_else(|| {
             tasks.push(task);
-            returns.push(Vec::new());
-            successes.push(Vec::new());
+            measures.iter_mut().for_each(|m| m.push(Vec::new()));
             tasks.len() - 1
         });
-        returns[index].push(r);
-        successes[index].push(s);
+        for (measure, value) in measures.iter_mut().zip(values) {
+            measure[index].push(value);
+        }
     }
-    (returns, successes)
+    measures
 }
 
 /// Holm's correction across `family` (every comparison asked for together), for the
-/// return and the success p-values separately.
+/// return, the success and the variance p-values separately.
 pub fn adjust(family: &mut [Comparison]) {
-    let returns = stats::holm(&family.iter().map(|c| c.return_p.p).collect::<Vec<_>>());
-    let successes = stats::holm(&family.iter().map(|c| c.success_p.p).collect::<Vec<_>>());
-    for ((c, r), s) in family.iter_mut().zip(returns).zip(successes) {
+    let holm = |p: fn(&Comparison) -> f64| stats::holm(&family.iter().map(p).collect::<Vec<_>>());
+    let returns = holm(|c| c.return_p.p);
+    let successes = holm(|c| c.success_p.p);
+    let variances = holm(|c| c.variance_p.p);
+    for (((c, r), s), v) in family.iter_mut().zip(returns).zip(successes).zip(variances) {
         c.return_p_holm = r;
         c.success_p_holm = s;
+        c.variance_p_holm = v;
     }
 }
 
@@ -215,9 +278,9 @@ impl Window {
         }
     }
 
-    /// Mean return and success share of the episodes in the window, from a run's
-    /// episodes in order (`None` if the window holds none of them).
-    pub fn score(&self, returns: &[f64], successes: &[bool]) -> Option<(f64, f64)> {
+    /// The score of the episodes in the window, from a run's episodes in order (`None`
+    /// if the window holds none of them).
+    pub fn score(&self, returns: &[f64], successes: &[bool]) -> Option<WindowScore> {
         let n = returns.len() as u64;
         let (first, end) = match *self {
             Window::Episodes { first, last } => (first, (last + 1).min(n)),
@@ -227,10 +290,7 @@ impl Window {
             return None;
         }
         let range = first as usize..end as usize;
-        let count = range.len() as f64;
-        let mean = returns[range.clone()].iter().sum::<f64>() / count;
-        let success = successes[range].iter().filter(|&&s| s).count() as f64 / count;
-        Some((mean, success))
+        WindowScore::of(&returns[range.clone()], successes[range].iter().copied())
     }
 }
 
@@ -244,6 +304,8 @@ mod tests {
             seed,
             mean_return,
             success,
+            // Distinct from the return, so a mix-up of the measures shows.
+            variance: 2.0 * mean_return,
         }
     }
 
@@ -272,6 +334,8 @@ mod tests {
         // Differences 3, 2, −1.
         assert!((c.return_difference.estimate - 4.0 / 3.0).abs() < 1e-12);
         assert!((c.success_difference.estimate - (1.0 + 0.0 - 0.5) / 3.0).abs() < 1e-12);
+        assert!((c.variance_difference.estimate - 8.0 / 3.0).abs() < 1e-12);
+        assert_eq!(c.variance_p.p, 0.5);
         // |Σ| = 4 over patterns of (3, 2, −1): 4, 6, 0, 2 and their mirrors → 4 of 8.
         assert_eq!(c.return_p.p, 0.5);
         let none = GroupScores {
@@ -297,14 +361,15 @@ mod tests {
         let returns: Vec<f64> = (0..300).map(f64::from).collect();
         let successes: Vec<bool> = (0..300).map(|i| i % 2 == 0).collect();
         let early = Window::parse("0-149").unwrap();
-        assert_eq!(early.score(&returns, &successes), Some((74.5, 0.5)));
-        assert_eq!(
-            Window::Last100.score(&returns, &successes),
-            Some((249.5, 0.5))
-        );
+        let early_score = early.score(&returns, &successes).unwrap();
+        assert_eq!((early_score.mean_return, early_score.success), (74.5, 0.5));
+        // 0, 1, …, 149: the population variance of n consecutive integers is (n² − 1)/12.
+        assert!((early_score.variance - (150.0f64.powi(2) - 1.0) / 12.0).abs() < 1e-9);
+        let last = Window::Last100.score(&returns, &successes).unwrap();
+        assert_eq!((last.mean_return, last.success), (249.5, 0.5));
         // A window past the run's end holds what the run has of it, or nothing.
         let late = Window::parse("250-400").unwrap();
-        assert_eq!(late.score(&returns, &successes).unwrap().0, 274.5);
+        assert_eq!(late.score(&returns, &successes).unwrap().mean_return, 274.5);
         assert_eq!(
             Window::parse("300-400")
                 .unwrap()
