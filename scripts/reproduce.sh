@@ -43,10 +43,10 @@ done
     "$farm" compare --db "$db" --sweep paper_comparison_ten_seeds \
         --window 0-149 --window 450-549 --window last100
     echo
-    echo "paper_comparison, every group against APPO:"
+    echo "paper_comparison, every group against APPO (C4: the return variance too):"
     echo
     "$farm" compare --db "$db" --sweep paper_comparison --baseline APPO \
-        --window 0-149 --window 450-549 --window last100
+        --window 0-149 --window 450-549 --window last100 --variance
     echo
     echo "ablation_arms, every pair of arm sets:"
     echo
