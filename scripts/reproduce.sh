@@ -75,5 +75,9 @@ for sweep in paper_faithful_ablation paper_faithful_generalization paper_faithfu
     paper_faithful_ablation_ten_seeds paper_faithful_comparison_ten_seeds; do
     "$farm" run "experiments/$sweep.json" --db "$faithful_db" "$@"
 done
+# The paper-faithful Fig. 3: (a) algorithms, (b) arm sets, (c) difficulties; and the
+# comparison's figures (SAC's among them).
+"$farm" plot --db "$faithful_db" --sweep paper_faithful_comparison --out results/figures/paper_faithful \
+    --fig3-panels paper_faithful_comparison,paper_faithful_ablation,paper_faithful_generalization > /dev/null
 scripts/readings_tables.sh "$faithful_db" "$readings_db" > results/readings_tables.md
-echo "wrote results/readings_tables.md"
+echo "wrote results/figures/paper_faithful/ and results/readings_tables.md"
