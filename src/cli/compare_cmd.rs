@@ -141,13 +141,10 @@ pub fn run(args: &CompareArgs) -> Result<()> {
                         .iter()
                         .zip(scores)
                         .filter_map(|(job, score)| {
-                            let score = score?;
                             Some(RunScore {
                                 task: task_of(job),
                                 seed: job.seed,
-                                mean_return: score.mean_return,
-                                success: score.success,
-                                variance: score.variance,
+                                score: score?,
                             })
                         })
                         .collect(),
@@ -188,17 +185,14 @@ pub fn run(args: &CompareArgs) -> Result<()> {
                             policy.as_ref(),
                             args.held_out_episodes,
                         )?;
-                        let score = WindowScore::of(
-                            &again.returns,
-                            again.outcomes.iter().map(|&o| o == Outcome::Goal),
-                        )
-                        .expect("at least one held-out episode");
                         Ok(RunScore {
                             task: task_of(job),
                             seed: job.seed,
-                            mean_return: score.mean_return,
-                            success: score.success,
-                            variance: score.variance,
+                            score: WindowScore::of(
+                                &again.returns,
+                                again.outcomes.iter().map(|&o| o == Outcome::Goal),
+                            )
+                            .expect("at least one held-out episode"),
                         })
                     })
                     .collect::<Result<Vec<_>, crate::config::ConfigError>>()?;
@@ -303,15 +297,15 @@ pub fn run(args: &CompareArgs) -> Result<()> {
         return Ok(());
     }
     let markdown = args.format == Format::Md;
+    let measured = if args.variance {
+        "mean return, success rate and return variance"
+    } else {
+        "mean return and success rate"
+    };
     if markdown {
         writeln!(
             out,
-            "Per window and group: the runs' mean return{}, with {:.0} % stratified bootstrap intervals:\n",
-            if args.variance {
-                ", success rate and return variance"
-            } else {
-                " and success rate"
-            },
+            "Per window and group: the runs' {measured}, with {:.0} % stratified bootstrap intervals:\n",
             100.0 * bootstrap.confidence
         )?;
     }
@@ -327,12 +321,7 @@ pub fn run(args: &CompareArgs) -> Result<()> {
     if markdown {
         writeln!(
             out,
-            "X − Y paired by task and seed: mean difference of the window's mean return{} with {:.0} % stratified bootstrap intervals ({} resamples); two-sided permutation p-values, paired (sign flips) and unpaired, exact unless p_exact is false; Holm's correction across all {} comparisons below.\n",
-            if args.variance {
-                ", success rate and return variance"
-            } else {
-                " and success rate"
-            },
+            "X − Y paired by task and seed: mean difference of the window's {measured} with {:.0} % stratified bootstrap intervals ({} resamples); two-sided permutation p-values, paired (sign flips) and unpaired, exact unless p_exact is false; Holm's correction across all {} comparisons below.\n",
             100.0 * bootstrap.confidence,
             bootstrap.resamples,
             rows.len()

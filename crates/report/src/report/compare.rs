@@ -5,8 +5,9 @@
 //! beside it, and Holm's correction across the family of comparisons asked for together.
 //!
 //! A *window* says which score of a run is compared: the mean return, success rate and
-//! return variance (the paper's "variance", C4) over a range of its training episodes (e.g. 0–149 for "improves faster early"), its
-//! last 100, or an evaluation of its final policy on layouts it never trained on.
+//! return variance (the paper's "variance", C4) over a range of its training episodes
+//! (e.g. 0–149 for "improves faster early"), its last 100, or an evaluation of its final
+//! policy on layouts it never trained on.
 
 use super::stats::{self, Bootstrap, Interval, PValue};
 
@@ -17,12 +18,8 @@ pub struct RunScore {
     pub task: String,
     /// The run's seed: runs of two groups with the same task and seed are a pair.
     pub seed: i64,
-    /// Mean return over the window.
-    pub mean_return: f64,
-    /// Share of the window's episodes that reached the (last) target.
-    pub success: f64,
-    /// Population variance of the window's returns (as the summaries' `last100_var`).
-    pub variance: f64,
+    /// What the window says of the run.
+    pub score: WindowScore,
 }
 
 /// What one window says of one run.
@@ -32,7 +29,7 @@ pub struct WindowScore {
     pub mean_return: f64,
     /// Share of episodes that reached the (last) target.
     pub success: f64,
-    /// Population variance of the returns.
+    /// Population variance of the returns (as the summaries' `last100_var`).
     pub variance: f64,
 }
 
@@ -126,25 +123,25 @@ pub fn compare(
     if pairs.is_empty() {
         return None;
     }
-    let xs: Vec<f64> = pairs.iter().map(|(a, _)| a.mean_return).collect();
-    let ys: Vec<f64> = pairs.iter().map(|(_, b)| b.mean_return).collect();
+    let xs: Vec<f64> = pairs.iter().map(|(a, _)| a.score.mean_return).collect();
+    let ys: Vec<f64> = pairs.iter().map(|(_, b)| b.score.mean_return).collect();
     let x_wins = pairs
         .iter()
-        .filter(|(a, b)| a.mean_return > b.mean_return)
+        .filter(|(a, b)| a.score.mean_return > b.score.mean_return)
         .count();
     // Per task, in X's order: the paired differences of return, success and variance.
     let [returns, successes, variances] = by_task(pairs.iter().map(|(a, b)| {
         (
             a.task.as_str(),
             [
-                a.mean_return - b.mean_return,
-                a.success - b.success,
-                a.variance - b.variance,
+                a.score.mean_return - b.score.mean_return,
+                a.score.success - b.score.success,
+                a.score.variance - b.score.variance,
             ],
         )
     }));
-    let x_variances: Vec<f64> = pairs.iter().map(|(a, _)| a.variance).collect();
-    let y_variances: Vec<f64> = pairs.iter().map(|(_, b)| b.variance).collect();
+    let x_variances: Vec<f64> = pairs.iter().map(|(a, _)| a.score.variance).collect();
+    let y_variances: Vec<f64> = pairs.iter().map(|(_, b)| b.score.variance).collect();
     let flat = |v: &[Vec<f64>]| v.iter().flatten().copied().collect::<Vec<f64>>();
     Some(Comparison {
         window: window.to_string(),
@@ -171,8 +168,7 @@ pub fn compare(
 }
 
 /// One group's level in one window: mean return, success rate and return variance over
-/// its runs, with
-/// stratified bootstrap intervals (runs resampled within tasks).
+/// its runs, with stratified bootstrap intervals (runs resampled within tasks).
 #[derive(Debug, Clone)]
 pub struct Level {
     /// The window's name.
@@ -194,12 +190,12 @@ pub fn level(window: &str, group: &GroupScores, bootstrap: &Bootstrap) -> Option
     if group.runs.is_empty() {
         return None;
     }
-    let [returns, successes, variances] = by_task(
-        group
-            .runs
-            .iter()
-            .map(|r| (r.task.as_str(), [r.mean_return, r.success, r.variance])),
-    );
+    let [returns, successes, variances] = by_task(group.runs.iter().map(|r| {
+        (
+            r.task.as_str(),
+            [r.score.mean_return, r.score.success, r.score.variance],
+        )
+    }));
     Some(Level {
         window: window.to_string(),
         label: group.label.clone(),
@@ -302,10 +298,12 @@ mod tests {
         RunScore {
             task: task.into(),
             seed,
-            mean_return,
-            success,
-            // Distinct from the return, so a mix-up of the measures shows.
-            variance: 2.0 * mean_return,
+            score: WindowScore {
+                mean_return,
+                success,
+                // Distinct from the return, so a mix-up of the measures shows.
+                variance: 2.0 * mean_return,
+            },
         }
     }
 
