@@ -961,8 +961,14 @@ fn wait_for(
     }
 }
 
+/// Where `farm run --db DB` writes its checkpoints: `checkpoints/<store file name>/`.
+fn checkpoint_dir(db: &Path) -> PathBuf {
+    db.with_file_name("checkpoints")
+        .join(db.file_name().unwrap())
+}
+
 fn checkpoint_files(db: &Path) -> usize {
-    std::fs::read_dir(db.with_file_name("checkpoints"))
+    std::fs::read_dir(checkpoint_dir(db))
         .map(|d| {
             d.filter(|e| {
                 e.as_ref()
@@ -983,7 +989,7 @@ fn a_planted_symlink_in_the_checkpoint_directory_is_never_written_through() {
     let db = dir.join("store.sqlite");
     let victim = dir.join("precious.txt");
     std::fs::write(&victim, "not a checkpoint").unwrap();
-    let checkpoints = db.with_file_name("checkpoints");
+    let checkpoints = checkpoint_dir(&db);
     std::fs::create_dir_all(&checkpoints).unwrap();
     for job in jobs_of(&manifest) {
         for name in [
@@ -1115,7 +1121,7 @@ fn sigterm_checkpoints_and_releases_then_a_corrupt_checkpoint_restarts_with_a_wa
     let store = Store::open(&db).unwrap();
     let counts = store.counts("long", None).unwrap();
     assert_eq!(counts.running, 0, "every claim was released: {counts:?}");
-    let dir = db.with_file_name("checkpoints");
+    let dir = checkpoint_dir(&db);
     let mut stopped = Vec::new();
     for job in jobs_of(&manifest) {
         let (status, _, _) = store.job_status(&job.key).unwrap().unwrap();
@@ -1193,7 +1199,7 @@ fn verify_passes_on_a_fresh_store_and_names_the_first_changed_episode() {
         "{stdout}{}",
         String::from_utf8_lossy(&passed.stderr)
     );
-    assert!(stdout.contains("verified 6 jobs"), "{stdout}");
+    assert!(stdout.contains("and re-ran 6"), "{stdout}");
     let sql = |statement: &str| {
         let status = Command::new("python3")
             .args([
@@ -1208,9 +1214,9 @@ fn verify_passes_on_a_fresh_store_and_names_the_first_changed_episode() {
     };
     sql("UPDATE episodes SET episode_return = episode_return + 1e-9 WHERE episode = 3");
     let failed = verify(&[]);
-    let stderr = String::from_utf8_lossy(&failed.stderr);
-    assert_eq!(failed.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("episode 3 differs"), "{stderr}");
+    let stdout = String::from_utf8_lossy(&failed.stdout);
+    assert_eq!(failed.status.code(), Some(1), "{stdout}");
+    assert!(stdout.contains("episodes row 3: re-run"), "{stdout}");
     sql("UPDATE jobs SET numerics = NULL");
     let older = verify(&[]);
     assert_eq!(older.status.code(), Some(1));
@@ -1529,42 +1535,10 @@ fn a_stored_policy_that_does_not_fit_its_env_is_refused() {
     }
 }
 
-/// Under an address-space limit (`ulimit -v`), a job that needs more than the limit
-/// leaves fails before it allocates, with the limit in its reason (it aborted the process
-/// mid-sweep when only MemAvailable was read).
-#[test]
-fn a_job_past_the_address_space_limit_fails_before_it_allocates() {
-    let dir = scratch("ulimit");
-    let manifest = dir.join("big.json");
-    std::fs::write(
-        &manifest,
-        r#"{"name": "big", "base": {"algorithm": "sac", "env": {"kind": "auv"},
-            "budget": {"episodes": 5000}, "sac": {"buffer_size": 10000000}}}"#,
-    )
-    .unwrap();
-    let db = dir.join("store.sqlite");
-    let output = Command::new("sh")
-        .arg("-c")
-        .arg(format!(
-            "ulimit -v 1000000 && exec {} run {} --db {} --jobs 1",
-            env!("CARGO_BIN_EXE_farm"),
-            manifest.display(),
-            db.display()
-        ))
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(output.status.code(), Some(1), "{stderr}");
-    let store = Store::open_read_only(&db).unwrap();
-    assert_eq!(store.counts("big", None).unwrap().failed, 1, "{stderr}");
-    let job = &store.jobs("big").unwrap()[0];
-    let error = job.error.as_deref().unwrap_or_default();
-    assert!(error.contains("address-space limit"), "{error}");
-}
-
 /// Jobs a manifest no longer names and checkpoints no job can use: `farm status` lists
 /// the jobs, `farm gc --dry-run` lists both and changes nothing, `farm gc` removes them
-/// and keeps a checkpoint of a key the store does not know (another store's, perhaps).
+/// from the store's own checkpoint directory and keeps what an older farm left in the
+/// directory all stores there shared (any of them may need it).
 #[test]
 fn gc_removes_jobs_in_no_sweep_and_useless_checkpoints() {
     let dir = scratch("gc");
@@ -1581,14 +1555,23 @@ fn gc_removes_jobs_in_no_sweep_and_useless_checkpoints() {
     )
     .unwrap();
     assert!(run(&manifest, &db, "2").status.success());
-    let checkpoints = db.with_file_name("checkpoints");
+    let checkpoints = checkpoint_dir(&db);
     std::fs::create_dir_all(&checkpoints).unwrap();
     let useless = checkpoints.join(format!("{done_key}.ckpt"));
     let stale_tmp = checkpoints.join(format!("{done_key}.ckpt.999999999.0.tmp"));
-    let foreign = checkpoints.join(format!("{}.ckpt", "f".repeat(32)));
-    for path in [&useless, &stale_tmp, &foreign] {
+    let older_farms = db
+        .with_file_name("checkpoints")
+        .join(format!("{done_key}.ckpt"));
+    for path in [&useless, &stale_tmp, &older_farms] {
         std::fs::write(path, "x").unwrap();
     }
+    // A temporary is abandoned once nobody holds it and it is past the grace period.
+    std::fs::File::options()
+        .write(true)
+        .open(&stale_tmp)
+        .unwrap()
+        .set_modified(std::time::SystemTime::now() - Duration::from_secs(3600))
+        .unwrap();
     let status = farm()
         .args(["status", "--db", db.to_str().unwrap()])
         .output()
@@ -1614,7 +1597,7 @@ fn gc_removes_jobs_in_no_sweep_and_useless_checkpoints() {
         .output()
         .unwrap();
     assert!(gc.status.success());
-    assert!(!useless.exists() && !stale_tmp.exists() && foreign.exists());
+    assert!(!useless.exists() && !stale_tmp.exists() && older_farms.exists());
     let store = Store::open_read_only(&db).unwrap();
     assert!(store.orphan_jobs().unwrap().is_empty());
     assert_eq!(
@@ -1673,7 +1656,7 @@ fn ctrl_c_while_a_reader_polls_leaves_every_job_resumable() {
         // A job given back (it had started); one never claimed has nothing to resume.
         if job.status == "pending" && job.attempts > 0 {
             assert!(
-                db.with_file_name("checkpoints")
+                checkpoint_dir(&db)
                     .join(format!("{}.ckpt", job.key))
                     .exists(),
                 "pending job {} has no checkpoint",

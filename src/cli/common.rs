@@ -16,6 +16,12 @@ use std::path::{Path, PathBuf};
 #[error("{0}")]
 pub struct UsageError(pub String);
 
+/// Jobs a run left pending because they do not fit this machine (exit code 3): nothing
+/// failed, but the sweep is not done here.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct LeftPending(pub String);
+
 /// Where `farm run` keeps results unless told otherwise.
 pub const DEFAULT_STORE: &str = "results/farm.sqlite";
 
@@ -175,7 +181,16 @@ pub fn load_manifest(path: &Path) -> Result<(Manifest, Vec<Job>, String)> {
     Ok((manifest, jobs, text))
 }
 
-/// Where the checkpoints of the store at `db` live: `checkpoints/` beside it.
+/// Where the checkpoints of the store at `db` live: `checkpoints/<its file name>/` beside
+/// it, a directory of its own, since stores side by side often hold the same job keys.
 pub(crate) fn checkpoint_dir(db: &Path) -> PathBuf {
+    let name = db.file_name().unwrap_or(db.as_os_str());
+    shared_checkpoint_dir(db).join(name)
+}
+
+/// `checkpoints/` beside the store at `db`, where farms before per-store directories wrote
+/// every store's checkpoints: a job still continues from its file there, and `farm gc`
+/// keeps such files (any store in the directory may need one).
+pub(crate) fn shared_checkpoint_dir(db: &Path) -> PathBuf {
     db.with_file_name("checkpoints")
 }

@@ -1,5 +1,7 @@
 //! `farm gc`: removes what no sweep needs any more — jobs that belong to no sweep (left
-//! when a manifest was edited) and checkpoint files of jobs that are finished or gone.
+//! when a manifest was edited), the store's own checkpoint files of jobs that are
+//! finished or gone, and checkpoint temporaries whose writer died. Another store's
+//! checkpoints are never touched: each store has its own directory.
 
 use super::UsageError;
 use crate::farm::store::Store;
@@ -35,7 +37,9 @@ pub fn run(args: &GcArgs) -> Result<()> {
     for key in &orphans {
         println!("{verb} job {key} (in no sweep)");
     }
-    let (useless, foreign) = checkpoints(&store, &super::common::checkpoint_dir(&args.db))?;
+    let own = super::common::checkpoint_dir(&args.db);
+    let shared = super::common::shared_checkpoint_dir(&args.db);
+    let useless = useless_checkpoints(&store, &own)?;
     for path in &useless {
         if !args.dry_run {
             std::fs::remove_file(path)
@@ -43,55 +47,67 @@ pub fn run(args: &GcArgs) -> Result<()> {
         }
         println!("{verb} {}", path.display());
     }
-    for path in &foreign {
+    let mut temporaries = Vec::new();
+    for dir in [&own, &shared] {
+        temporaries.extend(
+            crate::farm::checkpoint::abandoned_temporaries(dir, !args.dry_run)
+                .with_context(|| format!("failed to clean {}", dir.display()))?,
+        );
+    }
+    for path in &temporaries {
+        println!("{verb} {} (a write cut short)", path.display());
+    }
+    let older = older_farms_checkpoints(&shared);
+    if older > 0 {
         println!(
-            "kept {}: its job is not in {} (it may belong to another store in that directory)",
-            path.display(),
-            args.db.display()
+            "kept {older} checkpoint files in {} written by an older farm: any store in {} may continue from them, so gc leaves them (remove them by hand once no store there needs them)",
+            shared.display(),
+            shared.parent().map_or(shared.as_path(), |p| p).display()
         );
     }
     println!(
         "farm gc: {verb} {} jobs in no sweep and {} checkpoint files",
         orphans.len(),
-        useless.len()
+        useless.len() + temporaries.len()
     );
     Ok(())
 }
 
-/// Checkpoint files no job of `store` can use (its job is done, failed or removed, or a
-/// temporary left by a process that is gone), and those of keys `store` does not have.
-fn checkpoints(store: &Store, dir: &Path) -> Result<(Vec<PathBuf>, Vec<PathBuf>)> {
-    let (mut useless, mut foreign) = (Vec::new(), Vec::new());
+/// The checkpoints in `store`'s own directory that none of its jobs can continue from:
+/// the job is done, failed or gone from the store. Only `store` writes that directory, so
+/// no other store's progress is there.
+fn useless_checkpoints(store: &Store, dir: &Path) -> Result<Vec<PathBuf>> {
     let Ok(entries) = std::fs::read_dir(dir) else {
-        return Ok((useless, foreign));
+        return Ok(Vec::new());
     };
     let statuses = store.statuses()?;
     let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
     paths.sort();
-    for path in paths {
-        let Some(name) = path.file_name().and_then(|n| n.to_str()) else {
-            continue;
-        };
-        let Some((key, rest)) = name.split_once(".ckpt") else {
-            continue;
-        };
-        if key.len() != 32 || !key.bytes().all(|b| b.is_ascii_hexdigit()) {
-            continue;
-        }
-        if !rest.is_empty() {
-            // `<key>.ckpt.<pid>.<n>.tmp`: a write cut short, unless its process still runs.
-            let pid = rest.split('.').nth(1).unwrap_or("");
-            let alive = !pid.is_empty() && Path::new(&format!("/proc/{pid}")).exists();
-            if !alive {
-                useless.push(path);
-            }
-            continue;
-        }
-        match statuses.get(key).map(String::as_str) {
-            Some("pending" | "running") => {}
-            Some(_) => useless.push(path),
-            None => foreign.push(path),
-        }
-    }
-    Ok((useless, foreign))
+    Ok(paths
+        .into_iter()
+        .filter(|path| {
+            checkpoint_key(path).is_some_and(|key| {
+                !matches!(
+                    statuses.get(key).map(String::as_str),
+                    Some("pending" | "running")
+                )
+            })
+        })
+        .collect())
+}
+
+/// How many `<key>.ckpt` files lie in the directory older farms shared between stores.
+fn older_farms_checkpoints(dir: &Path) -> usize {
+    std::fs::read_dir(dir).map_or(0, |entries| {
+        entries
+            .filter_map(|e| e.ok())
+            .filter(|e| checkpoint_key(&e.path()).is_some())
+            .count()
+    })
+}
+
+/// The job key of a checkpoint file's name, `<32 hex digits>.ckpt`.
+fn checkpoint_key(path: &Path) -> Option<&str> {
+    let key = path.file_name()?.to_str()?.strip_suffix(".ckpt")?;
+    (key.len() == 32 && key.bytes().all(|b| b.is_ascii_hexdigit())).then_some(key)
 }

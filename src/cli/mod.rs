@@ -30,7 +30,7 @@ pub mod run_cmd;
 pub mod train_cmd;
 mod verify_cmd;
 
-pub use common::UsageError;
+pub use common::{LeftPending, UsageError};
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -112,7 +112,12 @@ pub fn main() -> ExitCode {
             let usage = err
                 .chain()
                 .any(|cause| cause.is::<UsageError>() || cause.is::<crate::config::ConfigError>());
-            ExitCode::from(if usage { 2 } else { 1 })
+            let left_pending = err.chain().any(|cause| cause.is::<LeftPending>());
+            ExitCode::from(match (usage, left_pending) {
+                (true, _) => 2,
+                (false, true) => 3,
+                (false, false) => 1,
+            })
         }
     }
 }

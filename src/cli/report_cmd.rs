@@ -195,6 +195,20 @@ pub fn status(args: &StatusArgs) -> Result<()> {
                 ))
             )?;
         }
+        for job in jobs
+            .iter()
+            .filter(|j| j.status == "pending" && j.error.is_some())
+        {
+            writeln!(
+                out,
+                "  pending {} {} seed {} ({}), left by a run: {}",
+                job.algorithm,
+                job.env,
+                job.seed,
+                &job.key[..12],
+                job.error.as_deref().unwrap_or_default()
+            )?;
+        }
         for job in jobs.iter().filter(|j| j.status == "failed") {
             writeln!(
                 out,

@@ -152,6 +152,12 @@ impl Reporter {
                     &key[..12]
                 ));
             }
+            RunEvent::JobDeferred { key, reason } => {
+                self.line(format!(
+                    "farm: job {} left pending (it does not fit here): {reason}",
+                    &key[..12]
+                ));
+            }
             RunEvent::JobResumed { key, episodes } => {
                 let label = self.running.get(&key).map_or("", |r| r.0.as_str());
                 self.line(format!(

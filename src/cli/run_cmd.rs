@@ -188,8 +188,10 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     options.checkpoints = args.checkpoint_every.0.map(|every| CheckpointOptions {
         dir: super::common::checkpoint_dir(&args.db),
+        shared_dir: Some(super::common::shared_checkpoint_dir(&args.db)),
         every,
     });
+    remove_abandoned_temporaries(&args.db);
     let stop = Arc::new(AtomicBool::new(false));
     install_interrupt(stop.clone(), options.checkpoints.is_some());
 
@@ -248,7 +250,36 @@ pub fn run(args: &RunArgs) -> Result<()> {
             after.failed
         );
     }
+    if stats.deferred > 0 {
+        bail!(super::LeftPending(format!(
+            "{} job(s) left pending: each needs more memory than this process may take (`farm status` says how much); run them where they fit, or shrink them",
+            stats.deferred
+        )));
+    }
     Ok(())
+}
+
+/// Removes the checkpoint temporaries that writers killed mid-write left (in the store's
+/// checkpoint directory and the shared one older farms used); never one a live process
+/// is writing. A failure here costs disk space, not results: it is logged and the run
+/// goes on.
+fn remove_abandoned_temporaries(db: &std::path::Path) {
+    use crate::farm::checkpoint::abandoned_temporaries;
+    for dir in [
+        super::common::checkpoint_dir(db),
+        super::common::shared_checkpoint_dir(db),
+    ] {
+        match abandoned_temporaries(&dir, true) {
+            Ok(removed) => {
+                for path in removed {
+                    tracing::info!(path = %path.display(), "removed an abandoned checkpoint temporary");
+                }
+            }
+            Err(e) => {
+                tracing::warn!(dir = %dir.display(), "could not clean checkpoint temporaries: {e}")
+            }
+        }
+    }
 }
 
 /// The machine's available memory in bytes (Linux's `MemAvailable`), if it says.
@@ -258,8 +289,9 @@ fn gib(bytes: u64) -> String {
 
 /// The worker count at which the jobs this run may start fit in `available` bytes
 /// together: fewer than `workers` if that many of the largest would not. A job that alone
-/// needs more than `available` does not count here: the runner fails it when claimed
-/// ([`RunOptions::memory_limit`]), before it allocates anything.
+/// needs more than `available` does not count here: the runner gives it back, pending
+/// with the reason, when it claims it ([`RunOptions::memory_limit`]), before it allocates
+/// anything.
 fn fit_in_memory(
     store: &Store,
     jobs: &[crate::farm::manifest::Job],

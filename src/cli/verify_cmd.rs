@@ -1,13 +1,21 @@
-//! `farm verify`: re-runs the first episodes of finished jobs and compares them bit for
-//! bit with what the store holds, so anyone can check on their own machine that a store
-//! was produced by this code.
+//! `farm verify`: checks that a store holds what this code produced. First, cheaply, that
+//! every done job's rows agree with each other (`farm::audit`: key and config, episodes
+//! complete, summary recomputed, evaluation and pull counts, policy shapes); then it
+//! re-runs jobs — their first episodes, or with `--full` the whole run — and compares
+//! them bit for bit with the store. Every finding is printed with its job, table and row;
+//! any finding exits 1.
 
 use super::UsageError;
 use super::common::{chosen_sweeps, open_existing};
-use crate::algo::{self, BanditPullRecord, EpisodeRecord, RunConfig, TrainEvent};
+use crate::algo::trajectory::TrajectoryRecord;
+use crate::algo::{
+    self, BanditPullRecord, EpisodeRecord, EvaluationRecord, RunConfig, TrainEvent, UpdateRecord,
+};
+use crate::farm::audit::{self, JobRows};
+use crate::farm::store::{JobRow, Store, Summary};
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::ops::ControlFlow;
 use std::path::PathBuf;
 
@@ -19,13 +27,18 @@ pub struct VerifyArgs {
     /// Only this sweep (default: every sweep in the store).
     #[arg(long)]
     sweep: Option<String>,
-    /// Check N finished jobs per sweep, spread over its manifest order (default: the
+    /// Re-run N finished jobs per sweep, spread over its manifest order (default: the
     /// first finished job of each group, i.e. of each variant and grid point but the seed).
     #[arg(long, value_name = "N")]
     sample: Option<usize>,
     /// Episodes to re-run and compare per job.
-    #[arg(long, value_name = "K", default_value_t = 20)]
+    #[arg(long, value_name = "K", default_value_t = 20, conflicts_with = "full")]
     episodes: u64,
+    /// Re-run the chosen jobs whole and compare every stored row — episodes,
+    /// evaluations, bandit pulls, updates, trajectories — the summary and the final
+    /// policy's bytes.
+    #[arg(long)]
+    full: bool,
 }
 
 pub fn run(args: &VerifyArgs) -> Result<()> {
@@ -35,35 +48,44 @@ pub fn run(args: &VerifyArgs) -> Result<()> {
         ));
     }
     let store = open_existing(&args.db)?;
+    let sweeps = chosen_sweeps(&store, &args.db, &args.sweep)?;
+    let mut findings = 0usize;
+
+    // Every done job's rows, against each other.
+    let mut audited = BTreeSet::new();
+    for sweep in &sweeps {
+        for job in store.jobs(sweep)?.iter().filter(|j| j.status == "done") {
+            if !audited.insert(job.key.clone()) {
+                continue;
+            }
+            for finding in audit_job(&store, job)? {
+                println!(
+                    "{sweep} job {} {}{}: {}",
+                    job.key,
+                    finding.table,
+                    finding.row.map_or(String::new(), |r| format!(" row {r}")),
+                    finding.message
+                );
+                findings += 1;
+            }
+        }
+    }
+    println!(
+        "audited {} done jobs of {}: {findings} inconsistencies",
+        audited.len(),
+        args.db.display()
+    );
+
+    // Then re-runs.
     let mut checked = 0usize;
     let mut older = 0usize;
-    for sweep in chosen_sweeps(&store, &args.db, &args.sweep)? {
-        let jobs: Vec<_> = store
-            .jobs(&sweep)?
+    for sweep in &sweeps {
+        let jobs: Vec<JobRow> = store
+            .jobs(sweep)?
             .into_iter()
             .filter(|j| j.status == "done")
             .collect();
-        let chosen: Vec<_> = match args.sample {
-            Some(n) => {
-                let step = jobs.len().div_ceil(n).max(1);
-                jobs.iter().step_by(step).collect()
-            }
-            None => {
-                let mut groups = BTreeMap::new();
-                for job in &jobs {
-                    let mut axes = job.axes.clone();
-                    axes.remove("seed");
-                    groups
-                        .entry((
-                            job.variant.clone(),
-                            serde_json::Value::Object(axes).to_string(),
-                        ))
-                        .or_insert(job);
-                }
-                groups.into_values().collect()
-            }
-        };
-        for job in chosen {
+        for job in chosen(&jobs, args.sample) {
             let revision = store.job_numerics(&job.key)?.unwrap_or(1);
             if revision != crate::NUMERICS_REVISION {
                 println!(
@@ -74,51 +96,45 @@ pub fn run(args: &VerifyArgs) -> Result<()> {
                 older += 1;
                 continue;
             }
-            let config: RunConfig = store
-                .jobs_by_key_prefix(&job.key)?
-                .into_iter()
-                .next()
-                .map(|(_, config)| serde_json::from_str(&config))
-                .transpose()
-                .with_context(|| format!("job {}: its stored config does not parse", job.key))?
-                .with_context(|| format!("job {} vanished from the store", job.key))?;
-            let stored_episodes = store.episodes(&job.key)?;
-            let stored_pulls = store.bandit_pulls(&job.key)?;
-            let k = args.episodes.min(stored_episodes.len() as u64);
-            let (episodes, pulls) =
-                rerun(&config, k).with_context(|| format!("re-running job {}", job.key))?;
-            let pulls_compared = pulls.len().min(stored_pulls.len());
-            if let Some(difference) = first_difference(
-                &episodes,
-                &stored_episodes[..k as usize],
-                &pulls[..pulls_compared],
-                &stored_pulls[..pulls_compared],
-            ) {
-                bail!(
-                    "{sweep} job {}: {difference} — the store was not produced by this code with these numerics (revision {}), or it was changed",
-                    job.key,
-                    crate::NUMERICS_REVISION
-                );
+            let config: RunConfig = serde_json::from_str(&stored_config(&store, &job.key)?)
+                .with_context(|| format!("job {}: its stored config does not parse", job.key))?;
+            let differences = if args.full {
+                rerun_whole(&store, job, &config)?
+            } else {
+                rerun_start(&store, job, &config, args.episodes)?
+            };
+            match differences {
+                Ok(what) => println!("{sweep} {}: {what} identical", &job.key[..12]),
+                Err(differences) => {
+                    for difference in &differences {
+                        println!("{sweep} job {}: {difference}", job.key);
+                    }
+                    findings += differences.len();
+                }
             }
-            println!(
-                "{sweep} {}: {k} episodes and {pulls_compared} bandit pulls identical",
-                &job.key[..12]
-            );
             checked += 1;
         }
     }
+    if findings > 0 {
+        bail!(
+            "{findings} findings in {}: the store was not produced by this code with these numerics (revision {}), or it was changed",
+            args.db.display(),
+            crate::NUMERICS_REVISION
+        );
+    }
     if checked == 0 {
         bail!(
-            "nothing verified in {}: {older} of the chosen jobs were made by an older numerics revision (rerun them with `farm run MANIFEST --db {} --recompute-stale`)",
+            "nothing re-run in {}: {older} of the chosen jobs were made by an older numerics revision (rerun them with `farm run MANIFEST --db {} --recompute-stale`)",
             args.db.display(),
             args.db.display()
         );
     }
     println!(
-        "verified {checked} jobs of {}{}",
+        "verified {} jobs of {} and re-ran {checked}{}",
+        audited.len(),
         args.db.display(),
         if older > 0 {
-            format!("; {older} made by an older numerics revision were not checked")
+            format!("; {older} made by an older numerics revision were not re-run")
         } else {
             String::new()
         }
@@ -126,54 +142,279 @@ pub fn run(args: &VerifyArgs) -> Result<()> {
     Ok(())
 }
 
-/// The first `k` episodes of a fresh run of `config`, and the bandit pulls made by then.
-fn rerun(config: &RunConfig, k: u64) -> Result<(Vec<EpisodeRecord>, Vec<BanditPullRecord>)> {
-    let mut episodes = Vec::new();
-    let mut pulls = Vec::new();
-    algo::train(config, &mut |event| {
-        match event {
-            TrainEvent::EpisodeFinished(record) => episodes.push(record),
-            TrainEvent::BanditPull(pull) => pulls.push(pull),
-            _ => {}
+/// The jobs to re-run: `sample` spread over the manifest order, or one per group.
+fn chosen(jobs: &[JobRow], sample: Option<usize>) -> Vec<&JobRow> {
+    match sample {
+        Some(n) => {
+            let step = jobs.len().div_ceil(n).max(1);
+            jobs.iter().step_by(step).collect()
         }
-        if episodes.len() as u64 >= k {
+        None => {
+            let mut groups = BTreeMap::new();
+            for job in jobs {
+                let mut axes = job.axes.clone();
+                axes.remove("seed");
+                groups
+                    .entry((
+                        job.variant.clone(),
+                        serde_json::Value::Object(axes).to_string(),
+                    ))
+                    .or_insert(job);
+            }
+            groups.into_values().collect()
+        }
+    }
+}
+
+fn stored_config(store: &Store, key: &str) -> Result<String> {
+    store
+        .jobs_by_key_prefix(key)?
+        .into_iter()
+        .find(|(k, _)| k == key)
+        .map(|(_, config)| config)
+        .with_context(|| format!("job {key} vanished from the store"))
+}
+
+fn audit_job(store: &Store, job: &JobRow) -> Result<Vec<audit::Finding>> {
+    let Some(summary) = &job.summary else {
+        return Ok(vec![audit::Finding {
+            table: "summaries",
+            row: None,
+            message: "a done job without a summary".into(),
+        }]);
+    };
+    let config_text = stored_config(store, &job.key)?;
+    let policy = store.policy(&job.key)?;
+    Ok(audit::audit(&JobRows {
+        key: &job.key,
+        config_text: &config_text,
+        job_counts: (job.episodes, job.env_steps),
+        summary,
+        episodes: &store.episodes(&job.key)?,
+        evaluations: &store.evaluations(&job.key)?,
+        pulls: &store.bandit_pulls(&job.key)?,
+        updates: &store.updates(&job.key)?,
+        policy: policy.as_deref(),
+    }))
+}
+
+/// What a re-run sent.
+#[derive(Default)]
+struct Rerun {
+    episodes: Vec<EpisodeRecord>,
+    evaluations: Vec<EvaluationRecord>,
+    pulls: Vec<BanditPullRecord>,
+    updates: Vec<UpdateRecord>,
+    trajectories: Vec<TrajectoryRecord>,
+}
+
+impl Rerun {
+    fn sink(&mut self, event: TrainEvent) {
+        match event {
+            TrainEvent::EpisodeFinished(e) => self.episodes.push(e),
+            TrainEvent::Evaluation(e) => self.evaluations.push(e),
+            TrainEvent::BanditPull(p) => self.pulls.push(p),
+            TrainEvent::Update(u) => self.updates.push(u),
+            TrainEvent::Trajectory(t) => self.trajectories.push(t),
+        }
+    }
+}
+
+/// The first `k` episodes of a fresh run, and the bandit pulls made by then, against the
+/// store: `Ok` with what was compared, or the differences.
+fn rerun_start(
+    store: &Store,
+    job: &JobRow,
+    config: &RunConfig,
+    k: u64,
+) -> Result<Result<String, Vec<String>>> {
+    let stored_episodes = store.episodes(&job.key)?;
+    let stored_pulls = store.bandit_pulls(&job.key)?;
+    let k = k.min(stored_episodes.len() as u64);
+    let mut rerun = Rerun::default();
+    algo::train(config, &mut |event| {
+        rerun.sink(event);
+        if rerun.episodes.len() as u64 >= k {
             ControlFlow::Break(())
         } else {
             ControlFlow::Continue(())
         }
-    })?;
-    episodes.truncate(k as usize);
-    Ok((episodes, pulls))
+    })
+    .with_context(|| format!("re-running job {}", job.key))?;
+    rerun.episodes.truncate(k as usize);
+    let pulls = rerun.pulls.len().min(stored_pulls.len());
+    let mut differences = Vec::new();
+    compare(
+        "episodes",
+        &rerun.episodes,
+        &stored_episodes[..k as usize],
+        |e| e.index,
+        &mut differences,
+    );
+    compare(
+        "bandit_pulls",
+        &rerun.pulls[..pulls],
+        &stored_pulls[..pulls],
+        |p| p.update,
+        &mut differences,
+    );
+    Ok(if differences.is_empty() {
+        Ok(format!("{k} episodes and {pulls} bandit pulls"))
+    } else {
+        Err(differences)
+    })
 }
 
-fn first_difference(
-    episodes: &[EpisodeRecord],
-    stored_episodes: &[EpisodeRecord],
-    pulls: &[BanditPullRecord],
-    stored_pulls: &[BanditPullRecord],
-) -> Option<String> {
-    if episodes.len() != stored_episodes.len() {
-        return Some(format!(
-            "the re-run finished {} episodes, the store holds {}",
-            episodes.len(),
-            stored_episodes.len()
+/// The whole run again, against every row, the summary and the policy of the store.
+fn rerun_whole(
+    store: &Store,
+    job: &JobRow,
+    config: &RunConfig,
+) -> Result<Result<String, Vec<String>>> {
+    let mut rerun = Rerun::default();
+    let outcome = algo::train(config, &mut |event| {
+        rerun.sink(event);
+        ControlFlow::Continue(())
+    })
+    .with_context(|| format!("re-running job {}", job.key))?;
+    let mut differences = Vec::new();
+    let episodes = store.episodes(&job.key)?;
+    compare(
+        "episodes",
+        &rerun.episodes,
+        &episodes,
+        |e| e.index,
+        &mut differences,
+    );
+    let evaluations = store.evaluations(&job.key)?;
+    compare(
+        "evaluations",
+        &rerun.evaluations,
+        &evaluations,
+        |e| e.update,
+        &mut differences,
+    );
+    let pulls = store.bandit_pulls(&job.key)?;
+    compare(
+        "bandit_pulls",
+        &rerun.pulls,
+        &pulls,
+        |p| p.update,
+        &mut differences,
+    );
+    let mut compared = vec![
+        format!("{} episodes", episodes.len()),
+        format!("{} evaluations", evaluations.len()),
+        format!("{} bandit pulls", pulls.len()),
+    ];
+    // Diagnostics, trajectories and policies may have been deleted to keep a store small
+    // (docs/STORE.md); what is there must be the re-run's.
+    let updates = store.updates(&job.key)?;
+    if !updates.is_empty() {
+        let bits = |u: &UpdateRecord| {
+            let scalars: Vec<(&str, u64)> = u
+                .diagnostics
+                .scalars()
+                .into_iter()
+                .map(|(name, v)| {
+                    (
+                        name,
+                        if v.is_nan() {
+                            f64::NAN.to_bits()
+                        } else {
+                            v.to_bits()
+                        },
+                    )
+                })
+                .collect();
+            (u.update, u.env_steps, scalars)
+        };
+        let fresh: Vec<_> = rerun.updates.iter().map(bits).collect();
+        let stored: Vec<_> = updates.iter().map(bits).collect();
+        compare("updates", &fresh, &stored, |u| u.0, &mut differences);
+        compared.push(format!("{} updates", updates.len()));
+    }
+    let trajectories = store.trajectories(&job.key)?;
+    if !trajectories.is_empty() {
+        // Stored as JSON text: compare the re-run's through the same text.
+        let fresh: Vec<TrajectoryRecord> = rerun
+            .trajectories
+            .iter()
+            .map(|t| serde_json::from_str(&serde_json::to_string(t).expect("serialises")))
+            .collect::<Result<_, _>>()
+            .context("a re-run trajectory does not read back")?;
+        compare(
+            "trajectories",
+            &fresh,
+            &trajectories,
+            |t| u64::from(t.layout),
+            &mut differences,
+        );
+        compared.push(format!("{} trajectories", trajectories.len()));
+    }
+    if let Some(stored) = &job.summary {
+        let fresh = Summary::of(
+            &rerun.episodes,
+            outcome.env_steps,
+            outcome.eval_steps,
+            stored.wall_seconds,
+        );
+        if !same_bits(&fresh, stored) {
+            differences.push(format!("summaries: re-run {fresh:?}, stored {stored:?}"));
+        }
+        compared.push("the summary".into());
+    }
+    if let Some(stored) = store.policy(&job.key)? {
+        if outcome.policy.to_blob() != stored {
+            differences
+                .push("policies: the re-run's final policy differs from the stored blob".into());
+        }
+        compared.push("the final policy".into());
+    }
+    Ok(if differences.is_empty() {
+        Ok(compared.join(", "))
+    } else {
+        Err(differences)
+    })
+}
+
+fn same_bits(a: &Summary, b: &Summary) -> bool {
+    let bits = |s: &Summary| {
+        (
+            [
+                s.last100_mean,
+                s.last100_var,
+                s.success_rate,
+                s.collision_rate,
+                s.best100_success,
+            ]
+            .map(f64::to_bits),
+            s.episodes,
+            s.env_steps,
+            s.eval_steps,
+        )
+    };
+    bits(a) == bits(b)
+}
+
+/// The first difference between re-run and stored rows of one table, if any.
+fn compare<T: PartialEq + std::fmt::Debug>(
+    table: &str,
+    fresh: &[T],
+    stored: &[T],
+    row: impl Fn(&T) -> u64,
+    differences: &mut Vec<String>,
+) {
+    if let Some((new, old)) = fresh.iter().zip(stored).find(|(new, old)| new != old) {
+        differences.push(format!(
+            "{table} row {}: re-run {new:?}, stored {old:?}",
+            row(old)
+        ));
+    } else if fresh.len() != stored.len() {
+        differences.push(format!(
+            "{table}: the re-run made {} rows, the store holds {}",
+            fresh.len(),
+            stored.len()
         ));
     }
-    for (new, old) in episodes.iter().zip(stored_episodes) {
-        if new != old {
-            return Some(format!(
-                "episode {} differs: re-run {new:?}, stored {old:?}",
-                old.index
-            ));
-        }
-    }
-    for (new, old) in pulls.iter().zip(stored_pulls) {
-        if new != old {
-            return Some(format!(
-                "bandit pull {} differs: re-run {new:?}, stored {old:?}",
-                old.update
-            ));
-        }
-    }
-    None
 }

@@ -1,7 +1,10 @@
 //! Checkpoint files: a running job's [`LearnerState`], so a job stopped mid-training
 //! continues where it stopped, bit-identical to a run never stopped.
 //!
-//! A file is `checkpoints/<job key>.ckpt` beside the store:
+//! A file is `checkpoints/<store file name>/<job key>.ckpt` beside the store (one
+//! directory per store: stores in one directory often hold the same keys, and one store's
+//! `farm gc` or finished job must not take another's progress; farms before that wrote
+//! `checkpoints/<job key>.ckpt`, which a job still continues from):
 //!
 //! | bytes | content |
 //! |---|---|
@@ -167,6 +170,9 @@ pub fn write(dir: &Path, key: &str, checkpoint: &Checkpoint) -> std::io::Result<
             Err(e) => return Err(e),
         }
     };
+    // Held until the file is renamed or removed: a temporary nobody holds locked is one
+    // whose writer died ([`abandoned_temporaries`]).
+    file.lock()?;
     let written = file
         .write_all(&bytes)
         .and_then(|()| file.sync_all())
@@ -196,4 +202,66 @@ pub fn remove(dir: &Path, key: &str) -> std::io::Result<()> {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
         _ => Ok(()),
     }
+}
+
+/// A temporary younger than this is never taken for abandoned: its writer may have
+/// created it and not yet locked it.
+pub const TEMPORARY_GRACE: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// The temporaries in `dir` (`<key>.ckpt.<pid>.<n>.tmp`) left by writes cut short — the
+/// writer killed before its rename — and removed with `remove`. A temporary is abandoned
+/// when no process holds its lock (a writer locks it from creation to rename, and a dead
+/// process holds no lock, whatever its pid now names) and it is older than
+/// [`TEMPORARY_GRACE`]; one a live process is writing is never touched.
+pub fn abandoned_temporaries(dir: &Path, remove: bool) -> std::io::Result<Vec<PathBuf>> {
+    let entries = match fs::read_dir(dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e),
+    };
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(is_temporary)
+        })
+        .collect();
+    paths.sort();
+    let mut abandoned = Vec::new();
+    for path in paths {
+        let Ok(file) = fs::OpenOptions::new().write(true).open(&path) else {
+            continue; // gone meanwhile: renamed by its writer, or removed by another gc
+        };
+        let old_enough = file
+            .metadata()
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= TEMPORARY_GRACE);
+        if !old_enough || file.try_lock().is_err() {
+            continue;
+        }
+        if remove {
+            match fs::remove_file(&path) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+                Err(e) => return Err(e),
+            }
+        }
+        abandoned.push(path);
+    }
+    Ok(abandoned)
+}
+
+/// Whether a file name is a checkpoint temporary: `<32 hex digits>.ckpt.<pid>.<n>.tmp`.
+fn is_temporary(name: &str) -> bool {
+    let Some((key, rest)) = name.split_once(".ckpt.") else {
+        return false;
+    };
+    let parts: Vec<&str> = rest.split('.').collect();
+    key.len() == 32
+        && key.bytes().all(|b| b.is_ascii_hexdigit())
+        && matches!(parts.as_slice(), [pid, n, "tmp"]
+            if pid.bytes().all(|b| b.is_ascii_digit()) && n.bytes().all(|b| b.is_ascii_digit()))
 }

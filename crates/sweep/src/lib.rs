@@ -12,6 +12,7 @@
 use farm_learn::algo;
 use farm_sim::{NUMERICS_REVISION, config, env};
 
+pub mod audit;
 pub mod checkpoint;
 pub mod manifest;
 pub mod runner;

@@ -42,8 +42,9 @@ pub struct RunOptions {
     pub batch_size: usize,
     /// Checkpoints of running jobs (`None`: a stopped job starts again from zero).
     pub checkpoints: Option<CheckpointOptions>,
-    /// The bytes a job may take: one whose [`algo::memory_estimate`] is larger fails when
-    /// claimed, with the reason, instead of aborting the process (`None`: no check).
+    /// The bytes a job may take: one whose [`algo::memory_estimate`] is larger is given
+    /// back when claimed ([`Store::defer`]: pending, with the reason), instead of aborting
+    /// the process (`None`: no check).
     pub memory_limit: Option<u64>,
     /// Also report every evaluation, bandit pull and update (`RunEvent::JobRecorded`),
     /// for a reporter that shows them (TensorBoard).
@@ -53,8 +54,12 @@ pub struct RunOptions {
 /// Where and how often running jobs write checkpoints.
 #[derive(Debug, Clone)]
 pub struct CheckpointOptions {
-    /// The directory of `<job key>.ckpt` files (`checkpoints/` beside the store).
+    /// The directory of this store's `<job key>.ckpt` files
+    /// (`checkpoints/<store file name>/` beside the store).
     pub dir: PathBuf,
+    /// A directory older farms wrote every store's checkpoints to: read when a job has
+    /// none in `dir`, never written or cleaned (another store may need its files).
+    pub shared_dir: Option<PathBuf>,
     /// The time between two checkpoints of a job; a stop request also writes one.
     pub every: Duration,
 }
@@ -144,6 +149,14 @@ pub enum RunEvent {
         /// Why.
         error: String,
     },
+    /// A job was given back without running: it needs more memory than this process may
+    /// take ([`RunOptions::memory_limit`]); it stays pending with the reason.
+    JobDeferred {
+        /// Job key.
+        key: String,
+        /// Why.
+        reason: String,
+    },
     /// A job continues from its checkpoint.
     JobResumed {
         /// Job key.
@@ -169,6 +182,8 @@ pub struct RunStats {
     pub failed: u64,
     /// Jobs interrupted and given back (Ctrl-C).
     pub released: u64,
+    /// Jobs left pending because they need more memory than this process may take.
+    pub deferred: u64,
     /// Wall time spent in store calls (claims, writes, heartbeats): the farm's overhead.
     pub store_seconds: f64,
 }
@@ -216,6 +231,20 @@ pub fn run(
                 )
             })? {
                 Some(claim) => {
+                    if let Some(reason) = too_large(&claim, options.memory_limit) {
+                        // Not a failure of the job: it did not fit here. It stays pending,
+                        // with the reason, for a machine where it fits.
+                        timed(&mut stats.store_seconds, || {
+                            store.defer(&claim.key, &reason)
+                        })?;
+                        stats.deferred += 1;
+                        tracing::info!(job = %claim.key, "left pending: {reason}");
+                        report(RunEvent::JobDeferred {
+                            key: claim.key,
+                            reason,
+                        });
+                        continue;
+                    }
                     tracing::info!(job = %claim.key, attempt = claim.attempts, "claimed {}", label(&claim));
                     report(RunEvent::JobStarted {
                         key: claim.key.clone(),
@@ -224,13 +253,6 @@ pub fn run(
                     });
                     running.insert(claim.key.clone());
                     let (sender, stop) = (sender.clone(), stop.clone());
-                    if let Some(error) = too_large(&claim, options.memory_limit) {
-                        let _ = sender.send(WorkerEvent::Failed {
-                            key: claim.key,
-                            error,
-                        });
-                        continue;
-                    }
                     let checkpoints = options.checkpoints.clone();
                     pool.spawn(move || run_job(claim, sender, stop, checkpoints));
                 }
@@ -420,7 +442,12 @@ fn run_job(
         });
     };
     let mut resume = checkpoints.as_ref().and_then(|c| {
-        checkpoint::read(&c.dir, &key).unwrap_or_else(|e| {
+        let own = checkpoint::read(&c.dir, &key);
+        let found = match (own, &c.shared_dir) {
+            (Ok(None), Some(shared)) => checkpoint::read(shared, &key),
+            (own, _) => own,
+        };
+        found.unwrap_or_else(|e| {
             refuse(e.to_string());
             None
         })

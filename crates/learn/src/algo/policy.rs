@@ -190,6 +190,13 @@ impl Policy {
         Ok(())
     }
 
+    /// The network that acts (its [`Mlp::sizes`] are the config's widths).
+    pub fn actor(&self) -> &Mlp {
+        match self {
+            Policy::Gaussian { actor, .. } | Policy::Squashed { actor, .. } => actor,
+        }
+    }
+
     fn actor_mut(&mut self) -> &mut Mlp {
         match self {
             Policy::Gaussian { actor, .. } | Policy::Squashed { actor, .. } => actor,

@@ -79,6 +79,9 @@ pub struct Store {
     /// Per sweep, the position of the last job this store handle claimed: the next claim
     /// looks for pending jobs after it first.
     claim_cursor: std::sync::Mutex<std::collections::HashMap<String, i64>>,
+    /// Jobs this handle gave back for lack of memory ([`Store::defer`]): its claims skip
+    /// them.
+    deferred: std::sync::Mutex<std::collections::HashSet<String>>,
 }
 
 impl Drop for Store {
@@ -176,16 +179,38 @@ fn refuse_foreign(runtime: &tokio::runtime::Runtime, path: &Path) -> Result<(), 
             .map_err(|e| refuse(format!("cannot be opened as an SQLite database ({e})")))?;
         let counts: Result<(i64, i64), sqlx::Error> =
             sqlx::query_as(TABLE_COUNTS).fetch_one(&mut conn).await;
-        let _ = conn.close().await;
-        match counts {
+        let verdict = match counts {
             Err(e) => Err(refuse(format!("not an SQLite database ({e})"))),
             Ok((0, _)) => Ok(()),
             Ok((_, FARM_TABLES)) => Ok(()),
+            Ok(_) if only_farm_migrations(&mut conn).await => Ok(()),
             Ok(_) => Err(refuse(
                 "an SQLite database of another program (it lacks farm's tables); farm writes only into its own stores".into(),
             )),
-        }
+        };
+        let _ = conn.close().await;
+        verdict
     })
+}
+
+/// Whether a database is a farm store cut short while its schema was being made: sqlx
+/// creates `_sqlx_migrations` (committed on its own) before the first migration's
+/// transaction, so a power cut between the two leaves that table alone and empty (a
+/// migration's row commits with its tables, so rows without tables are no cut's work).
+/// Migrating it onward loses nothing; another program's sqlx database has tables or rows.
+async fn only_farm_migrations(conn: &mut sqlx::SqliteConnection) -> bool {
+    let tables: Result<Vec<String>, _> = sqlx::query_scalar(
+        "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%'",
+    )
+    .fetch_all(&mut *conn)
+    .await;
+    if tables.ok().as_deref() != Some(&["_sqlx_migrations".to_string()][..]) {
+        return false;
+    }
+    let applied: Result<i64, _> = sqlx::query_scalar("SELECT COUNT(*) FROM _sqlx_migrations")
+        .fetch_one(&mut *conn)
+        .await;
+    applied.is_ok_and(|n| n == 0)
 }
 
 /// The file whose flock serialises schema creation: `<store>.lock` beside the store.
@@ -280,6 +305,7 @@ impl Store {
             owner,
             schema: latest_schema(),
             claim_cursor: Default::default(),
+            deferred: Default::default(),
         })
     }
 
@@ -340,6 +366,7 @@ impl Store {
             owner: String::new(),
             schema,
             claim_cursor: Default::default(),
+            deferred: Default::default(),
         })
     }
 

@@ -214,6 +214,7 @@ impl Store {
                 // then from the start (a job released back to pending behind the cursor).
                 let by_position = position_filter(shard);
                 let cursor = self.claim_cursor.lock().expect("not poisoned").get(sweep).copied();
+                let deferred = self.deferred.lock().expect("not poisoned").clone();
                 let mut pick: Option<(String, i64)> = None;
                 'scan: for start in [cursor, None] {
                     let mut after = start.unwrap_or(-1);
@@ -232,7 +233,7 @@ impl Store {
                         .await?;
                         for row in &page {
                             let (key, position): (String, i64) = (row.get(0), row.get(1));
-                            if in_shard(&key, position) {
+                            if in_shard(&key, position) && !deferred.contains(&key) {
                                 pick = Some((key, position));
                                 break 'scan;
                             }
@@ -262,7 +263,7 @@ impl Store {
                         let (key, status): (String, String) = (row.get(0), row.get(1));
                         let (owner, heartbeat): (Option<String>, Option<f64>) = (row.get(2), row.get(3));
                         let position: i64 = row.get(4);
-                        if !in_shard(&key, position) {
+                        if !in_shard(&key, position) || deferred.contains(&key) {
                             continue;
                         }
                         let taken_back = status == "running"
@@ -359,6 +360,30 @@ impl Store {
             sqlx::query(
                 "UPDATE jobs SET status = 'pending', owner = NULL, heartbeat = NULL WHERE key = ?",
             )
+            .bind(key)
+            .execute(&mut *tx)
+            .await?;
+            tx.commit().await
+        })
+    }
+
+    /// Gives back a job this process cannot run (it needs more memory than the process
+    /// may take): pending again, the claim's attempt undone, `reason` kept for `farm
+    /// status`, and never claimed again by this store handle — a machine where it fits
+    /// runs it; a claim there clears the reason.
+    pub fn defer(&self, key: &str, reason: &str) -> Result<(), StoreError> {
+        self.deferred
+            .lock()
+            .expect("not poisoned")
+            .insert(key.to_string());
+        self.run(async {
+            let mut tx = self.pool.begin().await?;
+            discard_partial(&mut tx, key).await?;
+            sqlx::query(
+                "UPDATE jobs SET status = 'pending', owner = NULL, heartbeat = NULL, started_at = NULL,
+                     attempts = MAX(attempts - 1, 0), error = ? WHERE key = ?",
+            )
+            .bind(reason)
             .bind(key)
             .execute(&mut *tx)
             .await?;
