@@ -85,8 +85,34 @@ class EpisodeLog(gymnasium.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-def make_env(episodes):
-    env = farm_env.AuvEnv(difficulty="easy")
+# The env of each reading, as the farm's manifests give it (`farm env --config`'s JSON).
+READINGS = {
+    # docs/LEARNERS.md's defaults: one target, 2048-step rollouts, target_kl 0.02.
+    "first": {"env": None, "target_kl": 0.02, "n_steps": 2048,
+              "db": "results/learning.sqlite", "sweep": "learnability", "variant": None},
+    # experiments/paper_faithful_comparison.json: two targets, an update per episode (SB3
+    # rollouts are fixed length: --n-steps says how long), no target_kl.
+    "paper_faithful": {
+        "env": {"world": {"targets": 2, "medium_obstacles": {"count": 12},
+                          "hard_obstacles": {"count": 16}}},
+        "target_kl": None, "n_steps": 2000,
+        "db": "results/paper_faithful.sqlite", "sweep": "paper_faithful_comparison",
+        "variant": "ppo",
+    },
+}
+
+
+def run_name(algo, reading, n_steps):
+    """The file stem of one SB3 run's episodes (the first reading keeps its old names)."""
+    if reading == "first":
+        return f"sb3_{algo}"
+    if algo == "sac":
+        return f"sb3_sac_{reading}"
+    return f"sb3_{algo}_{reading}_n{n_steps}"
+
+
+def make_env(episodes, reading="first"):
+    env = farm_env.AuvEnv(difficulty="easy", config=READINGS[reading]["env"])
     env = HideEpisodeFlags(env)
     env = EpisodeLog(env, episodes)
     # The farm's learners act in [-1, 1] and command bias + scale * u.
@@ -102,12 +128,14 @@ def run(args):
     torch.set_num_threads(args.threads)
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    path = out / f"sb3_{args.algo}_seed{args.seed}.jsonl"
+    reading = READINGS[args.reading]
+    n_steps = args.n_steps or reading["n_steps"]
+    path = out / f"{run_name(args.algo, args.reading, n_steps)}_seed{args.seed}.jsonl"
     if path.exists() and sum(1 for _ in path.open()) >= args.episodes:
         print(f"{path}: already has {args.episodes} episodes", file=sys.stderr)
         return
     episodes: list[dict] = []
-    venv = DummyVecEnv([lambda: make_env(episodes)])
+    venv = DummyVecEnv([lambda: make_env(episodes, args.reading)])
     venv.seed(args.seed)
     venv.set_options({"training_env": 0})
 
@@ -119,9 +147,9 @@ def run(args):
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0,
                             clip_reward=10.0, gamma=0.99)
         model = PPO(
-            "MlpPolicy", venv, learning_rate=3e-4, n_steps=2048, batch_size=64, n_epochs=10,
+            "MlpPolicy", venv, learning_rate=3e-4, n_steps=n_steps, batch_size=64, n_epochs=10,
             gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, vf_coef=0.5,
-            max_grad_norm=0.5, target_kl=0.02, seed=args.seed, device="cpu",
+            max_grad_norm=0.5, target_kl=reading["target_kl"], seed=args.seed, device="cpu",
             policy_kwargs=dict(net_arch=dict(pi=[256, 256], vf=[256, 256]),
                                activation_fn=torch.nn.Tanh, log_std_init=0.0,
                                ortho_init=True),
@@ -247,6 +275,10 @@ def main():
     r.add_argument("--episodes", type=int, default=1000)
     r.add_argument("--threads", type=int, default=1, help="torch threads")
     r.add_argument("--out", default="results/crosscheck")
+    r.add_argument("--reading", choices=sorted(READINGS), default="first",
+                   help="the task and PPO settings of a reading (the farm's manifests)")
+    r.add_argument("--n-steps", type=int,
+                   help="PPO's rollout length (default: the reading's, 2048 or 2000)")
     p = sub.add_parser("report", help="the table of docs/LEARNERS.md")
     p.add_argument("--db", default="results/learning.sqlite")
     p.add_argument("--sweep", default="learnability")
