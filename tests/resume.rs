@@ -37,15 +37,18 @@ fn small(algorithm: Algorithm, env: EnvKind) -> RunConfig {
     config
 }
 
-/// Keeps every state offered, with the number of events sent before it.
+/// Keeps every `every`-th state offered, with the number of events sent before it.
 struct KeepAll<'a> {
     sent: &'a Cell<usize>,
     states: Vec<(usize, LearnerState)>,
+    every: usize,
+    offered: usize,
 }
 
 impl Checkpoints for KeepAll<'_> {
     fn due(&mut self) -> bool {
-        true
+        self.offered += 1;
+        self.offered.is_multiple_of(self.every)
     }
     fn save(&mut self, state: LearnerState) -> ControlFlow<()> {
         self.states.push((self.sent.get(), state));
@@ -66,9 +69,13 @@ fn a_resumed_run_equals_the_uninterrupted_one() {
         let config = small(algorithm, env);
         let sent = Cell::new(0);
         let mut events = Vec::new();
+        // SAC can stop at every step: keep every 97th, so that most fall mid-episode.
+        let every = if algorithm == Algorithm::Sac { 97 } else { 1 };
         let mut keep = KeepAll {
             sent: &sent,
             states: Vec::new(),
+            every,
+            offered: 0,
         };
         let outcome = algo::train_resumable(
             &config,
@@ -90,6 +97,17 @@ fn a_resumed_run_equals_the_uninterrupted_one() {
         // The first point, one in the middle and the last, each through the file format.
         for index in [0, states.len() / 2, states.len() - 1] {
             let (before, state) = &states[index];
+            if algorithm == Algorithm::Sac && index == states.len() / 2 {
+                // SAC stops at any step: this one is inside an episode.
+                let steps = state.env_steps();
+                let boundary = events[..*before]
+                    .iter()
+                    .any(|e| matches!(e, TrainEvent::EpisodeFinished(r) if r.env_steps == steps));
+                assert!(
+                    !boundary && steps > 0,
+                    "{env:?}: SAC's point at step {steps} is between episodes"
+                );
+            }
             let saved = Checkpoint {
                 state: state.clone(),
                 events: events[..*before].to_vec(),
@@ -142,6 +160,8 @@ fn a_state_of_another_algorithm_or_shape_is_refused() {
     let mut keep = KeepAll {
         sent: &sent,
         states: Vec::new(),
+        every: 1,
+        offered: 0,
     };
     let ppo = small(Algorithm::Ppo, EnvKind::Pendulum);
     algo::train_resumable(&ppo, None, &mut |_| ControlFlow::Continue(()), &mut keep).unwrap();
@@ -170,6 +190,8 @@ fn damaged_or_foreign_checkpoint_bytes_are_refused_with_the_reason() {
     let mut keep = KeepAll {
         sent: &sent,
         states: Vec::new(),
+        every: 1,
+        offered: 0,
     };
     let config = small(Algorithm::Ppo, EnvKind::Pendulum);
     algo::train_resumable(&config, None, &mut |_| ControlFlow::Continue(()), &mut keep).unwrap();

@@ -28,7 +28,7 @@ pub use config::{DEFAULT_LOG_EVERY, SacConfig};
 use replay::BufferState;
 pub use replay::ReplayBuffer;
 
-/// Everything a SAC run's future depends on at the start of an episode.
+/// Everything a SAC run's future depends on between two of its steps.
 ///
 /// The learner owns its state as this one struct ([`Sac::state`] is a copy of it), so a
 /// field added here is saved and restored without another line.
@@ -57,6 +57,16 @@ pub struct SacState {
     obs: Vec<f32>,
     /// The losses of gradient steps since the last update record.
     sums: LossSums,
+    /// The episode in progress: its return, length and summed reward terms so far, so
+    /// that a run can stop at any step and not only between episodes (a 2000-step
+    /// episode with a gradient step each took minutes under the scalar path). Absent from
+    /// checkpoints made between episodes only: zero there.
+    #[serde(default)]
+    episode_return: f64,
+    #[serde(default)]
+    episode_length: u32,
+    #[serde(default)]
+    episode_terms: [f64; MAX_REWARD_TERMS],
     /// Episodes finished.
     pub episodes: u64,
     /// Training env steps taken.
@@ -234,6 +244,9 @@ impl Sac {
                 env: serde_json::Value::Null,
                 obs: vec![0.0; d],
                 sums: LossSums::default(),
+                episode_return: 0.0,
+                episode_length: 0,
+                episode_terms: [0.0; MAX_REWARD_TERMS],
                 episodes: 0,
                 env_steps: 0,
                 updates: 0,
@@ -517,7 +530,7 @@ impl Sac {
         }
     }
 
-    /// The learner's state at an episode's start (see [`SacState`]), with its replay
+    /// The learner's state between two steps (see [`SacState`]), with its replay
     /// buffer's transitions and its env's snapshot.
     fn state(&self) -> SacState {
         SacState {
@@ -581,12 +594,11 @@ pub fn train(
     let (d, a) = (sac.obs_dim, sac.act_dim);
     let mut next_obs = vec![0.0f32; d];
     let mut action = vec![0.0f32; a];
-    let (mut episode_return, mut episode_length) = (0.0f64, 0u32);
-    let mut episode_terms = [0.0; MAX_REWARD_TERMS];
     let log_every = sac.config.log_every.unwrap_or(DEFAULT_LOG_EVERY);
     loop {
-        // Between episodes every step's work is done: a point to resume from.
-        if episode_length == 0 && checkpoints.due() {
+        // Between two steps every step's work is done, and the episode in progress is in
+        // the state with the env's snapshot: a point to resume from.
+        if checkpoints.due() {
             let saved = checkpoints.save(LearnerState::Sac(Box::new(sac.state())));
             if saved.is_break() {
                 return Ok(sac.outcome(true));
@@ -620,9 +632,14 @@ pub fn train(
         let step = sac.env.step(&action, &mut next_obs);
         sac.env.spec().hide_episode_flags(&mut next_obs);
         sac.state.env_steps += 1;
-        episode_return += step.reward;
-        episode_length += 1;
-        for (sum, term) in episode_terms.iter_mut().zip(step.info.reward_terms) {
+        sac.state.episode_return += step.reward;
+        sac.state.episode_length += 1;
+        for (sum, term) in sac
+            .state
+            .episode_terms
+            .iter_mut()
+            .zip(step.info.reward_terms)
+        {
             *sum += term;
         }
         sac.buffer.push(
@@ -637,14 +654,16 @@ pub fn train(
             let record = EpisodeRecord {
                 index: sac.state.episodes,
                 env_steps: sac.state.env_steps,
-                episode_return,
-                length: episode_length,
+                episode_return: sac.state.episode_return,
+                length: sac.state.episode_length,
                 outcome: step.info.outcome,
-                reward_terms: episode_terms,
+                reward_terms: sac.state.episode_terms,
                 targets_reached: step.info.targets_reached,
             };
             sac.state.episodes += 1;
-            (episode_return, episode_length, episode_terms) = (0.0, 0, [0.0; MAX_REWARD_TERMS]);
+            sac.state.episode_return = 0.0;
+            sac.state.episode_length = 0;
+            sac.state.episode_terms = [0.0; MAX_REWARD_TERMS];
             stop |= sink(TrainEvent::EpisodeFinished(record)).is_break();
             sac.env.reset(&mut sac.state.reset_rng, &mut sac.state.obs);
         } else {
