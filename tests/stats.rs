@@ -3,7 +3,7 @@
 
 use farm::report::stats::{
     Bootstrap, aggregate_interval, iqm, mean, median, probability_of_improvement,
-    probability_of_improvement_interval, quantile,
+    probability_of_improvement_interval, quantile, studentized_interval,
 };
 
 fn bootstrap(resamples: usize) -> Bootstrap {
@@ -59,6 +59,60 @@ fn percentile_bootstrap_of_the_mean_matches_the_exact_bootstrap_distribution() {
     let interval = aggregate_interval(&[vec![0.0, 1.0, 2.0, 3.0]], mean, &bootstrap(20_000));
     assert_eq!(interval.estimate, 1.5);
     assert_eq!((interval.low, interval.high), (0.5, 2.5));
+}
+
+/// The studentised bootstrap against its exact distribution: for runs 0, 1, 2, 9 every one
+/// of the 4⁴ = 256 resamples is enumerated here, t* = (mean* − mean) / se* for the 252
+/// with a spread (se the sample std over √n), and the interval mean − t*[q]·se read off
+/// that distribution's 2.5 % and 97.5 % points; 40 000 resamples land within a small
+/// fraction of se of it. The skewed runs make it lopsided, as it should be: the upper end
+/// reaches further from the mean than the lower.
+#[test]
+fn studentized_bootstrap_matches_its_exact_distribution() {
+    let runs = [0.0, 1.0, 2.0, 9.0];
+    let se = |v: &[f64]| {
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() as f64 - 1.0)).sqrt()
+            / (v.len() as f64).sqrt()
+    };
+    let centre = 3.0;
+    let mut t = Vec::new();
+    for i in 0..256usize {
+        let draw: Vec<f64> = (0..4).map(|k| runs[(i >> (2 * k)) & 3]).collect();
+        let s = se(&draw);
+        if s > 0.0 {
+            t.push((draw.iter().sum::<f64>() / 4.0 - centre) / s);
+        }
+    }
+    assert_eq!(t.len(), 252);
+    t.sort_by(f64::total_cmp);
+    // The quantile of an equally weighted distribution: the smallest value whose CDF
+    // reaches q.
+    let exact = |q: f64| t[((q * t.len() as f64).ceil() as usize).max(1) - 1];
+    let s = se(&runs);
+    let (low, high) = (centre - exact(0.975) * s, centre - exact(0.025) * s);
+    let interval = studentized_interval(&[runs.to_vec()], &bootstrap(40_000));
+    assert_eq!(interval.estimate, centre);
+    assert!(
+        (interval.low - low).abs() < 0.1 * s,
+        "{interval:?} against [{low}, {high}]"
+    );
+    assert!(
+        (interval.high - high).abs() < 0.1 * s,
+        "{interval:?} against [{low}, {high}]"
+    );
+    assert!(
+        interval.high - centre > centre - interval.low,
+        "{interval:?}"
+    );
+    // Mirrored runs give the mirrored interval; runs without spread, the estimate alone.
+    let mirrored = studentized_interval(&[runs.map(|x| -x).to_vec()], &bootstrap(40_000));
+    assert!(
+        (mirrored.low + interval.high).abs() < 0.1 * s,
+        "{mirrored:?}"
+    );
+    let flat = studentized_interval(&[vec![4.0; 6]], &bootstrap(100));
+    assert_eq!((flat.low, flat.estimate, flat.high), (4.0, 4.0, 4.0));
 }
 
 #[test]

@@ -76,6 +76,71 @@ fn window_scores(
         .collect()
 }
 
+/// A sweep's groups by `group_by` (or the default dimensions), and the dimensions that
+/// are tasks (every other non-seed one): runs pair by task and seed.
+pub(crate) fn groups_and_tasks<'a>(
+    jobs: &'a [JobRow],
+    group_by: &Option<Vec<String>>,
+) -> Result<(Vec<report::Group<'a>>, Vec<String>)> {
+    let dims = dimensions(jobs, group_by)?;
+    let task_dimensions: Vec<String> = report::default_dimensions(jobs)
+        .into_iter()
+        .filter(|d| !dims.contains(d))
+        .collect();
+    Ok((report::group(jobs, &dims), task_dimensions))
+}
+
+/// Each group's finished jobs.
+fn finished<'a>(groups: &[report::Group<'a>]) -> Vec<Vec<&'a JobRow>> {
+    groups
+        .iter()
+        .map(|g| {
+            g.jobs
+                .iter()
+                .copied()
+                .filter(|j| j.summary.is_some())
+                .collect()
+        })
+        .collect()
+}
+
+/// A job's task: its values of the task dimensions, as text.
+fn task_of(task_dimensions: &[String], job: &JobRow) -> String {
+    let task: Vec<Value> = task_dimensions
+        .iter()
+        .map(|d| report::dimension(job, d))
+        .collect();
+    serde_json::to_string(&task).expect("serialises")
+}
+
+/// Per group, its finished runs' scores in `window`.
+pub(crate) fn window_group_scores(
+    store: &crate::farm::store::Store,
+    groups: &[report::Group<'_>],
+    task_dimensions: &[String],
+    window: Window,
+) -> Result<Vec<GroupScores>> {
+    let mut per_group = Vec::new();
+    for (g, jobs) in groups.iter().zip(finished(groups)) {
+        let scores = window_scores(store, &jobs, window)?;
+        per_group.push(GroupScores {
+            label: g.label.clone(),
+            runs: jobs
+                .iter()
+                .zip(scores)
+                .filter_map(|(job, score)| {
+                    Some(RunScore {
+                        task: task_of(task_dimensions, job),
+                        seed: job.seed,
+                        score: score?,
+                    })
+                })
+                .collect(),
+        });
+    }
+    Ok(per_group)
+}
+
 pub fn run(args: &CompareArgs) -> Result<()> {
     let bootstrap = args.bootstrap.bootstrap()?;
     let mut windows: Vec<Window> = args
@@ -94,12 +159,7 @@ pub fn run(args: &CompareArgs) -> Result<()> {
     let mut levels: Vec<(String, compare::Level)> = Vec::new();
     for sweep in chosen_sweeps(&store, &args.db, &args.sweep)? {
         let jobs = store.jobs(&sweep)?;
-        let dims = dimensions(&jobs, &args.group_by)?;
-        let task_dimensions: Vec<String> = report::default_dimensions(&jobs)
-            .into_iter()
-            .filter(|d| !dims.contains(d))
-            .collect();
-        let groups = report::group(&jobs, &dims);
+        let (groups, task_dimensions) = groups_and_tasks(&jobs, &args.group_by)?;
         if let Some(baseline) = &args.baseline
             && !groups.iter().any(|g| &g.label == baseline)
         {
@@ -112,45 +172,15 @@ pub fn run(args: &CompareArgs) -> Result<()> {
                     .join(", ")
             )));
         }
-        let done: Vec<Vec<&JobRow>> = groups
-            .iter()
-            .map(|g| {
-                g.jobs
-                    .iter()
-                    .copied()
-                    .filter(|j| j.summary.is_some())
-                    .collect()
-            })
-            .collect();
-        let task_of = |job: &JobRow| {
-            let task: Vec<Value> = task_dimensions
-                .iter()
-                .map(|d| report::dimension(job, d))
-                .collect();
-            serde_json::to_string(&task).expect("serialises")
-        };
+        let done = finished(&groups);
+        let task_of = |job: &JobRow| task_of(&task_dimensions, job);
         // Per window (and held-out), per group: the runs' scores.
         let mut scored: Vec<(String, Vec<GroupScores>)> = Vec::new();
         for window in &windows {
-            let mut per_group = Vec::new();
-            for (g, jobs) in groups.iter().zip(&done) {
-                let scores = window_scores(&store, jobs, *window)?;
-                per_group.push(GroupScores {
-                    label: g.label.clone(),
-                    runs: jobs
-                        .iter()
-                        .zip(scores)
-                        .filter_map(|(job, score)| {
-                            Some(RunScore {
-                                task: task_of(job),
-                                seed: job.seed,
-                                score: score?,
-                            })
-                        })
-                        .collect(),
-                });
-            }
-            scored.push((window.name(), per_group));
+            scored.push((
+                window.name(),
+                window_group_scores(&store, &groups, &task_dimensions, *window)?,
+            ));
         }
         if let Some(offset) = args.held_out {
             let highest = jobs.iter().map(|j| j.seed).max().unwrap_or(0);

@@ -28,6 +28,7 @@ pub mod report_cmd;
 mod reporter;
 pub mod run_cmd;
 pub mod train_cmd;
+mod verdicts_cmd;
 mod verify_cmd;
 
 pub use common::{LeftPending, UsageError};
@@ -74,6 +75,10 @@ enum Command {
     /// Re-run the first episodes of finished jobs and compare them bit for bit with the
     /// store (exit 1 at the first difference).
     Verify(verify_cmd::VerifyArgs),
+    /// Decide every claim of a claims file by one rule (studentised-bootstrap intervals,
+    /// exact paired p, Holm within families, no decision below ten pairs): the reading ×
+    /// claim table.
+    Verdicts(verdicts_cmd::VerdictsArgs),
     /// Write a store's runs in another tool's format (TensorBoard event files).
     #[command(subcommand)]
     Export(export_cmd::ExportCommand),
@@ -102,6 +107,7 @@ pub fn main() -> ExitCode {
         Command::Merge(args) => cluster_cmd::merge(&args),
         Command::Slurm(args) => cluster_cmd::slurm(&args),
         Command::Verify(args) => verify_cmd::run(&args),
+        Command::Verdicts(args) => verdicts_cmd::run(&args),
         Command::Gc(args) => gc_cmd::run(&args),
     };
     match result {

@@ -77,8 +77,14 @@ pub struct Comparison {
     pub pairs: usize,
     /// Pairs in which X's return is higher.
     pub x_wins: usize,
+    /// Pairs in which X's return, success rate and variance are higher.
+    pub x_ahead: [usize; 3],
     /// Mean of X − Y over the pairs (return), with its interval.
     pub return_difference: Interval,
+    /// The same mean with a studentised-bootstrap interval, and the same for the success
+    /// rate and the variance: what `farm verdicts` decides on (docs/REPORTING.md,
+    /// "Interval coverage").
+    pub studentized: [Interval; 3],
     /// Paired permutation p of the return difference.
     pub return_p: PValue,
     /// Unpaired permutation p of the same difference (the pairing ignored).
@@ -140,6 +146,17 @@ pub fn compare(
             ],
         )
     }));
+    let ahead = |score: fn(&WindowScore) -> f64| {
+        pairs
+            .iter()
+            .filter(|(a, b)| score(&a.score) > score(&b.score))
+            .count()
+    };
+    let x_ahead = [
+        ahead(|s| s.mean_return),
+        ahead(|s| s.success),
+        ahead(|s| s.variance),
+    ];
     let x_variances: Vec<f64> = pairs.iter().map(|(a, _)| a.score.variance).collect();
     let y_variances: Vec<f64> = pairs.iter().map(|(_, b)| b.score.variance).collect();
     let flat = |v: &[Vec<f64>]| v.iter().flatten().copied().collect::<Vec<f64>>();
@@ -149,7 +166,10 @@ pub fn compare(
         y: y.label.clone(),
         pairs: xs.len(),
         x_wins,
+        x_ahead,
         return_difference: stats::aggregate_interval(&returns, stats::mean, bootstrap),
+        studentized: [&returns, &successes, &variances]
+            .map(|scores| stats::studentized_interval(scores, bootstrap)),
         return_p: stats::paired_permutation_p(&flat(&returns), bootstrap.seed),
         return_p_unpaired: stats::unpaired_permutation_p(&xs, &ys, bootstrap.seed),
         return_p_holm: f64::NAN,

@@ -8,6 +8,7 @@ pub mod compare;
 pub mod diagnostics;
 pub mod stats;
 pub mod tables;
+pub mod verdicts;
 
 use crate::farm::store::JobRow;
 use rayon::prelude::*;

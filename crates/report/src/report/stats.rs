@@ -114,6 +114,59 @@ pub fn aggregate_interval(
     percentile_interval(estimate, &mut statistics, bootstrap.confidence)
 }
 
+/// The mean of the pooled `scores` with a stratified studentised-bootstrap (bootstrap-t)
+/// interval: each resample (drawn within tasks, as [`aggregate_interval`]'s) gives
+/// t* = (mean* − mean) / se*, se the pooled sample standard deviation over √n, and the
+/// interval is [mean − t*₁₋α/₂·se, mean − t*α/₂·se]. At 10–15 pairs shaped like the
+/// stores' paired differences it covers at its nominal 95 % where the percentile
+/// interval covers 89–91 % (`scripts/interval_coverage.py`, docs/REPORTING.md).
+/// Resamples with no spread (se* = 0) say nothing of t and are skipped; with no spread
+/// at all the interval is the estimate alone.
+pub fn studentized_interval(scores: &[Vec<f64>], bootstrap: &Bootstrap) -> Interval {
+    let pooled: Vec<f64> = scores.iter().flatten().copied().collect();
+    let estimate = mean(&pooled);
+    let standard_error = |values: &[f64], centre: f64| {
+        let n = values.len() as f64;
+        if values.len() < 2 {
+            return 0.0;
+        }
+        (values.iter().map(|v| (v - centre).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt()
+    };
+    let se = standard_error(&pooled, estimate);
+    let degenerate = Interval {
+        estimate,
+        low: estimate,
+        high: estimate,
+    };
+    if se == 0.0 || !se.is_finite() {
+        return degenerate;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(bootstrap.seed);
+    let mut resample = Vec::with_capacity(pooled.len());
+    let mut t: Vec<f64> = Vec::with_capacity(bootstrap.resamples);
+    for _ in 0..bootstrap.resamples {
+        resample.clear();
+        for task in scores {
+            resample_into(task, &mut rng, &mut resample);
+        }
+        let m = mean(&resample);
+        let se_star = standard_error(&resample, m);
+        if se_star > 0.0 {
+            t.push((m - estimate) / se_star);
+        }
+    }
+    if t.is_empty() {
+        return degenerate;
+    }
+    t.sort_by(f64::total_cmp);
+    let tail = (1.0 - bootstrap.confidence) / 2.0;
+    Interval {
+        estimate,
+        low: estimate - quantile(&t, 1.0 - tail) * se,
+        high: estimate - quantile(&t, tail) * se,
+    }
+}
+
 /// P(X > Y): the probability that a run of group X on a task scores higher than a run of
 /// group Y on the same task, ties counting one half, averaged over the tasks (rliable's
 /// `probability_of_improvement`, the Mann–Whitney U statistic over n·m). `x[t]` and
