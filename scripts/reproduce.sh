@@ -81,3 +81,7 @@ done
     --fig3-panels paper_faithful_comparison,paper_faithful_ablation,paper_faithful_generalization > /dev/null
 scripts/readings_tables.sh "$faithful_db" "$readings_db" > results/readings_tables.md
 echo "wrote results/figures/paper_faithful/ and results/readings_tables.md"
+
+# The reading × claim verdicts, decided by `farm verdicts`' one rule from the stores above
+# (the claims file names them by their default paths).
+"$farm" verdicts experiments/claims/paper.json --update results/REPRODUCTION.md

@@ -101,3 +101,33 @@ fn verdicts_apply_one_rule_to_every_claim_of_a_claims_file() {
     assert_eq!(wrong_direction.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("bigger"), "{stderr}");
 }
+
+/// REPRODUCTION.md's verdicts table is what the committed stores give: `--check` passes on
+/// the committed document, and fails naming the line once one number in it is changed.
+#[test]
+fn the_reproduction_verdicts_table_is_the_committed_stores() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let check = |doc: &str| {
+        farm()
+            .current_dir(root)
+            .args(["verdicts", "experiments/claims/paper.json", "--check", doc])
+            .output()
+            .unwrap()
+    };
+    let output = check("results/REPRODUCTION.md");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let dir = scratch("verdicts-check");
+    let doc = std::fs::read_to_string(Path::new(root).join("results/REPRODUCTION.md")).unwrap();
+    let changed = doc.replacen("| 10 | 9 | +220 [", "| 10 | 9 | +221 [", 1);
+    assert_ne!(changed, doc, "the first reading's C1 early cell moved");
+    let copy = dir.join("REPRODUCTION.md");
+    std::fs::write(&copy, changed).unwrap();
+    let output = check(copy.to_str().unwrap());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("+221 ["), "{stderr}");
+}

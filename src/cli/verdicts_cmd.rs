@@ -25,8 +25,32 @@ pub struct VerdictsArgs {
     /// Output format (md or json).
     #[arg(long, value_enum, default_value_t = Format::Md)]
     format: Format,
+    /// Compare the table with the one DOC holds between `<!-- farm verdicts -->` and
+    /// `<!-- end farm verdicts -->` (exit 1 at a difference, naming the first line).
+    #[arg(long, value_name = "DOC", conflicts_with = "update")]
+    check: Option<PathBuf>,
+    /// Write the table into DOC between those two lines.
+    #[arg(long, value_name = "DOC")]
+    update: Option<PathBuf>,
     #[command(flatten)]
     bootstrap: BootstrapArgs,
+}
+
+/// The lines a document marks its generated verdicts table with.
+const BEGIN: &str = "<!-- farm verdicts -->";
+const END: &str = "<!-- end farm verdicts -->";
+
+/// `doc`'s text before the table, the table, and the text after it.
+fn split_doc<'a>(doc: &'a str, path: &Path) -> Result<(&'a str, &'a str, &'a str)> {
+    let missing = || {
+        UsageError(format!(
+            "{}: no table between the lines `{BEGIN}` and `{END}`",
+            path.display()
+        ))
+    };
+    let start = doc.find(BEGIN).ok_or_else(missing)? + BEGIN.len();
+    let end = start + doc[start..].find(END).ok_or_else(missing)?;
+    Ok((&doc[..start], &doc[start..end], &doc[end..]))
 }
 
 /// One decided claim: a cell of the table.
@@ -162,11 +186,64 @@ pub fn run(args: &VerdictsArgs) -> Result<()> {
             });
         }
     }
-    let mut out = std::io::stdout().lock();
     if args.format == Format::Json {
+        let mut out = std::io::stdout().lock();
         writeln!(out, "{}", serde_json::to_string_pretty(&cells)?)?;
         return Ok(());
     }
+    let mut table = Vec::new();
+    write_markdown(&mut table, &cells, &bootstrap)?;
+    let table = String::from_utf8(table).expect("the table is text");
+    if let Some(path) = &args.check {
+        let doc = read_input(path, "document")?;
+        let (_, held, _) = split_doc(&doc, path)?;
+        if held.trim() != table.trim() {
+            let first = held
+                .trim()
+                .lines()
+                .zip(table.trim().lines())
+                .find(|(a, b)| a != b)
+                .map_or("the tables differ in length".to_string(), |(a, b)| {
+                    format!("the document has\n  {a}\nthe stores give\n  {b}")
+                });
+            bail!(
+                "{}'s verdicts table is not what {} gives from the stores: {first}\n(rerun `farm verdicts {} --update {}`)",
+                path.display(),
+                args.claims.display(),
+                args.claims.display(),
+                path.display()
+            );
+        }
+        println!(
+            "{}: its verdicts table is the stores' ({} claims)",
+            path.display(),
+            cells.len()
+        );
+        return Ok(());
+    }
+    if let Some(path) = &args.update {
+        let doc = read_input(path, "document")?;
+        let (before, _, after) = split_doc(&doc, path)?;
+        let text = format!("{before}\n{}\n{after}", table.trim());
+        super::output::check_output(path, None)?;
+        std::fs::write(path, text)
+            .map_err(|e| anyhow::anyhow!("failed to write {}: {e}", path.display()))?;
+        println!(
+            "{}: verdicts table written ({} claims)",
+            path.display(),
+            cells.len()
+        );
+        return Ok(());
+    }
+    std::io::stdout().lock().write_all(table.as_bytes())?;
+    Ok(())
+}
+
+fn write_markdown(
+    out: &mut impl Write,
+    cells: &[Cell],
+    bootstrap: &crate::report::stats::Bootstrap,
+) -> Result<()> {
     writeln!(
         out,
         "X − Y paired by task and seed; {:.0} % studentised-bootstrap interval ({} resamples); exact paired permutation p, Holm-adjusted within the claim's family in its reading; the rule of docs/REPORTING.md (\"Verdicts\"): fewer than {} pairs decide nothing.\n",
@@ -179,7 +256,7 @@ pub fn run(args: &VerdictsArgs) -> Result<()> {
         "| reading | claim | sweep | window | measure | paper says | pairs | X ahead | X − Y [95 %] | p | family | p (Holm) | verdict |"
     )?;
     writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|")?;
-    for c in &cells {
+    for c in cells {
         writeln!(
             out,
             "| {} | {} | {} | {} | {} | {} {} {} | {} | {} | {} [{}, {}] | {:.4} | {} | {:.4} | **{}** |",
