@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{farm, scratch};
+use common::{farm, long_jobs_manifest, run_command, scratch};
 use farm::farm::manifest::Manifest;
 use farm::farm::store::Store;
 use std::path::{Path, PathBuf};
@@ -21,21 +21,6 @@ fn manifest(dir: &Path, steps: u64) -> PathBuf {
     let path = dir.join("tiny.json");
     std::fs::write(&path, text).unwrap();
     path
-}
-
-/// `farm run MANIFEST --db DB --jobs N --quiet`, not yet started.
-fn run_command(manifest: &Path, db: &Path, jobs: &str) -> Command {
-    let mut command = farm();
-    command.args([
-        "run",
-        manifest.to_str().unwrap(),
-        "--db",
-        db.to_str().unwrap(),
-        "--jobs",
-        jobs,
-        "--quiet",
-    ]);
-    command
 }
 
 fn run(manifest: &Path, db: &Path, jobs: &str) -> Output {
@@ -899,20 +884,6 @@ fn readers_never_write() {
             "{args:?} changed the store"
         );
     }
-}
-
-/// One PPO, one APPO and one SAC job on Pendulum, each a couple of seconds long.
-fn long_jobs_manifest(dir: &Path) -> PathBuf {
-    let text = r#"{"name": "long", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
-        "budget": {"env_steps": 300000}, "ppo": {"hidden": [32, 32]},
-        "sac": {"hidden": [32, 32], "batch_size": 64, "learning_starts": 500},
-        "appo": {"arms": [0.1, 0.2]}},
-        "grid": {"seed": {"range": [0, 1]}},
-        "variants": [{"name": "appo", "set": {"algorithm": "appo"}},
-                     {"name": "sac", "set": {"algorithm": "sac", "budget": {"env_steps": 8000}}}]}"#;
-    let path = dir.join("long.json");
-    std::fs::write(&path, text).unwrap();
-    path
 }
 
 /// Everything a job stores but its timing: episodes, bandit pulls, learner diagnostics,

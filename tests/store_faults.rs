@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{farm, scratch};
+use common::{farm, long_jobs_manifest, run_command, scratch};
 use farm::farm::manifest::Manifest;
 use farm::farm::store::Store;
 use std::path::{Path, PathBuf};
@@ -24,39 +24,8 @@ fn tiny_manifest(dir: &Path) -> PathBuf {
     path
 }
 
-/// One PPO, one APPO and one SAC job on Pendulum, each a couple of seconds long.
-fn long_manifest(dir: &Path) -> PathBuf {
-    let path = dir.join("long.json");
-    std::fs::write(
-        &path,
-        r#"{"name": "long", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
-            "budget": {"env_steps": 300000}, "ppo": {"hidden": [32, 32]},
-            "sac": {"hidden": [32, 32], "batch_size": 64, "learning_starts": 500},
-            "appo": {"arms": [0.1, 0.2]}},
-            "grid": {"seed": {"range": [0, 1]}},
-            "variants": [{"name": "appo", "set": {"algorithm": "appo"}},
-                         {"name": "sac", "set": {"algorithm": "sac", "budget": {"env_steps": 8000}}}]}"#,
-    )
-    .unwrap();
-    path
-}
-
-fn run_command(manifest: &Path, db: &Path) -> Command {
-    let mut command = farm();
-    command.args([
-        "run",
-        manifest.to_str().unwrap(),
-        "--db",
-        db.to_str().unwrap(),
-        "--jobs",
-        "3",
-        "--quiet",
-    ]);
-    command
-}
-
 fn run(manifest: &Path, db: &Path) -> Output {
-    run_command(manifest, db).output().unwrap()
+    run_command(manifest, db, "3").output().unwrap()
 }
 
 fn keys(manifest: &Path) -> Vec<String> {
@@ -178,16 +147,16 @@ fn verify_finds_rows_that_disagree_with_each_other_in_every_done_job() {
 #[test]
 fn gc_of_a_finished_store_keeps_a_sibling_stores_checkpoints() {
     let dir = scratch("gc-siblings");
-    let manifest = long_manifest(&dir);
+    let manifest = long_jobs_manifest(&dir);
     let finished = dir.join("finished.sqlite");
     let stopped = dir.join("stopped.sqlite");
-    let output = run_command(&manifest, &finished)
+    let output = run_command(&manifest, &finished, "3")
         .args(["--checkpoint-every", "off"])
         .output()
         .unwrap();
     assert!(output.status.success());
 
-    let child = run_command(&manifest, &stopped)
+    let child = run_command(&manifest, &stopped, "3")
         .args(["--checkpoint-every", "1h"])
         .stderr(Stdio::null())
         .spawn()
@@ -238,7 +207,7 @@ fn gc_of_a_finished_store_keeps_a_sibling_stores_checkpoints() {
         "gc took the sibling's progress"
     );
 
-    let resumed = run_command(&manifest, &stopped).output().unwrap();
+    let resumed = run_command(&manifest, &stopped, "3").output().unwrap();
     let stderr = String::from_utf8_lossy(&resumed.stderr);
     assert!(resumed.status.success(), "{stderr}");
     assert!(stderr.contains("continues from its checkpoint"), "{stderr}");

@@ -64,3 +64,33 @@ impl Drop for Scratch {
         }
     }
 }
+
+/// One PPO, one APPO and one SAC job on Pendulum, each a couple of seconds long: jobs
+/// long enough to stop, kill and resume mid-training. Written to `dir/long.json`.
+pub fn long_jobs_manifest(dir: &Path) -> PathBuf {
+    let text = r#"{"name": "long", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+        "budget": {"env_steps": 300000}, "ppo": {"hidden": [32, 32]},
+        "sac": {"hidden": [32, 32], "batch_size": 64, "learning_starts": 500},
+        "appo": {"arms": [0.1, 0.2]}},
+        "grid": {"seed": {"range": [0, 1]}},
+        "variants": [{"name": "appo", "set": {"algorithm": "appo"}},
+                     {"name": "sac", "set": {"algorithm": "sac", "budget": {"env_steps": 8000}}}]}"#;
+    let path = dir.join("long.json");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `farm run MANIFEST --db DB --jobs N --quiet`, not yet started.
+pub fn run_command(manifest: &Path, db: &Path, jobs: &str) -> Command {
+    let mut command = farm();
+    command.args([
+        "run",
+        manifest.to_str().unwrap(),
+        "--db",
+        db.to_str().unwrap(),
+        "--jobs",
+        jobs,
+        "--quiet",
+    ]);
+    command
+}
