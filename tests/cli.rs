@@ -333,12 +333,12 @@ fn run_manifest(name: &str, manifest: &str) -> (Output, std::path::PathBuf, comm
     (run, db, dir)
 }
 
-/// A job that cannot fit in the machine's memory fails before it allocates anything,
-/// with the reason in the store, while the rest of its sweep trains: before, `run`
-/// allocated it and aborted the whole process with another job in flight (and later
-/// refused the whole sweep).
+/// A job that cannot fit in the machine's memory is left pending before it allocates
+/// anything, with the reason in the store, while the rest of its sweep trains: before,
+/// `run` allocated it and aborted the whole process with another job in flight (and later
+/// refused the whole sweep); then it failed, and a machine where it fits skipped it.
 #[test]
-fn a_job_larger_than_the_machines_memory_fails_alone_and_the_sweep_goes_on() {
+fn a_job_larger_than_the_machines_memory_is_left_pending_and_the_sweep_goes_on() {
     let (run, db, _dir) = run_manifest(
         "huge",
         r#"{"name": "huge", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
@@ -348,13 +348,13 @@ fn a_job_larger_than_the_machines_memory_fails_alone_and_the_sweep_goes_on() {
             "variants": [{"name": "huge", "set": {"ppo.rollout": {"steps": 1000000},
                 "ppo.hidden": [8192, 8192, 8192]}}]}"#,
     );
-    assert_eq!(run.status.code(), Some(1), "{run:?}");
+    assert_eq!(run.status.code(), Some(3), "{run:?}");
     let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(stderr.contains("2 job(s) failed"), "{stderr}");
+    assert!(stderr.contains("2 job(s) left pending"), "{stderr}");
     let status = farm(&["status", "--db", db.to_str().unwrap()]);
     let status = String::from_utf8_lossy(&status.stdout);
     assert!(
-        status.contains("2 done, 0 running, 0 pending, 2 failed"),
+        status.contains("2 done, 0 running, 2 pending, 0 failed"),
         "{status}"
     );
     assert!(
