@@ -10,6 +10,8 @@ the farm's runs of the same seeds from a farm store, in the table of docs/LEARNE
     pip install ./python stable-baselines3
     scripts/crosscheck_sb3.py run --algo ppo --seed 0      # one run; a finished one is skipped
     scripts/crosscheck_sb3.py report --db results/learning.sqlite
+    scripts/crosscheck_sb3.py run --algo ppo --seed 0 --reading paper_faithful --n-steps 512
+    scripts/crosscheck_sb3.py report-reading --reading paper_faithful   # issue 35's table
 
 The SB3 run of seed s sees the farm job of seed s's episodes: the same site (layout
 seed s) and the same sequence of starts and targets (reset stream of training env 0).
@@ -242,6 +244,70 @@ def report(args):
         plot(curves, args.figure)
 
 
+# Two-sided 95 % Student t quantiles by degrees of freedom, for the seeds' mean.
+T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
+        9: 2.262, 10: 2.228, 14: 2.145, 19: 2.093}
+
+
+def mean_interval(values):
+    """Mean with a 95 % t interval over the seeds (None where fewer than two)."""
+    n = len(values)
+    mean = float(np.mean(values))
+    if n < 2:
+        return mean, None
+    t = T975.get(n - 1, 1.96)
+    half = t * float(np.std(values, ddof=1)) / np.sqrt(n)
+    return mean, (mean - half, mean + half)
+
+
+def report_reading(args):
+    """The farm's PPO beside SB3's under one reading, per seed and over the seeds."""
+    reading = READINGS[args.reading]
+    out = pathlib.Path(args.out)
+    seeds = list(args.seeds)
+    store = sqlite3.connect(f"file:{args.db or reading['db']}?mode=ro", uri=True)
+    farm = {}
+    for seed, key in store.execute(
+            "SELECT j.seed, j.key FROM jobs j JOIN sweep_jobs s ON s.key = j.key "
+            "WHERE s.sweep = ? AND j.algorithm = 'ppo' AND j.status = 'done' "
+            "AND j.difficulty = 'easy'", (args.sweep or reading["sweep"],)):
+        if seed in seeds:
+            farm[seed] = [{"return": r, "outcome": o, "env_steps": n} for r, o, n in store.execute(
+                "SELECT episode_return, outcome, env_steps FROM episodes WHERE job = ? "
+                "ORDER BY episode", (key,))]
+    implementations = [("farm (an update per episode)", farm)]
+    for n_steps in args.n_steps:
+        runs = {}
+        for seed in seeds:
+            path = out / f"{run_name('ppo', args.reading, n_steps)}_seed{seed}.jsonl"
+            if path.exists():
+                runs[seed] = [json.loads(line) for line in path.open()]
+        implementations.append((f"SB3, n_steps {n_steps}", runs))
+    print("| PPO | seed | last-100 return | last-100 success | env steps |")
+    print("|---|---|---|---|---|")
+    for name, runs in implementations:
+        for seed in seeds:
+            if seed not in runs:
+                print(f"| {name} | {seed} | – | – | not run |")
+                continue
+            ret, success = last100(runs[seed])
+            print(f"| {name} | {seed} | {ret:.0f} | {success:.0%} | {runs[seed][-1]['env_steps']} |")
+    print()
+    print("| PPO | seeds | last-100 return, mean [95 % t] | last-100 success, mean [95 % t] |")
+    print("|---|---|---|---|")
+    for name, runs in implementations:
+        got = [last100(runs[s]) for s in seeds if s in runs]
+        if not got:
+            print(f"| {name} | 0 | – | – |")
+            continue
+        cells = []
+        for values, fmt in (([g[0] for g in got], "{:.0f}"), ([g[1] for g in got], "{:.2f}")):
+            mean, interval = mean_interval(values)
+            cells.append(fmt.format(mean) + ("" if interval is None else
+                         " [" + fmt.format(interval[0]) + ", " + fmt.format(interval[1]) + "]"))
+        print(f"| {name} | {len(got)} | {cells[0]} | {cells[1]} |")
+
+
 def plot(curves, figure):
     import matplotlib
     matplotlib.use("Agg")
@@ -285,8 +351,16 @@ def main():
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--out", default="results/crosscheck")
     p.add_argument("--figure", help="also draw the curves into this PNG (needs matplotlib)")
+    q = sub.add_parser("report-reading",
+                       help="the farm's PPO beside SB3's under a reading (issue 35's table)")
+    q.add_argument("--reading", choices=sorted(READINGS), default="paper_faithful")
+    q.add_argument("--n-steps", type=int, nargs="+", default=[2000, 512])
+    q.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    q.add_argument("--db", help="default: the reading's store")
+    q.add_argument("--sweep", help="default: the reading's sweep")
+    q.add_argument("--out", default="results/crosscheck")
     args = parser.parse_args()
-    {"run": run, "report": report}[args.command](args)
+    {"run": run, "report": report, "report-reading": report_reading}[args.command](args)
 
 
 if __name__ == "__main__":
