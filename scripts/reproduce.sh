@@ -66,6 +66,14 @@ readings=(reading_targets reading_targets_ten_seeds reading_episode_updates
 for sweep in "${readings[@]}"; do
     "$farm" run "experiments/$sweep.json" --db "$readings_db" "$@"
 done
+# Ten-seed extensions of readings `farm verdicts` cannot decide with five (it decides
+# nothing below ten pairs), in a store of their own (readings.sqlite is at 90 MB), seeded
+# with the five-seed sweep's jobs so that seeds 0-4 are not run again.
+ten_db=${FARM_READINGS_TEN_DB:-results/readings_ten_seeds.sqlite}
+for sweep in reading_episode_updates reading_bandit_bonus; do
+    "$farm" merge --into "$ten_db" --sweep "$sweep" "$readings_db"
+    "$farm" run "experiments/${sweep}_ten_seeds.json" --db "$ten_db" "$@"
+done
 # The paper-faithful reading (two targets, an update per episode, SAC: the largest
 # sweeps) in a store of its own, so that no committed store passes ~100 MB. Its
 # comparison shares the generalisation's easy APPO and PPO jobs, the ten-seed comparison
