@@ -3,21 +3,8 @@
 
 mod common;
 
-use common::{farm, scratch};
+use common::{farm, run_command, scratch};
 use std::path::Path;
-
-fn run(manifest: &Path, db: &Path) -> std::process::Output {
-    farm()
-        .args([
-            "run",
-            manifest.to_str().unwrap(),
-            "--db",
-            db.to_str().unwrap(),
-            "--quiet",
-        ])
-        .output()
-        .unwrap()
-}
 
 /// `farm verdicts` decides each claim of a claims file by the rule of
 /// `report::verdicts::decide` on the comparison it prints, and refuses a file naming a
@@ -35,7 +22,13 @@ fn verdicts_apply_one_rule_to_every_claim_of_a_claims_file() {
     )
     .unwrap();
     let db = dir.join("store.sqlite");
-    assert!(run(&manifest, &db).status.success());
+    assert!(
+        run_command(&manifest, &db, "2")
+            .output()
+            .unwrap()
+            .status
+            .success()
+    );
     let claims = |x: &str, direction: &str| {
         let path = dir.join("claims.json");
         std::fs::write(

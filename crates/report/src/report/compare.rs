@@ -131,10 +131,6 @@ pub fn compare(
     }
     let xs: Vec<f64> = pairs.iter().map(|(a, _)| a.score.mean_return).collect();
     let ys: Vec<f64> = pairs.iter().map(|(_, b)| b.score.mean_return).collect();
-    let x_wins = pairs
-        .iter()
-        .filter(|(a, b)| a.score.mean_return > b.score.mean_return)
-        .count();
     // Per task, in X's order: the paired differences of return, success and variance.
     let [returns, successes, variances] = by_task(pairs.iter().map(|(a, b)| {
         (
@@ -165,7 +161,7 @@ pub fn compare(
         x: x.label.clone(),
         y: y.label.clone(),
         pairs: xs.len(),
-        x_wins,
+        x_wins: x_ahead[0],
         x_ahead,
         return_difference: stats::aggregate_interval(&returns, stats::mean, bootstrap),
         studentized: [&returns, &successes, &variances]
