@@ -3,9 +3,8 @@
 
 use super::UsageError;
 use super::common::{BootstrapArgs, chosen_sweeps, dimensions, open_existing};
-use super::eval_cmd::stored_job_in;
+use super::eval_cmd::{held_out_evaluation, stored_job_in};
 use super::report_cmd::{Format, interval_columns, write_table};
-use crate::algo::eval::evaluate_again;
 use crate::env::{EnvConfig, Outcome};
 use crate::farm::store::JobRow;
 use crate::report::compare::{self, Comparison, GroupScores, RunScore, Window, WindowScore};
@@ -33,9 +32,11 @@ pub struct CompareArgs {
     /// it), instead of every pair of groups: a smaller family, a milder correction.
     #[arg(long, value_name = "LABEL")]
     baseline: Option<String>,
-    /// Which episodes score a run: `A-B` (0-based, inclusive) or `last100`; give it again
-    /// for more windows (default: last100). Every window's comparisons join one family.
-    #[arg(long = "window", value_name = "A-B|last100")]
+    /// Which episodes score a run: `A-B` (0-based, inclusive), `last100`, or
+    /// `held-out:OFFSET` (the evaluations `farm eval --held-out OFFSET --store` stored);
+    /// give it again for more windows (default: last100). Every window's comparisons join
+    /// one family.
+    #[arg(long = "window", value_name = "A-B|last100|held-out:OFFSET")]
     windows: Vec<String>,
     /// Also compare on held-out layouts: each final policy evaluated on layouts drawn from
     /// seed S + the run's seed, which no run of a sweep whose seeds are all below S
@@ -65,6 +66,9 @@ fn window_scores(
 ) -> Result<Vec<Option<WindowScore>>> {
     jobs.iter()
         .map(|job| {
+            if let Window::HeldOut { offset } = window {
+                return held_out_score(store, job, offset);
+            }
             let episodes = store.episodes(&job.key)?;
             let returns: Vec<f64> = episodes.iter().map(|e| e.episode_return).collect();
             let successes: Vec<bool> = episodes
@@ -74,6 +78,31 @@ fn window_scores(
             Ok(window.score(&returns, &successes))
         })
         .collect()
+}
+
+/// A job's stored held-out evaluation on layouts from its seed + `offset`, scored.
+fn held_out_score(
+    store: &crate::farm::store::Store,
+    job: &JobRow,
+    offset: u64,
+) -> Result<Option<WindowScore>> {
+    let layout_seed = job.seed as u64 + offset;
+    let episodes: Vec<_> = store
+        .held_out_episodes(&job.key)?
+        .into_iter()
+        .filter(|e| e.layout_seed == layout_seed)
+        .collect();
+    if episodes.is_empty() {
+        bail!(UsageError(format!(
+            "job {} has no stored held-out evaluation on layout seed {layout_seed} (its seed + {offset}): `farm eval --db STORE --sweep SWEEP --held-out {offset} --store` evaluates and stores them",
+            job.key
+        )));
+    }
+    let returns: Vec<f64> = episodes.iter().map(|e| e.episode_return).collect();
+    Ok(WindowScore::of(
+        &returns,
+        episodes.iter().map(|e| e.outcome == Outcome::Goal),
+    ))
 }
 
 /// A sweep's groups by `group_by` (or the default dimensions), and the dimensions that
@@ -208,13 +237,8 @@ pub fn run(args: &CompareArgs) -> Result<()> {
                     .par_iter()
                     .zip(jobs.par_iter())
                     .map(|((_, config, policy), job)| {
-                        let again = evaluate_again(
-                            &config.env,
-                            config.seed,
-                            offset + config.seed,
-                            policy.as_ref(),
-                            args.held_out_episodes,
-                        )?;
+                        let again =
+                            held_out_evaluation(config, policy, offset, args.held_out_episodes)?;
                         Ok(RunScore {
                             task: task_of(job),
                             seed: job.seed,

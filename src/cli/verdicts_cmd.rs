@@ -86,17 +86,17 @@ pub fn run(args: &VerdictsArgs) -> Result<()> {
     let mut stores: BTreeMap<PathBuf, Store> = BTreeMap::new();
     let mut cells = Vec::new();
     for reading in &file.readings {
-        let db = args
-            .root
-            .as_deref()
-            .unwrap_or(Path::new(""))
-            .join(&reading.db);
-        if !stores.contains_key(&db) {
-            stores.insert(db.clone(), open_existing(&db)?);
-        }
-        let store = &stores[&db];
         let mut decided: Vec<(Comparison, &verdicts::Claim)> = Vec::new();
         for claim in &reading.claims {
+            let db = args
+                .root
+                .as_deref()
+                .unwrap_or(Path::new(""))
+                .join(claim.db.as_ref().unwrap_or(&reading.db));
+            if !stores.contains_key(&db) {
+                stores.insert(db.clone(), open_existing(&db)?);
+            }
+            let store = &stores[&db];
             let context = |what: String| {
                 UsageError(format!(
                     "{}: reading {}, claim {} ({} − {}): {what}",

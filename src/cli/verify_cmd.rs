@@ -2,8 +2,8 @@
 //! every done job's rows agree with each other (`farm::audit`: key and config, episodes
 //! complete, summary recomputed, evaluation and pull counts, policy shapes); then it
 //! re-runs jobs — their first episodes, or with `--full` the whole run — and compares
-//! them bit for bit with the store. Every finding is printed with its job, table and row;
-//! any finding exits 1.
+//! them bit for bit with the store, and evaluates every stored held-out evaluation again.
+//! Every finding is printed with its job, table and row; any finding exits 1.
 
 use super::UsageError;
 use super::common::{chosen_sweeps, open_existing};
@@ -53,6 +53,7 @@ pub fn run(args: &VerifyArgs) -> Result<()> {
 
     // Every done job's rows, against each other.
     let mut audited = BTreeSet::new();
+    let mut held_out_checked = BTreeSet::new();
     for sweep in &sweeps {
         for job in store.jobs(sweep)?.iter().filter(|j| j.status == "done") {
             if !audited.insert(job.key.clone()) {
@@ -75,6 +76,23 @@ pub fn run(args: &VerifyArgs) -> Result<()> {
         audited.len(),
         args.db.display()
     );
+
+    // Every stored held-out evaluation again, from the stored policy (cheap: no training).
+    let mut evaluations = 0usize;
+    for sweep in &sweeps {
+        for job in store.jobs(sweep)?.iter().filter(|j| j.status == "done") {
+            if !held_out_checked.insert(job.key.clone()) {
+                continue;
+            }
+            for difference in reevaluate_held_out(&store, &args.db, job, &mut evaluations)? {
+                println!("{sweep} job {}: {difference}", job.key);
+                findings += 1;
+            }
+        }
+    }
+    if evaluations > 0 {
+        println!("evaluated {evaluations} stored held-out evaluations again");
+    }
 
     // Then re-runs.
     let mut checked = 0usize;
@@ -195,7 +213,60 @@ fn audit_job(store: &Store, job: &JobRow) -> Result<Vec<audit::Finding>> {
         pulls: &store.bandit_pulls(&job.key)?,
         updates: &store.updates(&job.key)?,
         policy: policy.as_deref(),
+        held_out: &store.held_out_episodes(&job.key)?,
     }))
+}
+
+/// The job's stored held-out evaluations, each made again from its stored policy on its
+/// layout seed with its episode count and compared bit for bit; `evaluated` counts those
+/// this revision can reproduce (an older revision's are skipped, as re-runs are).
+fn reevaluate_held_out(
+    store: &Store,
+    db: &std::path::Path,
+    job: &JobRow,
+    evaluated: &mut usize,
+) -> Result<Vec<String>> {
+    let stored = store.held_out_episodes(&job.key)?;
+    let mut differences = Vec::new();
+    let mut policy = None;
+    for evaluation in stored.chunk_by(|a, b| a.layout_seed == b.layout_seed) {
+        let layout_seed = evaluation[0].layout_seed;
+        if evaluation
+            .iter()
+            .any(|e| e.numerics != crate::NUMERICS_REVISION)
+        {
+            continue;
+        }
+        if policy.is_none() {
+            policy = Some(super::eval_cmd::stored_job_in(store, db, &job.key)?);
+        }
+        let (_, config, policy) = policy.as_ref().expect("read above");
+        let again = algo::eval::evaluate_again(
+            &config.env,
+            config.seed,
+            layout_seed,
+            policy.as_ref(),
+            evaluation.len(),
+        )?;
+        let fresh: Vec<(f64, crate::env::Outcome)> =
+            again.returns.iter().copied().zip(again.outcomes).collect();
+        let held: Vec<(f64, crate::env::Outcome)> = evaluation
+            .iter()
+            .map(|e| (e.episode_return, e.outcome))
+            .collect();
+        if let Some((i, (new, old))) = fresh
+            .iter()
+            .zip(&held)
+            .enumerate()
+            .find(|(_, (new, old))| new.0.to_bits() != old.0.to_bits() || new.1 != old.1)
+        {
+            differences.push(format!(
+                "held_out_episodes layout seed {layout_seed} row {i}: re-evaluated {new:?}, stored {old:?}"
+            ));
+        }
+        *evaluated += 1;
+    }
+    Ok(differences)
 }
 
 /// What a re-run sent.

@@ -12,7 +12,7 @@ use crate::algo::ppo::Rollout;
 use crate::algo::{
     Algorithm, BanditPullRecord, EpisodeRecord, EvaluationRecord, Policy, RunConfig, UpdateRecord,
 };
-use crate::store::Summary;
+use crate::store::{HeldOutEpisode, Summary};
 
 /// One thing a job's rows say that they should not.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,6 +46,8 @@ pub struct JobRows<'a> {
     pub updates: &'a [UpdateRecord],
     /// Its final policy blob (a store may have deleted it).
     pub policy: Option<&'a [u8]>,
+    /// Its held-out evaluations, by layout seed then episode (most jobs have none).
+    pub held_out: &'a [HeldOutEpisode],
 }
 
 /// Every inconsistency among `rows` (none for a job as the farm wrote it).
@@ -363,6 +365,37 @@ pub fn audit(rows: &JobRows<'_>) -> Vec<Finding> {
                 format!("record {} stored where record {i} belongs", u.update),
             );
         }
+    }
+
+    // Held-out evaluations: each numbered from 0 without a gap, on layouts other than
+    // the ones the job trained on (those come from its own seed).
+    let mut expected = (None, 0);
+    for episode in rows.held_out {
+        if expected.0 != Some(episode.layout_seed) {
+            expected = (Some(episode.layout_seed), 0);
+            if episode.layout_seed == config.seed {
+                find(
+                    "held_out_episodes",
+                    None,
+                    format!(
+                        "an evaluation on layout seed {}, the seed the job trained on: those layouts are not held out",
+                        episode.layout_seed
+                    ),
+                );
+            }
+        }
+        if episode.episode != expected.1 {
+            find(
+                "held_out_episodes",
+                Some(episode.episode),
+                format!(
+                    "layout seed {}: episode {} stored where episode {} belongs",
+                    episode.layout_seed, episode.episode, expected.1
+                ),
+            );
+            expected.1 = episode.episode;
+        }
+        expected.1 += 1;
     }
 
     // The final policy: it decodes, and it is of this config's networks.

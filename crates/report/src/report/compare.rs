@@ -263,13 +263,24 @@ pub enum Window {
     Episodes { first: u64, last: u64 },
     /// The last 100 episodes of each run (its final score).
     Last100,
+    /// The run's stored held-out evaluation on layouts from its seed + `offset`
+    /// (`farm eval --held-out OFFSET --store`): every episode of it.
+    HeldOut { offset: u64 },
 }
 
 impl Window {
-    /// Parses `A-B` (episodes A to B inclusive) or `last100`.
+    /// Parses `A-B` (episodes A to B inclusive), `last100` or `held-out:OFFSET`.
     pub fn parse(text: &str) -> Result<Window, String> {
         if text == "last100" {
             return Ok(Window::Last100);
+        }
+        if let Some(offset) = text.strip_prefix("held-out:") {
+            return match offset.trim().parse::<u64>() {
+                Ok(offset) if offset > 0 => Ok(Window::HeldOut { offset }),
+                _ => Err(format!(
+                    "window `{text}`: give the held-out layouts' offset as held-out:OFFSET with OFFSET ≥ 1 (as `farm eval --held-out OFFSET --store` stored them)"
+                )),
+            };
         }
         let parsed = text.split_once('-').and_then(|(a, b)| {
             Some((a.trim().parse::<u64>().ok()?, b.trim().parse::<u64>().ok()?))
@@ -277,7 +288,7 @@ impl Window {
         match parsed {
             Some((first, last)) if first <= last => Ok(Window::Episodes { first, last }),
             _ => Err(format!(
-                "window `{text}`: give episodes as A-B with A ≤ B (0-based, inclusive, e.g. 0-149), or last100"
+                "window `{text}`: give episodes as A-B with A ≤ B (0-based, inclusive, e.g. 0-149), last100, or held-out:OFFSET"
             )),
         }
     }
@@ -287,6 +298,7 @@ impl Window {
         match self {
             Window::Episodes { first, last } => format!("{first}-{last}"),
             Window::Last100 => "last100".into(),
+            Window::HeldOut { offset } => format!("held-out:{offset}"),
         }
     }
 
@@ -297,6 +309,7 @@ impl Window {
         let (first, end) = match *self {
             Window::Episodes { first, last } => (first, (last + 1).min(n)),
             Window::Last100 => (n.saturating_sub(100), n),
+            Window::HeldOut { .. } => (0, n),
         };
         if first >= end {
             return None;

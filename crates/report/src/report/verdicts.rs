@@ -52,6 +52,10 @@ pub struct Reading {
 pub struct Claim {
     /// The column (`C1 early`, `C2`, …); two claims may share one, each its own line.
     pub claim: String,
+    /// The store the sweep is in, if not the reading's (relative to the working
+    /// directory).
+    #[serde(default)]
+    pub db: Option<String>,
     /// The sweep the groups are in.
     pub sweep: String,
     /// Group by these (as `farm compare --group-by`; default: the variant, the algorithm
@@ -62,7 +66,8 @@ pub struct Claim {
     pub x: String,
     /// Group Y's label.
     pub y: String,
-    /// `A-B` (0-based episodes, inclusive) or `last100`.
+    /// `A-B` (0-based episodes, inclusive), `last100`, or `held-out:OFFSET` (the runs'
+    /// stored held-out evaluations on layouts from their seed + OFFSET).
     pub window: String,
     /// What is compared.
     pub measure: Measure,

@@ -168,6 +168,9 @@ pub(super) async fn merge_attached(
             _ => stats.unfinished += 1,
         }
     }
+    if let Some(conflict) = merge_held_out(&mut tx, jobs_taken).await? {
+        return Ok(Err(conflict));
+    }
     // After the jobs, which the job lists reference.
     sqlx::query(
         "INSERT OR IGNORE INTO main.sweep_jobs SELECT * FROM source.sweep_jobs
@@ -177,6 +180,49 @@ pub(super) async fn merge_attached(
     .await?;
     tx.commit().await?;
     Ok(Ok(stats))
+}
+
+/// Takes the source's held-out evaluations of the jobs merged (`jobs_taken` filters
+/// `source.jobs s` as in [`merge_attached`]), after their results: an evaluation the
+/// target lacks is copied, one both hold must be the same rows (else the conflict is
+/// returned and the caller rolls back).
+async fn merge_held_out(
+    tx: &mut Transaction<'_, Sqlite>,
+    jobs_taken: &str,
+) -> Result<Option<String>, sqlx::Error> {
+    let taken = format!(
+        "SELECT * FROM source.held_out_episodes WHERE job IN (SELECT s.key FROM source.jobs s {jobs_taken})"
+    );
+    let conflict: Option<(String, i64)> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "WITH t AS ({taken}),
+              both_hold AS (SELECT DISTINCT job, layout_seed FROM t
+                            WHERE (job, layout_seed) IN
+                                  (SELECT job, layout_seed FROM main.held_out_episodes))
+         SELECT b.job, b.layout_seed FROM both_hold b
+         WHERE EXISTS (SELECT episode, episode_return, outcome FROM t
+                       WHERE t.job = b.job AND t.layout_seed = b.layout_seed
+                       EXCEPT SELECT episode, episode_return, outcome FROM main.held_out_episodes m
+                       WHERE m.job = b.job AND m.layout_seed = b.layout_seed)
+            OR EXISTS (SELECT episode, episode_return, outcome FROM main.held_out_episodes m
+                       WHERE m.job = b.job AND m.layout_seed = b.layout_seed
+                       EXCEPT SELECT episode, episode_return, outcome FROM t
+                       WHERE t.job = b.job AND t.layout_seed = b.layout_seed)
+         ORDER BY b.job, b.layout_seed LIMIT 1"
+    )))
+    .fetch_optional(&mut **tx)
+    .await?;
+    if let Some((key, layout_seed)) = conflict {
+        return Ok(Some(format!(
+            "job {key} has a held-out evaluation on layout seed {layout_seed} in both stores, with different rows; evaluations are deterministic, so one of them is not this job's — remove it from one store (`DELETE FROM held_out_episodes WHERE job = '{key}'`) and evaluate again"
+        )));
+    }
+    sqlx::query(sqlx::AssertSqlSafe(format!(
+        "INSERT INTO main.held_out_episodes SELECT * FROM ({taken}) t
+         WHERE (t.job, t.layout_seed) NOT IN (SELECT job, layout_seed FROM main.held_out_episodes)"
+    )))
+    .execute(&mut **tx)
+    .await?;
+    Ok(None)
 }
 
 pub(super) async fn copy_results(

@@ -14,11 +14,13 @@
 //!   than the stale limit, or its owner was a process on this host that no longer exists.
 
 mod events;
+mod held_out;
 mod merge;
 mod queue;
 mod reads;
 
 pub use events::Summary;
+pub use held_out::{HeldOutEpisode, HeldOutWrite};
 pub use merge::MergeStats;
 pub use queue::{Claim, JobCounts};
 pub use reads::{JobRow, PullHistory, SUCCESS_WINDOW};

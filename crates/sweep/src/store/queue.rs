@@ -109,6 +109,7 @@ pub(super) async fn discard_partial(
         "DELETE FROM summaries WHERE job = ?",
         "DELETE FROM trajectories WHERE job = ?",
         "DELETE FROM policies WHERE job = ?",
+        "DELETE FROM held_out_episodes WHERE job = ?",
     ] {
         sqlx::query(statement).bind(key).execute(&mut **tx).await?;
     }
