@@ -279,6 +279,7 @@ fn write_markdown(
             c.verdict
         )?;
     }
+    write_matrix(out, cells)?;
     let more = cells
         .iter()
         .filter(|c| c.verdict == Verdict::MoreSeeds.as_str())
@@ -290,6 +291,50 @@ fn write_markdown(
             cells.len(),
             verdicts::MIN_PAIRS
         )?;
+    }
+    Ok(())
+}
+
+/// The same cells as the reading × claim table: a row per reading, a column per claim
+/// (in the order the file first names them), each claim of a cell with its comparison.
+fn write_matrix(out: &mut impl Write, cells: &[Cell]) -> Result<()> {
+    let mut readings: Vec<&str> = Vec::new();
+    let mut claims: Vec<&str> = Vec::new();
+    for c in cells {
+        if !readings.contains(&c.reading.as_str()) {
+            readings.push(&c.reading);
+        }
+        if !claims.contains(&c.claim.as_str()) {
+            claims.push(&c.claim);
+        }
+    }
+    writeln!(out, "\nThe same, reading × claim (X − Y [95 %], pairs):\n")?;
+    writeln!(out, "| reading | {} |", claims.join(" | "))?;
+    writeln!(out, "|---|{}", "---|".repeat(claims.len()))?;
+    for reading in readings {
+        let row: Vec<String> = claims
+            .iter()
+            .map(|claim| {
+                cells
+                    .iter()
+                    .filter(|c| c.reading == reading && c.claim == *claim)
+                    .map(|c| {
+                        format!(
+                            "**{}**: {} − {} {} [{}, {}], {}",
+                            c.verdict,
+                            c.x,
+                            c.y,
+                            number(c.effect, c.measure),
+                            number(c.low, c.measure),
+                            number(c.high, c.measure),
+                            c.pairs
+                        )
+                    })
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            })
+            .collect();
+        writeln!(out, "| {reading} | {} |", row.join(" | "))?;
     }
     Ok(())
 }
