@@ -5,8 +5,10 @@
 # the whole store; then the other readings of the paper (experiments/reading_*.json)
 # into results/readings.sqlite (or $FARM_READINGS_DB), the paper-faithful reading
 # (experiments/paper_faithful_*.json) into results/paper_faithful.sqlite (or
-# $FARM_PAPER_FAITHFUL_DB), and their paired comparisons (results/readings_tables.md). FARM_SKIP_READINGS=1 stops
-# after the first part.
+# $FARM_PAPER_FAITHFUL_DB), and their paired comparisons (results/readings_tables.md);
+# held-out evaluations for C3 (results/held_out.sqlite) and twenty seeds of the first
+# reading's C1 (results/paper_twenty_seeds.sqlite); last, the verdicts table of
+# results/REPRODUCTION.md (farm verdicts). FARM_SKIP_READINGS=1 stops after the first part.
 # Rerun the same command after any interruption: finished jobs are kept, running ones
 # continue from their checkpoints (results/checkpoints/). Extra arguments go to every
 # `farm run` (e.g. --jobs 4).
@@ -89,6 +91,23 @@ done
     --fig3-panels paper_faithful_comparison,paper_faithful_ablation,paper_faithful_generalization > /dev/null
 scripts/readings_tables.sh "$faithful_db" "$readings_db" > results/readings_tables.md
 echo "wrote results/figures/paper_faithful/ and results/readings_tables.md"
+
+# C3 from stored held-out evaluations: the three generalisation sweeps (the first
+# reading's with PPO beside APPO: ten PPO jobs to run, the other twenty are the first
+# store's) in a store of their own, every done job's final policy evaluated on 100
+# episodes of layouts from its seed + 1000, which no run trained on.
+held_db=${FARM_HELD_OUT_DB:-results/held_out.sqlite}
+"$farm" merge --into "$held_db" --sweep generalization "$db"
+"$farm" merge --into "$held_db" --sweep reading_obstacles "$readings_db"
+"$farm" merge --into "$held_db" --sweep paper_faithful_generalization "$faithful_db"
+"$farm" run experiments/generalization_ppo.json --db "$held_db" "$@"
+for sweep in generalization_ppo reading_obstacles paper_faithful_generalization; do
+    "$farm" eval --db "$held_db" --sweep "$sweep" --held-out 1000 --store > /dev/null
+done
+# Twenty seeds of the first reading's APPO and PPO, where ten left C1 undecided.
+twenty_db=${FARM_TWENTY_SEEDS_DB:-results/paper_twenty_seeds.sqlite}
+"$farm" merge --into "$twenty_db" --sweep paper_comparison_ten_seeds "$db"
+"$farm" run experiments/paper_comparison_twenty_seeds.json --db "$twenty_db" "$@"
 
 # The reading × claim verdicts, decided by `farm verdicts`' one rule from the stores above
 # (the claims file names them by their default paths).
