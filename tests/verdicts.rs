@@ -115,12 +115,12 @@ fn the_reproduction_verdicts_table_is_the_committed_stores() {
     );
     let dir = scratch("verdicts-check");
     let doc = std::fs::read_to_string(Path::new(root).join("results/REPRODUCTION.md")).unwrap();
-    let changed = doc.replacen("| 10 | 9 | +220 [", "| 10 | 9 | +221 [", 1);
+    let changed = doc.replacen("| 20 | 15 | +182 [", "| 20 | 15 | +183 [", 1);
     assert_ne!(changed, doc, "the first reading's C1 early cell moved");
     let copy = dir.join("REPRODUCTION.md");
     std::fs::write(&copy, changed).unwrap();
     let output = check(copy.to_str().unwrap());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("+221 ["), "{stderr}");
+    assert!(stderr.contains("+183 ["), "{stderr}");
 }
