@@ -134,7 +134,7 @@ fn plot_writes_every_figure_as_valid_svg_and_png_with_the_groups_in_the_legends(
     );
     assert_eq!(paths.matches("a layout never seen").count(), 4);
     assert_eq!(
-        paths.matches("r=\"5.0\" fill=\"white\"").count(),
+        paths.matches("r=\"10.0\" fill=\"white\"").count(),
         24,
         "a start mark per path"
     );
@@ -411,7 +411,7 @@ fn png_text_is_drawn_with_the_bundled_font_and_intervals_carry_their_confidence(
     ]);
     let curves = std::fs::read_to_string(out.join("fixture/fig3_reward_curves.svg")).unwrap();
     assert!(
-        curves.contains("90 % CI"),
+        curves.contains("90 % bootstrap band"),
         "the band is labelled with another confidence"
     );
 }
@@ -487,14 +487,18 @@ fn fig5_names_its_bars_and_marks_and_writes_large_ticks_short() {
         &groups,
         &farm::report::stats::Bootstrap::default(),
     );
-    assert!(svg.contains("error bars: 95 % bootstrap interval"), "{svg}");
-    assert!(svg.contains("dots: one seed each"));
+    assert!(
+        svg.contains("whisker: its 95 % bootstrap interval"),
+        "{svg}"
+    );
+    assert!(svg.contains("dots: seeds"));
     assert!(!svg.contains(">1000000<") && svg.contains(" M<"), "{svg}");
-    // Under each bar (size 10, centred), beside the legend's entries.
+    // Under each bar (tick size, centred), broken after the comma, beside the legend's
+    // entries.
     for label in ["APPO,", "9 arms", "PPO,", "ε = 0.2"] {
         assert!(
             svg.contains(&format!(
-                "font-size=\"10\" text-anchor=\"middle\" fill=\"#222\">{label}<"
+                "font-size=\"15\" text-anchor=\"middle\" fill=\"#222\">{label}<"
             )),
             "{label}: {svg}"
         );
@@ -532,7 +536,7 @@ fn fig3_starts_at_the_first_full_moving_average_window() {
         .collect();
     // 200 episodes, window 20: the points are episodes 20..=200 (1-based), 181 of them.
     assert_eq!(points.len(), 181, "{}", &line[..200]);
-    assert!(svg.contains("from the first full window"));
+    assert!(svg.contains("moving average over 20 episodes"));
 }
 
 /// At 10,000 runs a group's per-seed dots become a box and whisker: the figure (and the
@@ -551,23 +555,25 @@ fn fig5_aggregates_its_dots_beyond_a_few_hundred_runs() {
         &[group("APPO", 1000.0), group("PPO", 1200.0)],
         &farm::report::stats::Bootstrap::default(),
     );
-    assert!(svg.contains("a box of their quartiles"), "{svg}");
+    assert!(svg.contains("box: seeds' quartiles"), "{svg}");
     assert!(svg.matches("<circle").count() == 0);
     assert!(svg.len() < 50_000, "{} bytes", svg.len());
 }
 
 /// The obstacles (cx, cy, r in pixels) of each panel of a Fig. 4 SVG, with the panel's
-/// title line.
+/// heading.
 fn fig4_panels(svg: &str) -> Vec<(String, Vec<String>)> {
     svg.split("<g transform=")
         .skip(1)
         .map(|panel| {
+            // The panel's two heading lines: group and seed, then the layout.
             let title = panel
-                .split("fill=\"#1d3557\">")
-                .nth(1)
-                .and_then(|t| t.split('<').next())
-                .unwrap_or_default()
-                .to_string();
+                .split("<text")
+                .skip(1)
+                .take(2)
+                .filter_map(|t| t.split('>').nth(1)?.split('<').next())
+                .collect::<Vec<_>>()
+                .join(" · ");
             let obstacles = panel
                 .lines()
                 .filter(|l| l.contains("fill=\"#6c757d\" stroke=\"#343a40\""))
@@ -649,7 +655,7 @@ fn fig4_captions_a_policy_that_never_moved() {
             panel("APPO, easy", moving, farm::env::Outcome::Collision),
         ],
     );
-    assert!(svg.contains("never moved (0.0 m in 2000 steps)"), "{svg}");
+    assert!(svg.contains("never moved (2000 steps)"), "{svg}");
     assert!(svg.contains("path 15.0 m"), "{svg}");
 }
 
@@ -705,4 +711,60 @@ fn fig3_panels_draw_one_panel_per_sweep_in_order() {
         .unwrap();
     assert_eq!(refused.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&refused.stderr).contains("no sweep nonesuch"));
+}
+
+/// Every figure `farm plot` draws, its panels figure too, read as a printed page would be:
+/// no text cut by the canvas, no two texts overlapping, nothing under 8 pt at the width
+/// the figure is meant for (`plot::print_width`), measured with the bundled font.
+#[test]
+fn every_figure_has_readable_text_at_print_size() {
+    let db = fixture();
+    let out = dir_of(db, "figures-text");
+    farm(&[
+        "plot",
+        "--db",
+        db.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    farm(&[
+        "plot",
+        "--db",
+        db.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--sweep",
+        "fixture",
+        "--fig3-panels",
+        "fixture,fixture,fixture",
+    ]);
+    let mut svgs: Vec<PathBuf> = Vec::new();
+    let mut stack = vec![out.clone()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.extension().is_some_and(|e| e == "svg") {
+                svgs.push(path);
+            }
+        }
+    }
+    svgs.sort();
+    assert!(svgs.len() > FIGURES.len(), "{svgs:?}");
+    let mut problems = Vec::new();
+    for path in &svgs {
+        let name = path.file_stem().unwrap().to_str().unwrap();
+        let svg = std::fs::read_to_string(path).unwrap();
+        let width = farm::plot::print_width(name);
+        for problem in farm::plot::png::text_problems(&svg, width).unwrap() {
+            problems.push(format!("{name}: {problem}"));
+        }
+    }
+    assert!(
+        problems.is_empty(),
+        "{} problems:\n{}",
+        problems.len(),
+        problems.join("\n")
+    );
 }

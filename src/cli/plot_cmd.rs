@@ -107,5 +107,13 @@ fn write_figure(
     let png_path = svg_path.with_extension("png");
     super::output::write_output(&png_path, &png, Some(db))?;
     writeln!(out, "wrote {} and .png", svg_path.display())?;
+    // The data decides how long labels are; say so where one does not fit the page.
+    let width = plot::print_width(figure.name);
+    for problem in plot::png::text_problems(&figure.svg, width).map_err(anyhow::Error::msg)? {
+        super::note!(
+            "farm: {}: at {width} in wide, {problem}",
+            svg_path.display()
+        );
+    }
     Ok(())
 }

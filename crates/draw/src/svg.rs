@@ -8,16 +8,48 @@ use std::fmt::Write;
 /// The font family every figure asks for (bundled for PNG rendering).
 pub const FONT_FAMILY: &str = "DejaVu Sans";
 
-/// Line and fill colours for groups, in order (Tableau 10: distinct in print and for the
-/// common colour-vision deficiencies).
-pub const PALETTE: [&str; 10] = [
-    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-    "#bcbd22", "#17becf",
+/// Line and fill colours for groups, in order: Okabe and Ito's palette, told apart under
+/// the common colour-vision deficiencies (its black is left for text and its yellow,
+/// too light on white, comes last). Group *i* also gets [`DASHES`]`[i]`, so no two
+/// groups are told apart by colour alone.
+pub const PALETTE: [&str; 7] = [
+    "#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442",
 ];
+
+/// Line styles for groups, in the palette's order (SVG `stroke-dasharray`; empty:
+/// solid).
+pub const DASHES: [&str; 7] = ["", "7 4", "2 3", "10 3 2 3", "4 2", "12 4", "1 2"];
 
 /// The colour of the `index`-th group.
 pub fn colour(index: usize) -> &'static str {
     PALETTE[index % PALETTE.len()]
+}
+
+/// The line style of the `index`-th group (after the palette wraps, the style shifts, so
+/// group 7 does not look like group 0).
+pub fn dash(index: usize) -> &'static str {
+    DASHES[(index + index / PALETTE.len()) % DASHES.len()]
+}
+
+/// Text sizes in canvas pixels. Figures are [`WIDTH`] px wide and meant to be printed
+/// two columns wide (7 in, `plot::print_width`), where 8 pt is 14.3 px.
+pub const TICK: f64 = 15.0;
+/// Axis labels.
+pub const LABEL: f64 = 16.0;
+/// Legend entries.
+pub const LEGEND: f64 = 15.0;
+/// A figure's title.
+pub const TITLE: f64 = 19.0;
+/// The line under a title that says how to read the figure.
+pub const NOTE: f64 = 15.0;
+
+/// The width of every figure's canvas.
+pub const WIDTH: f64 = 900.0;
+
+/// About how wide `text` is at `size` in DejaVu Sans: its advances average under 0.6 em,
+/// and the estimate errs wide.
+pub fn text_width(text: &str, size: f64) -> f64 {
+    0.62 * size * text.chars().count() as f64
 }
 
 /// An SVG document being drawn; coordinates in pixels, y down.
@@ -35,6 +67,19 @@ impl Canvas {
             height,
             body: String::new(),
         }
+    }
+
+    /// Sets the height, for a canvas sized after its content is laid out.
+    pub fn set_height(&mut self, height: f64) {
+        self.height = height;
+    }
+
+    /// Appends what was drawn on `inner` as a group moved to (x, y): a panel drawn in its
+    /// own coordinates.
+    pub fn place(&mut self, x: f64, y: f64, inner: Canvas) {
+        let _ = writeln!(self.body, r#"<g transform="translate({x:.1} {y:.1})">"#);
+        self.body.push_str(&inner.body);
+        self.body.push_str("</g>\n");
     }
 
     /// Appends raw SVG elements.
@@ -88,9 +133,20 @@ impl Canvas {
 
     /// An open line through `points`.
     pub fn polyline(&mut self, points: &[(f64, f64)], stroke: &str, width: f64) {
+        self.dashed_polyline(points, stroke, width, "");
+    }
+
+    /// An open line through `points`, dashed by `dash` (SVG `stroke-dasharray`; empty:
+    /// solid).
+    pub fn dashed_polyline(&mut self, points: &[(f64, f64)], stroke: &str, width: f64, dash: &str) {
+        let dash = if dash.is_empty() {
+            String::new()
+        } else {
+            format!(r#" stroke-dasharray="{dash}""#)
+        };
         let _ = writeln!(
             self.body,
-            r#"<polyline points="{}" fill="none" stroke="{stroke}" stroke-width="{width}" stroke-linejoin="round"/>"#,
+            r#"<polyline points="{}" fill="none" stroke="{stroke}" stroke-width="{width}" stroke-linejoin="round"{dash}/>"#,
             point_list(points)
         );
     }
@@ -228,7 +284,8 @@ impl Axes {
     /// An area at `area` showing `x` and `y` data ranges, widened to round ticks.
     pub fn new(area: (f64, f64, f64, f64), x: (f64, f64), y: (f64, f64)) -> Axes {
         let (left, top, width, height) = area;
-        let x_ticks = nice_ticks(x.0, x.1, 6);
+        // As many x ticks as labels like "0.25 M" fit side by side, with room between.
+        let x_ticks = nice_ticks(x.0, x.1, ((width / 100.0) as usize).clamp(2, 6));
         let y_ticks = nice_ticks(y.0, y.1, 5);
         let end = |t: &[f64]| (t[0], t[t.len() - 1]);
         Axes {
@@ -251,22 +308,35 @@ impl Axes {
         (self.x.at(x), self.y.at(y))
     }
 
+    /// The room left of the plotting area that its y tick labels and axis label take.
+    pub fn left_room(&self) -> f64 {
+        14.0 + self.widest_y_tick() + LABEL + 4.0
+    }
+
+    fn widest_y_tick(&self) -> f64 {
+        let step = tick_step(&self.y_ticks);
+        self.y_ticks
+            .iter()
+            .map(|&v| text_width(&tick_label(v, step), TICK))
+            .fold(0.0, f64::max)
+    }
+
     /// Grid, ticks, tick labels and axis labels; `x_labels` false leaves the x ticks
-    /// unlabelled (bar charts label their bars instead).
+    /// unlabelled (bar charts label their bars instead). The x label's baseline is
+    /// [`X_LABEL_DROP`] below the area, the y label left of the widest tick label.
     pub fn draw(&self, canvas: &mut Canvas, x_label: &str, y_label: &str, x_labels: bool) {
         let (left, top, width, height) = self.area;
         let bottom = top + height;
-        let step = |t: &[f64]| if t.len() > 1 { t[1] - t[0] } else { 1.0 };
         for &v in &self.y_ticks {
             let y = self.y.at(v);
             canvas.line((left, y), (left + width, y), "#e6e6e6", 1.0);
             canvas.text(
-                left - 6.0,
-                y + 4.0,
-                11.0,
+                left - 8.0,
+                y + 0.35 * TICK,
+                TICK,
                 "end",
                 "#444",
-                &tick_label(v, step(&self.y_ticks)),
+                &tick_label(v, tick_step(&self.y_ticks)),
             );
         }
         if x_labels {
@@ -275,101 +345,197 @@ impl Axes {
                 canvas.line((x, bottom), (x, bottom + 4.0), "#444", 1.0);
                 canvas.text(
                     x,
-                    bottom + 17.0,
-                    11.0,
+                    bottom + 6.0 + TICK,
+                    TICK,
                     "middle",
                     "#444",
-                    &tick_label(v, step(&self.x_ticks)),
+                    &tick_label(v, tick_step(&self.x_ticks)),
                 );
             }
         }
         canvas.line((left, bottom), (left + width, bottom), "#444", 1.0);
         canvas.line((left, top), (left, bottom), "#444", 1.0);
-        canvas.text(
-            left + width / 2.0,
-            bottom + 36.0,
-            13.0,
-            "middle",
-            "#222",
-            x_label,
-        );
-        canvas.vertical_text(left - 52.0, top + height / 2.0, 13.0, y_label);
+        if !x_label.is_empty() {
+            canvas.text(
+                left + width / 2.0,
+                bottom + X_LABEL_DROP,
+                LABEL,
+                "middle",
+                "#222",
+                x_label,
+            );
+        }
+        if !y_label.is_empty() {
+            // Rotated, the glyphs sit left of the baseline (ascent) and a little right of
+            // it (descent): the baseline goes a descent's depth left of the tick labels.
+            let x = left - 14.0 - self.widest_y_tick() - 0.25 * LABEL;
+            canvas.vertical_text(x, top + height / 2.0, LABEL, y_label);
+        }
     }
 }
 
-/// Legend entries (colour, label) in rows under a chart, starting at (x, y); returns the
-/// height used. Labels wrap to the next row when `width` is reached.
-pub fn legend(canvas: &mut Canvas, x: f64, y: f64, width: f64, items: &[(&str, String)]) -> f64 {
-    const ROW: f64 = 20.0;
+/// How far below a plotting area its x-axis label's baseline is.
+pub const X_LABEL_DROP: f64 = 2.0 * TICK + 18.0;
+
+/// How far below a plotting area a legend under it starts.
+pub const LEGEND_DROP: f64 = X_LABEL_DROP + 16.0;
+
+fn tick_step(ticks: &[f64]) -> f64 {
+    if ticks.len() > 1 {
+        ticks[1] - ticks[0]
+    } else {
+        1.0
+    }
+}
+
+/// One legend entry.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LegendItem {
+    /// The group's colour.
+    pub colour: String,
+    /// Its line style (SVG dash array), or `None` for a filled swatch (bars, areas).
+    pub dash: Option<&'static str>,
+    /// What the legend says.
+    pub label: String,
+}
+
+impl LegendItem {
+    /// A filled swatch of `colour`.
+    pub fn swatch(colour: impl Into<String>, label: impl Into<String>) -> LegendItem {
+        LegendItem {
+            colour: colour.into(),
+            dash: None,
+            label: label.into(),
+        }
+    }
+}
+
+/// A legend row's height.
+pub const LEGEND_ROW: f64 = LEGEND + 9.0;
+
+/// Legend entries in rows under a chart, starting at (x, y) (the top of the first row);
+/// returns the height used. Labels wrap to the next row when `width` is reached. A line
+/// entry shows a stretch of the line in its colour and dash, so the legend tells groups
+/// apart as the lines do.
+pub fn legend(canvas: &mut Canvas, x: f64, y: f64, width: f64, items: &[LegendItem]) -> f64 {
     let (mut cx, mut cy) = (x, y);
-    for (colour, label) in items {
-        // DejaVu Sans at 12 px averages about 7 px per character.
-        let item_width = 24.0 + 7.0 * label.chars().count() as f64 + 18.0;
+    for LegendItem {
+        colour,
+        dash,
+        label,
+    } in items
+    {
+        let item_width = 34.0 + text_width(label, LEGEND) + 20.0;
         if cx > x && cx + item_width > x + width {
             cx = x;
-            cy += ROW;
+            cy += LEGEND_ROW;
         }
-        canvas.rect(cx, cy, 16.0, 10.0, colour);
-        canvas.text(cx + 22.0, cy + 10.0, 12.0, "start", "#222", label);
+        let middle = cy + 0.45 * LEGEND;
+        match dash {
+            Some(dash) => {
+                canvas.dashed_polyline(&[(cx, middle), (cx + 28.0, middle)], colour, 2.5, dash)
+            }
+            None => canvas.rect(cx, middle - 6.0, 28.0, 12.0, colour),
+        }
+        canvas.text(cx + 34.0, cy + 0.8 * LEGEND, LEGEND, "start", "#222", label);
         cx += item_width;
     }
-    cy + ROW - y
+    cy + LEGEND_ROW - y
 }
 
 /// Rows a legend of `items` needs at `width` (to size a canvas before drawing).
-pub fn legend_rows(width: f64, items: &[(&str, String)]) -> usize {
+pub fn legend_rows(width: f64, items: &[LegendItem]) -> usize {
     let mut scratch = Canvas::new(0.0, 0.0);
-    (legend(&mut scratch, 0.0, 0.0, width, items) / 20.0).round() as usize
+    (legend(&mut scratch, 0.0, 0.0, width, items) / LEGEND_ROW).round() as usize
 }
 
-/// Legend entries for groups in palette order: "label (n seeds)".
-pub fn group_items<'a>(
-    groups: impl IntoIterator<Item = (&'a str, usize)>,
-) -> Vec<(&'static str, String)> {
+/// Legend entries for groups in palette order, drawn as lines: "label (n seeds)".
+pub fn group_items<'a>(groups: impl IntoIterator<Item = (&'a str, usize)>) -> Vec<LegendItem> {
     groups
         .into_iter()
         .enumerate()
-        .map(|(i, (label, seeds))| (colour(i), format!("{label} ({seeds} seeds)")))
+        .map(|(i, (label, seeds))| LegendItem {
+            colour: colour(i).into(),
+            dash: Some(dash(i)),
+            label: seeds_label(label, seeds),
+        })
         .collect()
 }
 
-/// A titled chart with one plotting area and a legend under it, 900 px wide.
+/// Legend entries for groups in palette order, drawn as filled swatches (bars).
+pub fn group_swatches<'a>(groups: impl IntoIterator<Item = (&'a str, usize)>) -> Vec<LegendItem> {
+    groups
+        .into_iter()
+        .enumerate()
+        .map(|(i, (label, seeds))| LegendItem::swatch(colour(i), seeds_label(label, seeds)))
+        .collect()
+}
+
+/// "label (n seeds)", "label (1 seed)".
+pub fn seeds_label(label: &str, seeds: usize) -> String {
+    let noun = if seeds == 1 { "seed" } else { "seeds" };
+    format!("{label} ({seeds} {noun})")
+}
+
+/// A titled chart with one plotting area and a legend under it, [`WIDTH`] px wide.
 pub struct Chart {
     /// The canvas, title and axes drawn.
     pub canvas: Canvas,
     /// The plotting area.
     pub axes: Axes,
-    items: Vec<(&'static str, String)>,
+    items: Vec<LegendItem>,
     legend_top: f64,
 }
 
+/// Left of a chart's plotting area: room for tick labels and the y label.
+pub const CHART_LEFT: f64 = 100.0;
+
+/// A title and, if `note` is not empty, a line under it; returns where the content
+/// below may start.
+pub fn heading(canvas: &mut Canvas, left: f64, title: &str, note: &str) -> f64 {
+    canvas.text(left, 10.0 + TITLE, TITLE, "start", "#111", title);
+    if note.is_empty() {
+        return 22.0 + TITLE + 12.0;
+    }
+    canvas.text(left, 18.0 + TITLE + NOTE, NOTE, "start", "#444", note);
+    22.0 + TITLE + NOTE + 20.0
+}
+
 impl Chart {
-    /// A chart of data ranges `x` and `y`, `plot_height` px tall, with axis labels.
+    /// A chart of data ranges `x` and `y`, `plot_height` px tall, with axis labels, a
+    /// title and a note under it that says how to read it (empty: none).
     pub fn new(
-        title: &str,
+        (title, note): (&str, &str),
         plot_height: f64,
         (x, y): ((f64, f64), (f64, f64)),
         (x_label, y_label): (&str, &str),
-        items: Vec<(&'static str, String)>,
+        items: Vec<LegendItem>,
     ) -> Chart {
-        const WIDTH: f64 = 900.0;
-        let legend_height = 20.0 * legend_rows(WIDTH - 120.0, &items) as f64;
-        let mut canvas = Canvas::new(WIDTH, 50.0 + plot_height + 60.0 + legend_height + 10.0);
-        canvas.text(80.0, 30.0, 17.0, "start", "#111", title);
-        let axes = Axes::new((80.0, 50.0, WIDTH - 120.0, plot_height), x, y);
+        let plot_width = WIDTH - CHART_LEFT - 30.0;
+        let legend_height = LEGEND_ROW * legend_rows(plot_width, &items) as f64;
+        let mut canvas = Canvas::new(WIDTH, 0.0);
+        let top = heading(&mut canvas, CHART_LEFT, title, note);
+        canvas.set_height(top + plot_height + LEGEND_DROP + legend_height + 10.0);
+        let axes = Axes::new((CHART_LEFT, top, plot_width, plot_height), x, y);
         axes.draw(&mut canvas, x_label, y_label, true);
         Chart {
             canvas,
             axes,
             items,
-            legend_top: 50.0 + plot_height + 56.0,
+            legend_top: top + plot_height + LEGEND_DROP,
         }
     }
 
     /// The document, legend drawn.
     pub fn finish(mut self) -> String {
-        let width = self.canvas.width - 120.0;
-        legend(&mut self.canvas, 80.0, self.legend_top, width, &self.items);
+        let width = self.axes.area.2;
+        legend(
+            &mut self.canvas,
+            CHART_LEFT,
+            self.legend_top,
+            width,
+            &self.items,
+        );
         self.canvas.finish()
     }
 }

@@ -1,7 +1,10 @@
 //! Beyond the paper: what APPO's bandit did. A heat-strip per run of the clip bound it
 //! pulled at each update, and each arm's final value estimate per group.
 
-use super::svg::{Canvas, Chart, Scale, colour, escape, group_items, legend, legend_rows};
+use super::svg::{
+    self, Canvas, LEGEND_DROP, LEGEND_ROW, LegendItem, Scale, colour, escape, group_items, heading,
+    legend, legend_rows,
+};
 
 /// One APPO run's bandit history.
 #[derive(Debug, Clone)]
@@ -72,31 +75,27 @@ pub fn render_pulls(title: &str, runs: &[BanditRun]) -> String {
         let rank = levels.iter().position(|&l| l == clip).unwrap_or(0);
         viridis(rank as f64 / (levels.len().max(2) - 1) as f64)
     };
-    let (left, width, row) = (230.0, 1000.0, 18.0);
-    let updates = longest_history(runs);
-    let colours: Vec<String> = levels.iter().map(|&l| level_colour(l)).collect();
-    let items: Vec<(&str, String)> = levels
+    let row = svg::TICK + 7.0;
+    let names: Vec<String> = runs
         .iter()
-        .zip(&colours)
-        .map(|(l, c)| (c.as_str(), format!("ε = {l}")))
+        .map(|run| format!("{} · seed {}", run.group, run.seed))
         .collect();
-    let legend_height = 20.0 * legend_rows(width - 40.0, &items) as f64;
+    let left = strip_left(names.iter().map(String::as_str));
+    let plot_width = svg::WIDTH - left - 30.0;
+    let updates = longest_history(runs);
+    let items: Vec<LegendItem> = levels
+        .iter()
+        .map(|&l| LegendItem::swatch(level_colour(l), format!("ε = {l}")))
+        .collect();
+    let legend_height = LEGEND_ROW * legend_rows(plot_width, &items) as f64;
     let strip_height = row * runs.len() as f64;
-    let height = 50.0 + strip_height + 50.0 + legend_height + 10.0;
-    let mut canvas = Canvas::new(left + width - 40.0 + 30.0, height);
-    canvas.text(left, 30.0, 17.0, "start", "#111", title);
-    let plot_width = width - 40.0;
+    let mut canvas = Canvas::new(svg::WIDTH, 0.0);
+    let top = heading(&mut canvas, svg::CHART_LEFT.min(left), title, "");
+    canvas.set_height(top + strip_height + LEGEND_DROP + legend_height + 10.0);
     let cell = plot_width / updates as f64;
-    for (r, run) in runs.iter().enumerate() {
-        let y = 50.0 + r as f64 * row;
-        canvas.text(
-            left - 8.0,
-            y + row * 0.7,
-            11.0,
-            "end",
-            "#222",
-            &format!("{} · seed {}", run.group, run.seed),
-        );
+    for (r, (run, name)) in runs.iter().zip(&names).enumerate() {
+        let y = top + r as f64 * row;
+        canvas.text(left - 8.0, y + row * 0.72, svg::TICK, "end", "#222", name);
         // Runs of equal pulls become one rectangle: a run of 1000 updates stays small.
         let mut start = 0;
         while start < run.pulled.len() {
@@ -120,11 +119,19 @@ pub fn render_pulls(title: &str, runs: &[BanditRun]) -> String {
     }
     finish_strips(
         canvas,
-        (left, 50.0, plot_width, strip_height.max(row)),
+        (left, top, plot_width, strip_height.max(row)),
         updates,
-        "PPO update (clip bound pulled by the bandit)",
+        "PPO update",
         &items,
     )
+}
+
+/// Where strips start: right of the widest of their row labels.
+fn strip_left<'a>(names: impl Iterator<Item = &'a str>) -> f64 {
+    let widest = names
+        .map(|n| svg::text_width(n, svg::TICK))
+        .fold(0.0, f64::max);
+    (widest + 20.0).clamp(120.0, 420.0)
 }
 
 /// One row per group: at each stretch of updates (at most [`SHARE_BINS`] columns), the
@@ -140,30 +147,40 @@ pub fn render_pull_shares(title: &str, runs: &[BanditRun]) -> String {
     let groups = by_group(runs);
     let updates = longest_history(runs);
     let bins = updates.min(SHARE_BINS);
-    let (left, width, row) = (230.0, 1000.0, 60.0);
-    let plot_width = width - 40.0;
-    let items: Vec<(&str, String)> = levels
+    let row = 60.0;
+    let shares: Vec<String> = groups
+        .iter()
+        .map(|(_, members)| format!("{} runs, share of pulls", members.len()))
+        .collect();
+    let left = strip_left(
+        groups
+            .iter()
+            .map(|(n, _)| *n)
+            .chain(shares.iter().map(String::as_str)),
+    );
+    let plot_width = svg::WIDTH - left - 30.0;
+    let items: Vec<LegendItem> = levels
         .iter()
         .zip(&colours)
-        .map(|(l, c)| (c.as_str(), format!("ε = {l}")))
+        .map(|(l, c)| LegendItem::swatch(c.as_str(), format!("ε = {l}")))
         .collect();
-    let legend_height = 20.0 * legend_rows(plot_width, &items) as f64;
+    let legend_height = LEGEND_ROW * legend_rows(plot_width, &items) as f64;
     let strip_height = row * groups.len() as f64;
-    let height = 50.0 + strip_height + 50.0 + legend_height + 10.0;
-    let mut canvas = Canvas::new(left + width - 40.0 + 30.0, height);
-    canvas.text(left, 30.0, 17.0, "start", "#111", title);
+    let mut canvas = Canvas::new(svg::WIDTH, 0.0);
+    let strips_top = heading(&mut canvas, svg::CHART_LEFT.min(left), title, "");
+    canvas.set_height(strips_top + strip_height + LEGEND_DROP + legend_height + 10.0);
     let cell = plot_width / bins as f64;
     let mut counts = vec![0usize; levels.len()];
-    for (g, (name, members)) in groups.iter().enumerate() {
-        let top = 50.0 + g as f64 * row;
-        canvas.text(left - 8.0, top + row * 0.45, 11.0, "end", "#222", name);
+    for (g, ((name, members), share)) in groups.iter().zip(&shares).enumerate() {
+        let top = strips_top + g as f64 * row;
+        canvas.text(left - 8.0, top + row * 0.4, svg::TICK, "end", "#222", name);
         canvas.text(
             left - 8.0,
-            top + row * 0.45 + 14.0,
-            11.0,
+            top + row * 0.4 + svg::TICK + 4.0,
+            svg::TICK,
             "end",
             "#555",
-            &format!("{} runs, share of pulls", members.len()),
+            share,
         );
         for bin in 0..bins {
             let (from, to) = (bin * updates / bins, (bin + 1) * updates / bins);
@@ -203,7 +220,7 @@ pub fn render_pull_shares(title: &str, runs: &[BanditRun]) -> String {
     }
     finish_strips(
         canvas,
-        (left, 50.0, plot_width, strip_height.max(row)),
+        (left, strips_top, plot_width, strip_height.max(row)),
         updates,
         "PPO update (share of each group's pulls per clip bound)",
         &items,
@@ -238,7 +255,7 @@ fn finish_strips(
     area: (f64, f64, f64, f64),
     updates: usize,
     label: &str,
-    items: &[(&str, String)],
+    items: &[LegendItem],
 ) -> String {
     let (left, top, plot_width, height) = area;
     // The strips put update u at left + u·plot_width/updates: the axis must use that
@@ -255,24 +272,37 @@ fn finish_strips(
         }
         let x = scale.at(v);
         canvas.line((x, bottom), (x, bottom + 4.0), "#444", 1.0);
-        canvas.text(x, bottom + 16.0, 11.0, "middle", "#444", &format!("{v:.0}"));
+        canvas.text(
+            x,
+            bottom + 6.0 + svg::TICK,
+            svg::TICK,
+            "middle",
+            "#444",
+            &format!("{v:.0}"),
+        );
     }
     canvas.text(
         left + plot_width / 2.0,
-        bottom + 34.0,
-        13.0,
+        bottom + svg::X_LABEL_DROP,
+        svg::LABEL,
         "middle",
         "#222",
         label,
     );
-    legend(&mut canvas, left, bottom + 46.0, plot_width, items);
+    legend(&mut canvas, left, bottom + LEGEND_DROP, plot_width, items);
     canvas.finish()
 }
 
-/// Each group's final arm values (mean over its runs) against the arm's clip bound.
+/// Each group's final arm values against the arm's clip bound: a panel per group with a
+/// scale of its own (one group's values can be a thousand times another's), each run's
+/// value a dot and the mean over runs a bar across them; arms are points, not a line,
+/// since no arm lies between two.
 pub fn render_values(title: &str, runs: &[BanditRun]) -> String {
+    const COLUMNS: usize = 2;
+    const PANEL_H: f64 = 170.0;
     let groups = by_group(runs);
-    let lines: Vec<Vec<(f64, f64)>> = groups
+    // Per group, per arm: (clip, each run's final value).
+    let values: Vec<Vec<(f64, Vec<f64>)>> = groups
         .iter()
         .map(|(_, members)| {
             let clips = &members[0].clips;
@@ -280,42 +310,90 @@ pub fn render_values(title: &str, runs: &[BanditRun]) -> String {
                 .iter()
                 .enumerate()
                 .filter(|(_, clip)| clip.is_finite())
-                .filter_map(|(arm, &clip)| {
-                    let values: Vec<f64> = members
+                .map(|(arm, &clip)| {
+                    let per_run = members
                         .iter()
                         .filter(|m| m.clips == *clips)
                         .filter_map(|m| m.final_values.get(arm).copied().flatten())
+                        .filter(|v| v.is_finite())
                         .collect();
-                    (!values.is_empty())
-                        .then(|| (clip, values.iter().sum::<f64>() / values.len() as f64))
+                    (clip, per_run)
                 })
                 .collect()
         })
         .collect();
-    let points = lines.iter().flatten();
-    let (x_hi, y_lo, y_hi) = points.fold(
-        (0.0f64, f64::INFINITY, f64::NEG_INFINITY),
-        |(x, lo, hi), p| (x.max(p.0), lo.min(p.1), hi.max(p.1)),
-    );
-    let mut chart = Chart::new(
+    let items = group_items(groups.iter().map(|(g, m)| (*g, m.len())));
+    let gap = 110.0;
+    let panel_w =
+        (svg::WIDTH - svg::CHART_LEFT - 30.0 - gap * (COLUMNS - 1) as f64) / COLUMNS as f64;
+    let rows = groups.len().div_ceil(COLUMNS).max(1);
+    let row_h = svg::LABEL + 14.0 + PANEL_H + svg::X_LABEL_DROP + 14.0;
+    let legend_height =
+        LEGEND_ROW * legend_rows(svg::WIDTH - svg::CHART_LEFT - 30.0, &items) as f64;
+    let mut canvas = Canvas::new(svg::WIDTH, 0.0);
+    let top = heading(
+        &mut canvas,
+        svg::CHART_LEFT,
         title,
-        380.0,
-        ((0.0, x_hi), (y_lo, y_hi)),
-        (
-            "clip bound ε of the arm",
-            "final value estimate (mean over seeds)",
-        ),
-        group_items(groups.iter().map(|(g, m)| (*g, m.len()))),
+        "Dots: each run's final estimate; bar: their mean; each panel its own scale",
     );
-    let (canvas, axes) = (&mut chart.canvas, &chart.axes);
-    for (i, line) in lines.iter().enumerate() {
-        let pixels: Vec<(f64, f64)> = line.iter().map(|p| axes.at(p.0, p.1)).collect();
-        canvas.polyline(&pixels, colour(i), 2.0);
-        for &p in &pixels {
-            canvas.circle(p, 4.0, colour(i));
+    let legend_top = top + rows as f64 * row_h + 6.0;
+    canvas.set_height(legend_top + legend_height + 10.0);
+    for (g, ((name, _), arms)) in groups.iter().zip(&values).enumerate() {
+        let (column, row) = (g % COLUMNS, g / COLUMNS);
+        let left = svg::CHART_LEFT + column as f64 * (panel_w + gap);
+        let panel_top = top + row as f64 * row_h;
+        canvas.text(
+            left,
+            panel_top + svg::LABEL,
+            svg::LABEL,
+            "start",
+            "#222",
+            name,
+        );
+        let all = arms.iter().flat_map(|(_, v)| v.iter().copied());
+        let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+        let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) };
+        let x_hi = arms.iter().map(|a| a.0).fold(0.0, f64::max);
+        let axes = svg::Axes::new(
+            (left, panel_top + svg::LABEL + 14.0, panel_w, PANEL_H),
+            (0.0, x_hi),
+            (lo, hi),
+        );
+        axes.draw(
+            &mut canvas,
+            "clip bound ε",
+            if column == 0 { "final value" } else { "" },
+            true,
+        );
+        for (clip, per_run) in arms {
+            let x = axes.x.at(*clip);
+            for (k, &v) in per_run.iter().enumerate() {
+                // Runs side by side, so equal values stay visible.
+                let offset = if per_run.len() > 1 {
+                    (k as f64 / (per_run.len() - 1) as f64 - 0.5) * 10.0
+                } else {
+                    0.0
+                };
+                canvas.circle((x + offset, axes.y.at(v)), 2.5, colour(g));
+            }
+            if !per_run.is_empty() {
+                let mean = per_run.iter().sum::<f64>() / per_run.len() as f64;
+                let y = axes.y.at(mean);
+                canvas.line((x - 9.0, y), (x + 9.0, y), "#111", 2.0);
+            }
         }
     }
-    chart.finish()
+    legend(
+        &mut canvas,
+        svg::CHART_LEFT,
+        legend_top,
+        svg::WIDTH - svg::CHART_LEFT - 30.0,
+        &items,
+    );
+    canvas.finish()
 }
 
 #[cfg(test)]

@@ -1,7 +1,9 @@
 //! Fig. 5: the mean and the variance of the last-100-episode return per group, as bars
 //! (the mean over seeds) with bootstrap error bars (95 % by default) and each seed as a dot.
 
-use super::svg::{Axes, Canvas, colour, group_items, legend, legend_rows};
+use super::svg::{
+    self, Axes, Canvas, LEGEND_ROW, colour, group_swatches, heading, legend, legend_rows,
+};
 use crate::report::stats::{self, Bootstrap};
 use crate::rng::ChaCha8Rng;
 use rand::SeedableRng;
@@ -24,44 +26,57 @@ pub const DOTS_MAX: usize = 200;
 /// Which per-seed values a panel shows.
 type Column = fn(&BarGroup) -> &[f64];
 
-/// The figure as SVG: two panels, mean (left) and variance (right).
-pub fn render(title: &str, groups: &[BarGroup], bootstrap: &Bootstrap) -> String {
-    let (panel_width, panel_height, gap) = (420.0, 360.0, 110.0);
-    let width = 90.0 + 2.0 * panel_width + gap + 30.0;
-    let items = group_items(groups.iter().map(|g| (g.label.as_str(), g.means.len())));
-    let legend_height = 20.0 * legend_rows(width - 120.0, &items) as f64;
-    // Each bar's label under it, wrapped at its commas, so no group is told by colour alone.
-    let label_lines: Vec<Vec<&str>> = groups
-        .iter()
-        .map(|g| g.label.split_inclusive(", ").map(str::trim_end).collect())
-        .collect();
-    let label_height = 13.0 * label_lines.iter().map(Vec::len).max().unwrap_or(1) as f64;
-    let height = 60.0 + panel_height + 24.0 + label_height + 40.0 + legend_height + 10.0;
-    let mut canvas = Canvas::new(width, height);
-    canvas.text(90.0, 30.0, 17.0, "start", "#111", title);
-    canvas.text(
-        90.0,
-        46.0,
-        11.0,
-        "start",
-        "#444",
-        &format!(
-            "bars: mean over seeds; error bars: {:.0} % bootstrap interval of that mean; {}",
-            100.0 * bootstrap.confidence,
-            if groups.iter().any(|g| g.means.len() > DOTS_MAX) {
-                format!("dots: one seed each (beyond {DOTS_MAX} seeds, a box of their quartiles and a 5–95 % whisker)")
-            } else {
-                "dots: one seed each".to_string()
+/// `label` in lines of at most `width` px: broken after its commas, then at spaces.
+fn wrap(label: &str, width: f64) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for part in label.split_inclusive(", ").map(str::trim_end) {
+        for word in part.split(' ') {
+            match lines.last_mut() {
+                Some(line)
+                    if !line.ends_with(',')
+                        && svg::text_width(&format!("{line} {word}"), svg::TICK) <= width =>
+                {
+                    line.push(' ');
+                    line.push_str(word);
+                }
+                _ => lines.push(word.to_string()),
             }
-        ),
+        }
+    }
+    lines
+}
+
+/// The figure as SVG: two panels, the mean above the variance, each bar labelled under
+/// it (so no group is told by colour alone).
+pub fn render(title: &str, groups: &[BarGroup], bootstrap: &Bootstrap) -> String {
+    let left = svg::CHART_LEFT;
+    let (panel_width, panel_height) = (svg::WIDTH - left - 30.0, 280.0);
+    let items = group_swatches(groups.iter().map(|g| (g.label.as_str(), g.means.len())));
+    let legend_height = LEGEND_ROW * legend_rows(panel_width, &items) as f64;
+    let slot = panel_width / groups.len().max(1) as f64;
+    let label_lines: Vec<Vec<String>> = groups.iter().map(|g| wrap(&g.label, slot - 8.0)).collect();
+    let line_height = svg::TICK + 3.0;
+    let label_height = line_height * label_lines.iter().map(Vec::len).max().unwrap_or(1) as f64;
+    let panel_step = panel_height + 10.0 + label_height + 30.0;
+    let note = format!(
+        "Bar: mean over seeds; whisker: its {:.0} % bootstrap interval; {}",
+        100.0 * bootstrap.confidence,
+        if groups.iter().any(|g| g.means.len() > DOTS_MAX) {
+            "box: seeds' quartiles and 5–95 %"
+        } else {
+            "dots: seeds"
+        }
     );
+    let mut canvas = Canvas::new(svg::WIDTH, 0.0);
+    let first_top = heading(&mut canvas, left, title, &note);
+    canvas.set_height(first_top + 2.0 * panel_step + legend_height + 10.0);
     let panels: [(&str, Column); 2] = [
         ("mean of last-100 return", |g| &g.means),
         ("variance of last-100 return", |g| &g.variances),
     ];
     let mut rng = ChaCha8Rng::seed_from_u64(bootstrap.seed);
     for (p, (label, values)) in panels.iter().enumerate() {
-        let left = 90.0 + p as f64 * (panel_width + gap);
+        let top = first_top + p as f64 * panel_step;
         let intervals: Vec<stats::Interval> = groups
             .iter()
             .map(|g| stats::mean_interval(values(g), bootstrap, &mut rng))
@@ -74,16 +89,15 @@ pub fn render(title: &str, groups: &[BarGroup], bootstrap: &Bootstrap) -> String
             .filter(|v| v.is_finite())
             .fold((0.0f64, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
         let n = groups.len().max(1) as f64;
-        let axes = Axes::new((left, 60.0, panel_width, panel_height), (0.0, n), (lo, hi));
+        let axes = Axes::new((left, top, panel_width, panel_height), (0.0, n), (lo, hi));
         axes.draw(&mut canvas, "", label, false);
-        let slot = panel_width / n;
         for (i, (g, interval)) in groups.iter().zip(&intervals).enumerate() {
             let centre = left + slot * (i as f64 + 0.5);
             for (line, text) in label_lines[i].iter().enumerate() {
                 canvas.text(
                     centre,
-                    60.0 + panel_height + 20.0 + 13.0 * line as f64,
-                    10.0,
+                    top + panel_height + 6.0 + svg::TICK + line_height * line as f64,
+                    svg::TICK,
                     "middle",
                     "#222",
                     text,
@@ -130,9 +144,9 @@ pub fn render(title: &str, groups: &[BarGroup], bootstrap: &Bootstrap) -> String
     }
     legend(
         &mut canvas,
-        90.0,
-        60.0 + panel_height + 24.0 + label_height + 40.0,
-        width - 120.0,
+        left,
+        first_top + 2.0 * panel_step,
+        panel_width,
         &items,
     );
     canvas.finish()

@@ -1,7 +1,10 @@
 //! Fig. 3: episode return against training episode, one line per group: the mean over
 //! seeds with a shaded percentile-bootstrap interval.
 
-use super::svg::{Axes, Canvas, Chart, colour, group_items, legend, legend_rows};
+use super::svg::{
+    self, Axes, Canvas, Chart, LEGEND_DROP, LEGEND_ROW, colour, dash, group_items, legend,
+    legend_rows,
+};
 use crate::report::stats::{self, Bootstrap};
 use crate::rng::ChaCha8Rng;
 use rand::SeedableRng;
@@ -98,28 +101,27 @@ fn band(group: &CurveGroup, options: &CurveOptions, seed: u64) -> Band {
         .collect()
 }
 
-/// The figure as SVG.
-pub fn render(title: &str, groups: &[CurveGroup], options: &CurveOptions) -> String {
-    let (bands, x_max, (y_lo, y_hi)) = bands_and_range(groups, options);
+/// How to read the curves, for the line under the title.
+fn note(options: &CurveOptions) -> String {
     let smoothing = if options.smoothing > 1 {
-        format!(
-            ", moving average over {} episodes, from the first full window",
-            options.smoothing
-        )
+        format!("; moving average over {} episodes", options.smoothing)
     } else {
         String::new()
     };
+    format!(
+        "Mean over seeds, {:.0} % bootstrap band{smoothing}",
+        100.0 * options.bootstrap.confidence
+    )
+}
+
+/// The figure as SVG.
+pub fn render(title: &str, groups: &[CurveGroup], options: &CurveOptions) -> String {
+    let (bands, x_max, (y_lo, y_hi)) = bands_and_range(groups, options);
     let mut chart = Chart::new(
-        title,
+        (title, &note(options)),
         440.0,
         ((0.0, x_max), (y_lo, y_hi)),
-        (
-            "training episode",
-            &format!(
-                "episode return (mean over seeds, {:.0} % CI{smoothing})",
-                100.0 * options.bootstrap.confidence
-            ),
-        ),
+        ("training episode", "episode return"),
         group_items(groups.iter().map(|g| (g.label.as_str(), g.runs.len()))),
     );
     draw_bands(&mut chart.canvas, &chart.axes, &bands);
@@ -153,50 +155,72 @@ fn draw_bands(canvas: &mut Canvas, axes: &Axes, bands: &[Band]) {
         outline.extend(band.iter().rev().map(|p| axes.at(p.0, p.2)));
         canvas.polygon(&outline, colour(i), 0.12);
         let line: Vec<(f64, f64)> = band.iter().map(|p| axes.at(p.0, p.1)).collect();
-        canvas.polyline(&line, colour(i), 1.6);
+        canvas.dashed_polyline(&line, colour(i), 2.0, dash(i));
     }
 }
 
 /// The paper's Fig. 3 layout: panels (a), (b), (c), … stacked, each a caption and its
 /// own groups (algorithms, arm counts, difficulties — one sweep each), with its legend.
+/// The panels share one y range, so their heights compare.
 pub fn render_panels(
     title: &str,
     panels: &[(String, Vec<CurveGroup>)],
     options: &CurveOptions,
 ) -> String {
-    const WIDTH: f64 = 900.0;
     const PLOT_H: f64 = 260.0;
+    let left = svg::CHART_LEFT;
+    let plot_width = svg::WIDTH - left - 30.0;
     let legends: Vec<_> = panels
         .iter()
         .map(|(_, groups)| group_items(groups.iter().map(|g| (g.label.as_str(), g.runs.len()))))
         .collect();
+    let drawn: Vec<_> = panels
+        .iter()
+        .map(|(_, groups)| bands_and_range(groups, options))
+        .collect();
+    let x_max = drawn.iter().map(|d| d.1).fold(1.0, f64::max);
+    let (y_lo, y_hi) = drawn
+        .iter()
+        .map(|d| d.2)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (l, h)| {
+            (lo.min(l), hi.max(h))
+        });
+    let (y_lo, y_hi) = if y_lo.is_finite() {
+        (y_lo, y_hi)
+    } else {
+        (0.0, 1.0)
+    };
     let heights: Vec<f64> = legends
         .iter()
-        .map(|items| 30.0 + PLOT_H + 56.0 + 20.0 * legend_rows(WIDTH - 120.0, items) as f64 + 16.0)
+        .map(|items| {
+            svg::LABEL
+                + 14.0
+                + PLOT_H
+                + LEGEND_DROP
+                + LEGEND_ROW * legend_rows(plot_width, items) as f64
+                + 18.0
+        })
         .collect();
-    let mut canvas = Canvas::new(WIDTH, 50.0 + heights.iter().sum::<f64>());
-    canvas.text(80.0, 30.0, 17.0, "start", "#111", title);
-    let mut top = 50.0;
-    for (((caption, groups), items), height) in panels.iter().zip(&legends).zip(&heights) {
-        let (bands, x_max, (y_lo, y_hi)) = bands_and_range(groups, options);
-        let (y_lo, y_hi) = if y_lo.is_finite() {
-            (y_lo, y_hi)
-        } else {
-            (0.0, 1.0)
-        };
-        canvas.text(80.0, top + 18.0, 14.0, "start", "#222", caption);
+    let mut canvas = Canvas::new(svg::WIDTH, 0.0);
+    let mut top = svg::heading(&mut canvas, left, title, &note(options));
+    canvas.set_height(top + heights.iter().sum::<f64>());
+    for (((caption, _), items), ((bands, _, _), height)) in
+        panels.iter().zip(&legends).zip(drawn.iter().zip(&heights))
+    {
+        canvas.text(left, top + svg::LABEL, svg::LABEL, "start", "#222", caption);
+        let plot_top = top + svg::LABEL + 14.0;
         let axes = Axes::new(
-            (80.0, top + 30.0, WIDTH - 120.0, PLOT_H),
+            (left, plot_top, plot_width, PLOT_H),
             (0.0, x_max),
             (y_lo, y_hi),
         );
         axes.draw(&mut canvas, "training episode", "episode return", true);
-        draw_bands(&mut canvas, &axes, &bands);
+        draw_bands(&mut canvas, &axes, bands);
         legend(
             &mut canvas,
-            80.0,
-            top + 30.0 + PLOT_H + 52.0,
-            WIDTH - 120.0,
+            left,
+            plot_top + PLOT_H + LEGEND_DROP,
+            plot_width,
             items,
         );
         top += height;

@@ -119,19 +119,19 @@ pub fn fig3_panels(
             curve_groups(store, &groups)?,
         ));
     }
-    let smoothing = if options.smoothing > 1 {
-        format!(", moving average over {} episodes", options.smoothing)
-    } else {
-        String::new()
-    };
     Ok(Figure::new(
         "fig3_panels",
-        format!(
-            "Reward curves: mean over seeds, {:.0} % CI{smoothing}",
-            100.0 * options.bootstrap.confidence
-        ),
+        "Episode return during training".to_string(),
         |title| curves::render_panels(title, &drawn, &options.curve_options()),
     ))
+}
+
+/// The width in inches figure `name` (its file stem) is meant to be printed at: two
+/// columns of a paper, 7 in, for every figure `farm plot` draws. Its text must be at
+/// least [`png::MIN_PRINT_POINTS`] there.
+pub fn print_width(name: &str) -> f32 {
+    let _ = name;
+    7.0
 }
 
 /// Every figure the finished jobs of `sweep` support, in the paper's order (Fig. 3, 4, 5)
@@ -160,7 +160,7 @@ pub fn sweep_figures(
     let curve_options = options.curve_options();
     figures.push(Figure::new(
         "fig3_reward_curves",
-        format!("Reward curves — {sweep}"),
+        "Episode return during training".to_string(),
         |title| curves::render(title, &curves, &curve_options),
     ));
 
@@ -175,7 +175,7 @@ pub fn sweep_figures(
     } else {
         figures.push(Figure::new(
             "fig4_trajectories",
-            format!("Trajectories of the final policies — {sweep}"),
+            "Paths of the final policies".to_string(),
             |title| trajectories::render(title, &panels),
         ));
     }
@@ -193,7 +193,7 @@ pub fn sweep_figures(
         .collect();
     figures.push(Figure::new(
         "fig5_mean_variance",
-        format!("Mean and variance of the last-100-episode return — {sweep}"),
+        "Mean and variance of the last-100 return".to_string(),
         |title| bars::render(title, &bars, &options.bootstrap),
     ));
 
@@ -225,12 +225,12 @@ pub fn sweep_figures(
     } else {
         figures.push(Figure::new(
             "bandit_pulls",
-            format!("Clip bound chosen by the bandit at each update — {sweep}"),
+            "Clip bound the bandit chose at each update".to_string(),
             |title| bandit::render_pulls(title, &runs),
         ));
         figures.push(Figure::new(
             "bandit_values",
-            format!("Final value estimate of each arm — {sweep}"),
+            "Each arm's final value estimate".to_string(),
             |title| bandit::render_values(title, &runs),
         ));
     }
@@ -280,7 +280,7 @@ pub fn sweep_figures(
             };
             figures.push(Figure::new(
                 name,
-                format!("{who} diagnostics per update — {sweep}"),
+                format!("{who} diagnostics per update"),
                 |title| diagnostics::render(title, learner, groups),
             ));
         }

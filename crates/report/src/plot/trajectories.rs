@@ -3,8 +3,7 @@
 //! several starts; every path is coloured by how it ended and captioned with its return
 //! and length (a policy that stands still says so).
 
-use super::svg::{Canvas, FONT_FAMILY};
-use super::world::{Scene, ScenePath, scene_elements, scene_size};
+use super::svg::{self, Axes, Canvas, LegendItem};
 use crate::algo::trajectory::TrajectoryRecord;
 use crate::env::Outcome;
 
@@ -21,18 +20,27 @@ pub struct TrajectoryPanel {
     pub trajectories: Vec<TrajectoryRecord>,
 }
 
-/// A path's colour by outcome (Tableau: green, red, grey).
-pub fn outcome_colour(outcome: Outcome) -> &'static str {
+/// How a path that ended in `outcome` is drawn: colour (Okabe–Ito, none of them the
+/// obstacles' grey or the targets' colour), dash and the name of its end mark — so the
+/// outcome reads without colour too.
+pub fn outcome_style(outcome: Outcome) -> (&'static str, &'static str, &'static str) {
     match outcome {
-        Outcome::Goal => "#2ca02c",
-        Outcome::Collision => "#d62728",
-        Outcome::Timeout | Outcome::Running => "#7f7f7f",
+        Outcome::Goal => ("#009E73", "", "dot"),
+        Outcome::Collision => ("#D55E00", "6 3", "cross"),
+        Outcome::Timeout | Outcome::Running => ("#0072B2", "2 3", "square"),
     }
 }
 
-/// Panels per row, and the size they are drawn at relative to a single-site picture.
+/// A path's colour by outcome.
+pub fn outcome_colour(outcome: Outcome) -> &'static str {
+    outcome_style(outcome).0
+}
+
+/// Panels per row.
 const COLUMNS: usize = 2;
-const PANEL_SCALE: f64 = 0.55;
+
+const OBSTACLE: &str = "#6c757d";
+const TARGET: &str = "#332288";
 
 /// A path shorter than this (m) is a policy that did not move.
 const STILL_METRES: f64 = 0.5;
@@ -54,97 +62,242 @@ fn path_caption(t: &TrajectoryRecord) -> String {
     let length = path_length(&t.path);
     if length < STILL_METRES {
         format!(
-            "{} {:.0}, never moved ({length:.1} m in {} steps)",
+            "{}, return {:.0}, never moved ({} steps)",
             t.outcome,
             t.episode_return,
             t.path.len().saturating_sub(1)
         )
     } else {
-        format!("{} {:.0}, path {length:.1} m", t.outcome, t.episode_return)
+        format!(
+            "{}, return {:.0}, path {length:.1} m",
+            t.outcome, t.episode_return
+        )
     }
 }
 
-/// The figure as SVG.
-pub fn render(title: &str, panels: &[TrajectoryPanel]) -> String {
-    let scenes: Vec<Scene> = panels
-        .iter()
-        .filter_map(|p| {
-            let first = p.trajectories.first()?;
-            let several = p.trajectories.len() > 1;
-            let captions: Vec<String> = p
-                .trajectories
-                .iter()
-                .enumerate()
-                .map(|(i, t)| {
-                    if several {
-                        format!("{}: {}", letter(i), path_caption(t))
-                    } else {
-                        path_caption(t)
-                    }
-                })
-                .collect();
-            let (mut targets, mut target_labels) = (Vec::new(), Vec::new());
-            for (i, t) in p.trajectories.iter().enumerate() {
-                for (k, &target) in t.site.targets.iter().enumerate() {
-                    targets.push(target);
-                    target_labels.push(match (several, t.site.targets.len()) {
-                        (true, 1) => letter(i).to_string(),
-                        (true, _) => format!("{}{}", letter(i), k + 1),
-                        (false, _) => format!("T{}", k + 1),
-                    });
+/// Each target's label, targets at one place (two starts sharing a target) joined into
+/// one ("b, c"), so no two labels are drawn on each other.
+fn target_labels(panel: &TrajectoryPanel) -> Vec<([f64; 2], String)> {
+    let several = panel.trajectories.len() > 1;
+    let mut labels: Vec<([f64; 2], String)> = Vec::new();
+    for (i, t) in panel.trajectories.iter().enumerate() {
+        for (k, &target) in t.site.targets.iter().enumerate() {
+            let name = match (several, t.site.targets.len()) {
+                (true, 1) => letter(i).to_string(),
+                (true, _) => format!("{}{}", letter(i), k + 1),
+                (false, _) => format!("T{}", k + 1),
+            };
+            match labels
+                .iter_mut()
+                .find(|(at, _)| (at[0] - target[0]).abs() < 1.0 && (at[1] - target[1]).abs() < 1.0)
+            {
+                Some((_, label)) => {
+                    label.push_str(", ");
+                    label.push_str(&name);
                 }
+                None => labels.push((target, name)),
             }
-            Some(Scene {
-                title: format!(
-                    "{} · seed {} · {}\n{}",
-                    p.group,
-                    p.seed,
-                    p.layout,
-                    captions.join("\n")
-                ),
-                size: first.site.size,
-                obstacles: first.site.obstacles.clone(),
-                l_safe: first.site.l_safe,
-                l_max: first.site.l_max,
-                targets,
-                target_labels,
-                pose: first.site.start,
-                detection_range: 0.0,
-                beams: Vec::new(),
-                paths: p
-                    .trajectories
-                    .iter()
-                    .map(|t| ScenePath {
-                        points: t.path.clone(),
-                        colour: outcome_colour(t.outcome),
-                        label: format!("path: {}", t.outcome),
-                        start_mark: several,
-                    })
-                    .collect(),
-            })
-        })
-        .collect();
-    let (panel_w, panel_h) = scenes
+        }
+    }
+    labels
+}
+
+/// A path's end mark, `kind` as [`outcome_style`] names it.
+fn end_mark(canvas: &mut Canvas, (x, y): (f64, f64), kind: &str, colour: &str) {
+    match kind {
+        "dot" => canvas.circle((x, y), 5.0, colour),
+        "cross" => {
+            canvas.line((x - 5.0, y - 5.0), (x + 5.0, y + 5.0), colour, 3.0);
+            canvas.line((x - 5.0, y + 5.0), (x + 5.0, y - 5.0), colour, 3.0);
+        }
+        _ => canvas.rect(x - 4.5, y - 4.5, 9.0, 9.0, colour),
+    }
+}
+
+/// The figure as SVG: a panel per layout, two per row, each with axes in metres, its
+/// obstacles (dashed: + l_safe), targets (dashed: l_max), the paths from lettered starts
+/// styled by outcome, and a caption per path; one legend for all.
+pub fn render(title: &str, panels: &[TrajectoryPanel]) -> String {
+    let panels: Vec<&TrajectoryPanel> = panels
         .iter()
-        .map(scene_size)
-        .fold((0.0f64, 0.0f64), |(w, h), (sw, sh)| (w.max(sw), h.max(sh)));
-    let (panel_w, panel_h) = (panel_w * PANEL_SCALE, panel_h * PANEL_SCALE);
-    let columns = scenes.len().clamp(1, COLUMNS);
-    let rows = scenes.len().div_ceil(COLUMNS).max(1);
-    let mut canvas = Canvas::new(
-        columns as f64 * panel_w + 20.0,
-        50.0 + rows as f64 * panel_h,
+        .filter(|p| !p.trajectories.is_empty())
+        .collect();
+    let left = svg::CHART_LEFT - 30.0;
+    let gap = 80.0;
+    let panel_w = (svg::WIDTH - left - 20.0 - gap * (COLUMNS - 1) as f64) / COLUMNS as f64;
+    let line = svg::TICK + 4.0;
+    let site_h = |p: &TrajectoryPanel| {
+        let [w, h] = p.trajectories[0].site.size;
+        panel_w * h / w.max(1e-9)
+    };
+    let caption_lines = panels
+        .iter()
+        .map(|p| p.trajectories.len())
+        .max()
+        .unwrap_or(1);
+    let row_h = |row: &[&TrajectoryPanel]| {
+        2.0 * (svg::LABEL + 4.0)
+            + 8.0
+            + row.iter().map(|p| site_h(p)).fold(0.0, f64::max)
+            + svg::X_LABEL_DROP
+            + 8.0
+            + line * caption_lines as f64
+            + 16.0
+    };
+    let rows: Vec<&[&TrajectoryPanel]> = panels.chunks(COLUMNS).collect();
+    let mut items: Vec<LegendItem> = vec![
+        LegendItem::swatch(OBSTACLE, "obstacle (dashed: + l_safe)"),
+        LegendItem::swatch(TARGET, "target (dashed: l_max)"),
+    ];
+    for outcome in [Outcome::Goal, Outcome::Collision, Outcome::Timeout] {
+        let (colour, dash, mark) = outcome_style(outcome);
+        items.push(LegendItem {
+            colour: colour.into(),
+            dash: Some(dash),
+            label: format!("{outcome} (ends in a {mark})"),
+        });
+    }
+    let legend_w = svg::WIDTH - left - 20.0;
+    let legend_h = svg::LEGEND_ROW * svg::legend_rows(legend_w, &items) as f64;
+    let mut canvas = Canvas::new(svg::WIDTH, 0.0);
+    let mut top = svg::heading(
+        &mut canvas,
+        left,
+        title,
+        "Letters mark each start and its target; a path's style says how it ended",
     );
-    canvas.text(20.0, 30.0, 17.0, "start", "#111", title);
-    for (i, scene) in scenes.iter().enumerate() {
-        let (x, y) = (
-            10.0 + (i % COLUMNS) as f64 * panel_w,
-            50.0 + (i / COLUMNS) as f64 * panel_h,
-        );
+    for row in &rows {
+        for (c, panel) in row.iter().enumerate() {
+            let mut inner = Canvas::new(panel_w, 0.0);
+            draw_panel(&mut inner, panel, panel_w);
+            canvas.place(left + c as f64 * (panel_w + gap), top, inner);
+        }
+        top += row_h(row);
+    }
+    svg::legend(&mut canvas, left, top, legend_w, &items);
+    canvas.set_height(top + legend_h + 10.0);
+    canvas.finish()
+}
+
+/// One panel, `width` px wide, its top-left corner at (0, 0).
+fn draw_panel(canvas: &mut Canvas, panel: &TrajectoryPanel, width: f64) {
+    let (x0, y0) = (0.0, 0.0);
+    let site = &panel.trajectories[0].site;
+    let [w, h] = site.size;
+    let height = width * h / w.max(1e-9);
+    canvas.text(
+        x0,
+        y0 + svg::LABEL,
+        svg::LABEL,
+        "start",
+        "#1d3557",
+        &format!("{} · seed {}", panel.group, panel.seed),
+    );
+    canvas.text(
+        x0,
+        y0 + 2.0 * svg::LABEL + 4.0,
+        svg::TICK,
+        "start",
+        "#444",
+        &panel.layout,
+    );
+    let top = y0 + 2.0 * (svg::LABEL + 4.0) + 8.0;
+    let axes = Axes::new((x0, top, width, height), (0.0, w), (0.0, h));
+    canvas.rect(x0, top, width, height, "#f3f8fb");
+    axes.draw(canvas, "x (m)", "y (m)", true);
+    let metres = |r: f64| r * width / (axes.x.domain.1 - axes.x.domain.0);
+    for o in &site.obstacles {
+        let (cx, cy) = axes.at(o.center[0], o.center[1]);
         canvas.raw(&format!(
-            "<g transform=\"translate({x:.1} {y:.1}) scale({PANEL_SCALE})\" font-family=\"{FONT_FAMILY}, sans-serif\">\n{}</g>\n",
-            scene_elements(scene)
+            "<circle cx=\"{cx:.1}\" cy=\"{cy:.1}\" r=\"{:.1}\" fill=\"none\" stroke=\"{OBSTACLE}\" stroke-width=\"1\" stroke-dasharray=\"3 3\"/>\n",
+            metres(o.radius + site.l_safe)
+        ));
+        canvas.raw(&format!(
+            "<circle cx=\"{cx:.1}\" cy=\"{cy:.1}\" r=\"{:.1}\" fill=\"{OBSTACLE}\" stroke=\"#343a40\" stroke-width=\"1\"/>\n",
+            metres(o.radius)
         ));
     }
-    canvas.finish()
+    // Each label at the first corner of its target where it clears the labels and start
+    // marks placed before it (targets of two starts can lie a label's width apart).
+    // Start marks are drawn over them, so they count as placed.
+    let mut placed: Vec<[f64; 4]> = panel
+        .trajectories
+        .iter()
+        .filter_map(|t| t.path.first())
+        .map(|p| {
+            let (x, y) = axes.at(p[0], p[1]);
+            [x - 11.0, y - 11.0, x + 11.0, y + 11.0]
+        })
+        .collect();
+    for (target, label) in target_labels(panel) {
+        let (cx, cy) = axes.at(target[0], target[1]);
+        let (w, h) = (svg::text_width(&label, svg::TICK), svg::TICK);
+        let corners = [
+            (cx + 8.0, cy - 8.0, "start"),
+            (cx - 8.0, cy - 8.0, "end"),
+            (cx + 8.0, cy + 8.0 + h, "start"),
+            (cx - 8.0, cy + 8.0 + h, "end"),
+        ];
+        let boxed = |(x, y, anchor): (f64, f64, &str)| {
+            let left = if anchor == "start" { x } else { x - w };
+            [left - 3.0, y - h - 3.0, left + w + 3.0, y + 3.0]
+        };
+        let clear = |b: &[f64; 4]| {
+            placed
+                .iter()
+                .all(|p| b[2] < p[0] || p[2] < b[0] || b[3] < p[1] || p[3] < b[1])
+        };
+        let corner = corners
+            .iter()
+            .copied()
+            .find(|&c| clear(&boxed(c)))
+            .unwrap_or(corners[0]);
+        placed.push(boxed(corner));
+        canvas.raw(&format!(
+            "<circle cx=\"{cx:.1}\" cy=\"{cy:.1}\" r=\"{:.1}\" fill=\"{TARGET}\" fill-opacity=\"0.08\" stroke=\"{TARGET}\" stroke-width=\"1.5\" stroke-dasharray=\"5 3\"/>\n",
+            metres(site.l_max)
+        ));
+        canvas.circle((cx, cy), 3.5, TARGET);
+        canvas.text(corner.0, corner.1, svg::TICK, corner.2, TARGET, &label);
+    }
+    let several = panel.trajectories.len() > 1;
+    for (i, t) in panel.trajectories.iter().enumerate() {
+        let (colour, dash, mark) = outcome_style(t.outcome);
+        let points: Vec<(f64, f64)> = t.path.iter().map(|p| axes.at(p[0], p[1])).collect();
+        if points.len() > 1 {
+            canvas.dashed_polyline(&points, colour, 2.5, dash);
+        }
+        if let Some(&end) = points.last() {
+            end_mark(canvas, end, mark, colour);
+        }
+        if let Some(&start) = points.first() {
+            canvas.raw(&format!(
+                "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"10.0\" fill=\"white\" stroke=\"{colour}\" stroke-width=\"2\"/>\n",
+                start.0, start.1
+            ));
+            if several {
+                canvas.text(
+                    start.0,
+                    start.1 + 0.35 * svg::TICK,
+                    svg::TICK,
+                    "middle",
+                    "#111",
+                    &letter(i).to_string(),
+                );
+            }
+        }
+        let caption = if several {
+            format!("{}: {}", letter(i), path_caption(t))
+        } else {
+            path_caption(t)
+        };
+        canvas.text(
+            x0,
+            top + height + svg::X_LABEL_DROP + 8.0 + (svg::TICK + 4.0) * (i as f64 + 1.0),
+            svg::TICK,
+            "start",
+            "#222",
+            &caption,
+        );
+    }
 }
