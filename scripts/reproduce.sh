@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # The paper's three experiments (Table 1 scale, five seeds; APPO and PPO with ten, where
-# C1 final needed them) into results/paper.sqlite
-# (or $FARM_PAPER_DB), then their figures, the statistics tables and the HTML report of
-# the whole store; then the other readings of the paper (experiments/reading_*.json)
-# into results/readings.sqlite (or $FARM_READINGS_DB), the paper-faithful reading
+# C1 final needed them) into results/paper.sqlite (or $FARM_PAPER_DB), then the
+# statistics tables of the whole store; then the other readings of the paper
+# (experiments/reading_*.json) into results/readings.sqlite (or $FARM_READINGS_DB), the paper-faithful reading
 # (experiments/paper_faithful_*.json) into results/paper_faithful.sqlite (or
 # $FARM_PAPER_FAITHFUL_DB), and their paired comparisons (results/readings_tables.md);
 # held-out evaluations for C3 (results/held_out.sqlite) and twenty seeds of the first
-# reading's C1 (results/paper_twenty_seeds.sqlite); last, the verdicts table of
-# results/REPRODUCTION.md (farm verdicts). FARM_SKIP_READINGS=1 stops after the first part.
+# reading's C1 (results/paper_twenty_seeds.sqlite); last, every figure and the HTML
+# report (scripts/figures.sh) and the verdicts table of results/REPRODUCTION.md (farm
+# verdicts). FARM_SKIP_READINGS=1 stops after the first part.
 # Rerun the same command after any interruption: finished jobs are kept, running ones
 # continue from their checkpoints (results/checkpoints/). Extra arguments go to every
 # `farm run` (e.g. --jobs 4).
@@ -24,12 +24,6 @@ farm=./target/release/farm
 for sweep in "${sweeps[@]}"; do
     "$farm" run "experiments/$sweep.json" --db "$db" "$@"
 done
-for sweep in "${sweeps[@]}"; do
-    "$farm" plot --db "$db" --sweep "$sweep" --out results/figures --group-by variant,algorithm,appo.arms,env.difficulty
-done
-# The paper's Fig. 3 layout: (a) algorithms, (b) arm counts, (c) difficulties.
-"$farm" plot --db "$db" --sweep paper_comparison --out results/figures \
-    --fig3-panels paper_comparison,ablation_arms,generalization > /dev/null
 "$farm" report --db "$db" --stats --bandit > results/reproduction_tables.md
 {
     echo
@@ -58,9 +52,11 @@ done
     echo
     "$farm" compare --db "$db" --sweep generalization --window last100 --held-out 1000
 } >> results/reproduction_tables.md
-"$farm" report --db "$db" --html results/report.html > /dev/null
-echo "wrote results/figures/, results/reproduction_tables.md and results/report.html"
-[[ ${FARM_SKIP_READINGS:-} == 1 ]] && exit 0
+echo "wrote results/reproduction_tables.md"
+if [[ ${FARM_SKIP_READINGS:-} == 1 ]]; then
+    scripts/figures.sh
+    exit 0
+fi
 
 readings_db=${FARM_READINGS_DB:-results/readings.sqlite}
 readings=(reading_targets reading_targets_ten_seeds reading_episode_updates
@@ -85,12 +81,8 @@ for sweep in paper_faithful_ablation paper_faithful_generalization paper_faithfu
     paper_faithful_ablation_ten_seeds paper_faithful_comparison_ten_seeds; do
     "$farm" run "experiments/$sweep.json" --db "$faithful_db" "$@"
 done
-# The paper-faithful Fig. 3: (a) algorithms, (b) arm sets, (c) difficulties; and the
-# comparison's figures (SAC's among them).
-"$farm" plot --db "$faithful_db" --sweep paper_faithful_comparison --out results/figures/paper_faithful \
-    --fig3-panels paper_faithful_comparison,paper_faithful_ablation,paper_faithful_generalization > /dev/null
 scripts/readings_tables.sh "$faithful_db" "$readings_db" > results/readings_tables.md
-echo "wrote results/figures/paper_faithful/ and results/readings_tables.md"
+echo "wrote results/readings_tables.md"
 
 # C3 from stored held-out evaluations: the three generalisation sweeps (the first
 # reading's with PPO beside APPO: ten PPO jobs to run, the other twenty are the first
@@ -108,6 +100,9 @@ done
 twenty_db=${FARM_TWENTY_SEEDS_DB:-results/paper_twenty_seeds.sqlite}
 "$farm" merge --into "$twenty_db" --sweep paper_comparison_ten_seeds "$db"
 "$farm" run experiments/paper_comparison_twenty_seeds.json --db "$twenty_db" "$@"
+
+# Every figure and the HTML report, from the stores above.
+scripts/figures.sh
 
 # The reading × claim verdicts, decided by `farm verdicts`' one rule from the stores above
 # (the claims file names them by their default paths).
