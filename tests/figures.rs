@@ -325,6 +325,36 @@ fn the_html_report_is_one_self_contained_page_with_every_figure() {
     for group in GROUPS {
         assert!(page.contains(group), "{group} missing");
     }
+    // Headers in words, not the store's column names; variances as "1.47 M".
+    for (plain, internal) in [
+        ("<th>last-100 return</th>", "<th>last100_mean</th>"),
+        ("<th>last-100 variance</th>", "<th>last100_var</th>"),
+        ("<th>evaluation steps</th>", "<th>eval_steps</th>"),
+    ] {
+        assert!(page.contains(plain) && !page.contains(internal), "{plain}");
+    }
+    assert!(page.contains(" M</td>"), "variances in millions");
+    // P(X > Y) once per pair: no row is another's mirror.
+    let section = page
+        .split("Probability of improvement")
+        .nth(1)
+        .and_then(|s| s.split("</table>").next())
+        .unwrap();
+    let pairs: Vec<(String, String)> = section
+        .split("<tr><td>")
+        .skip(1)
+        .map(|row| {
+            let cells: Vec<&str> = row.split("</td><td>").collect();
+            (cells[0].to_string(), cells[1].to_string())
+        })
+        .collect();
+    assert!(!pairs.is_empty());
+    for (x, y) in &pairs {
+        assert!(
+            !pairs.contains(&(y.clone(), x.clone())),
+            "{x} against {y} is listed both ways"
+        );
+    }
     // Nothing is fetched: no external scripts, styles, images or fonts.
     for reference in ["src=\"http", "href=\"http", "<link", "url(http"] {
         assert!(!page.contains(reference), "the page loads {reference}");

@@ -257,7 +257,7 @@ pub fn sweep_figures(
     }
     if ppo.is_empty() && sac.is_empty() {
         skipped.push(format!(
-            "{sweep}: the diagnostics figures need jobs finished by a farm that records updates (schema 7)"
+            "{sweep}: no learner diagnostics figure: its runs finished before the farm recorded update diagnostics"
         ));
     }
     for (name, learner, groups) in [
