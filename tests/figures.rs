@@ -717,10 +717,10 @@ fn fig3_panels_draw_one_panel_per_sweep_in_order() {
     assert!(printed.contains("fig3_panels.svg"), "{printed}");
     let svg = std::fs::read_to_string(out.join("fig3_panels.svg")).unwrap();
     let a = svg
-        .find("(a) fixture, by variant, algorithm, env.difficulty")
+        .find("(a) by algorithm and difficulty")
         .expect("panel (a)");
     let b = svg
-        .find("(b) fixture, by variant, algorithm, env.difficulty")
+        .find("(b) by algorithm and difficulty")
         .expect("panel (b)");
     assert!(a < b);
     assert_eq!(

@@ -88,7 +88,7 @@ pub fn fig3_panels(
     options: &FigureOptions,
 ) -> Result<Figure, StoreError> {
     let mut drawn = Vec::new();
-    for (i, (sweep, jobs, dims)) in panels.iter().enumerate() {
+    for (i, (_, jobs, dims)) in panels.iter().enumerate() {
         let done: Vec<JobRow> = jobs
             .iter()
             .filter(|j| j.status == "done")
@@ -107,23 +107,38 @@ pub fn fig3_panels(
                     .next()
                     .is_some_and(|first| values.any(|v| v != first))
             })
-            .map(String::as_str)
+            .map(|d| dimension_words(d))
             .collect();
-        let by = if varying.is_empty() {
-            "one group".to_string()
-        } else {
-            format!("by {}", varying.join(", "))
+        let mut words: Vec<&str> = Vec::new();
+        for w in varying {
+            if !words.contains(&w) {
+                words.push(w);
+            }
+        }
+        let by = match words.as_slice() {
+            [] => "one group".to_string(),
+            [one] => format!("by {one}"),
+            [rest @ .., last] => format!("by {} and {last}", rest.join(", ")),
         };
-        drawn.push((
-            format!("({letter}) {sweep}, {by}"),
-            curve_groups(store, &groups)?,
-        ));
+        drawn.push((format!("({letter}) {by}"), curve_groups(store, &groups)?));
     }
     Ok(Figure::new(
         "fig3_panels",
         "Episode return during training".to_string(),
         |title| curves::render_panels(title, &drawn, &options.curve_options()),
     ))
+}
+
+/// A grouping dimension in words, for captions ("appo.arms" is "arm set"); the variant
+/// and the algorithm are both "algorithm", since a variant is a way of running one.
+pub fn dimension_words(dimension: &str) -> &str {
+    match dimension {
+        "variant" | "algorithm" => "algorithm",
+        "appo.arms" => "arm set",
+        "env.difficulty" => "difficulty",
+        "seed" => "seed",
+        other => other,
+    }
 }
 
 /// The width in inches figure `name` (its file stem) is meant to be printed at: two
