@@ -369,6 +369,7 @@ fn stores_before_schema_5_get_the_same_best_windows() {
         "ALTER TABLE summaries DROP COLUMN best100_success;
          ALTER TABLE jobs DROP COLUMN numerics;
          DROP TABLE updates;
+         DROP TABLE held_out_episodes;
          DELETE FROM _sqlx_migrations WHERE version >= 5;",
     );
     assert!(old.success(), "sqlite3 failed");
