@@ -100,6 +100,9 @@ done
 twenty_db=${FARM_TWENTY_SEEDS_DB:-results/paper_twenty_seeds.sqlite}
 "$farm" merge --into "$twenty_db" --sweep paper_comparison_ten_seeds "$db"
 "$farm" run experiments/paper_comparison_twenty_seeds.json --db "$twenty_db" "$@"
+# The paper-faithful reading with PPO's target_kl back on (issue 35), in a store of its own.
+fixes_db=${FARM_PAPER_FAITHFUL_FIXES_DB:-results/paper_faithful_fixes.sqlite}
+"$farm" run experiments/paper_faithful_target_kl.json --db "$fixes_db" "$@"
 
 # Every figure and the HTML report, from the stores above.
 scripts/figures.sh
