@@ -50,6 +50,23 @@ fn fixture() -> &'static Path {
     })
 }
 
+/// `farm plot --db DB --out OUT EXTRA…`, which must succeed; its stdout.
+fn plot(db: &Path, out: &Path, extra: &[&str]) -> String {
+    farm(
+        &[
+            &[
+                "plot",
+                "--db",
+                db.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            extra,
+        ]
+        .concat(),
+    )
+}
+
 fn dir_of(db: &Path, name: &str) -> PathBuf {
     let dir = db.parent().unwrap().join(name);
     let _ = std::fs::remove_dir_all(&dir);
@@ -69,13 +86,7 @@ const FIGURES: [&str; 6] = [
 fn plot_writes_every_figure_as_valid_svg_and_png_with_the_groups_in_the_legends() {
     let db = fixture();
     let out = dir_of(db, "figures");
-    let printed = farm(&[
-        "plot",
-        "--db",
-        db.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let printed = plot(db, &out, &[]);
     assert!(!printed.contains("skipped"), "{printed}");
     for name in FIGURES {
         let svg = std::fs::read_to_string(out.join("fixture").join(format!("{name}.svg")))
@@ -141,13 +152,7 @@ fn plot_writes_every_figure_as_valid_svg_and_png_with_the_groups_in_the_legends(
 
     // The same store gives the same files, byte for byte.
     let again = dir_of(db, "figures-again");
-    farm(&[
-        "plot",
-        "--db",
-        db.to_str().unwrap(),
-        "--out",
-        again.to_str().unwrap(),
-    ]);
+    plot(db, &again, &[]);
     for name in FIGURES {
         for ext in ["svg", "png"] {
             let file = format!("fixture/{name}.{ext}");
@@ -430,15 +435,7 @@ fn png_text_is_drawn_with_the_bundled_font_and_intervals_carry_their_confidence(
 
     let db = fixture();
     let out = dir_of(db, "figures-90");
-    farm(&[
-        "plot",
-        "--db",
-        db.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--confidence",
-        "0.9",
-    ]);
+    plot(db, &out, &["--confidence", "0.9"]);
     let curves = std::fs::read_to_string(out.join("fixture/fig3_reward_curves.svg")).unwrap();
     assert!(
         curves.contains("90 % bootstrap band"),
@@ -621,13 +618,7 @@ fn fig4_panels(svg: &str) -> Vec<(String, Vec<String>)> {
 fn fig4_panels_are_each_difficultys_own_layouts() {
     let db = fixture();
     let out = dir_of(db, "figures-fig4");
-    farm(&[
-        "plot",
-        "--db",
-        db.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    plot(db, &out, &[]);
     let svg = std::fs::read_to_string(out.join("fixture/fig4_trajectories.svg")).unwrap();
     let panels = fig4_panels(&svg);
     assert_eq!(panels.len(), 8, "{panels:?}");
@@ -750,24 +741,17 @@ fn fig3_panels_draw_one_panel_per_sweep_in_order() {
 fn every_figure_has_readable_text_at_print_size() {
     let db = fixture();
     let out = dir_of(db, "figures-text");
-    farm(&[
-        "plot",
-        "--db",
-        db.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    farm(&[
-        "plot",
-        "--db",
-        db.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--sweep",
-        "fixture",
-        "--fig3-panels",
-        "fixture,fixture,fixture",
-    ]);
+    plot(db, &out, &[]);
+    plot(
+        db,
+        &out,
+        &[
+            "--sweep",
+            "fixture",
+            "--fig3-panels",
+            "fixture,fixture,fixture",
+        ],
+    );
     let mut svgs: Vec<PathBuf> = Vec::new();
     let mut stack = vec![out.clone()];
     while let Some(dir) = stack.pop() {

@@ -87,11 +87,7 @@ fn held_out_score(
     offset: u64,
 ) -> Result<Option<WindowScore>> {
     let layout_seed = job.seed as u64 + offset;
-    let episodes: Vec<_> = store
-        .held_out_episodes(&job.key)?
-        .into_iter()
-        .filter(|e| e.layout_seed == layout_seed)
-        .collect();
+    let episodes = store.held_out_evaluation(&job.key, layout_seed)?;
     if episodes.is_empty() {
         bail!(UsageError(format!(
             "job {} has no stored held-out evaluation on layout seed {layout_seed} (its seed + {offset}): `farm eval --db STORE --sweep SWEEP --held-out {offset} --store` evaluates and stores them",

@@ -276,11 +276,7 @@ fn run_sweep(args: &EvalArgs, sweep: &str) -> Result<()> {
         let mut todo = Vec::new();
         for job in batch {
             let layout_seed = job.seed as u64 + offset;
-            let held: Vec<_> = store
-                .held_out_episodes(&job.key)?
-                .into_iter()
-                .filter(|e| e.layout_seed == layout_seed)
-                .collect();
+            let held = store.held_out_evaluation(&job.key, layout_seed)?;
             if args.store && held.len() == args.episodes {
                 skipped += 1;
                 continue;

@@ -259,7 +259,7 @@ fn write_markdown(
     for c in cells {
         writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {} {} {} | {} | {} | {} [{}, {}] | {:.4} | {} | {:.4} | **{}** |",
+            "| {} | {} | {} | {} | {} | {} {} {} | {} | {} | {} | {:.4} | {} | {:.4} | **{}** |",
             c.reading,
             c.claim,
             c.sweep,
@@ -270,9 +270,7 @@ fn write_markdown(
             c.y,
             c.pairs,
             c.x_wins,
-            number(c.effect, c.measure),
-            number(c.low, c.measure),
-            number(c.high, c.measure),
+            effect(c),
             c.p,
             c.family,
             c.p_holm,
@@ -320,13 +318,11 @@ fn write_matrix(out: &mut impl Write, cells: &[Cell]) -> Result<()> {
                     .filter(|c| c.reading == reading && c.claim == *claim)
                     .map(|c| {
                         format!(
-                            "**{}**: {} − {} {} [{}, {}], {}",
+                            "**{}**: {} − {} {}, {}",
                             c.verdict,
                             c.x,
                             c.y,
-                            number(c.effect, c.measure),
-                            number(c.low, c.measure),
-                            number(c.high, c.measure),
+                            effect(c),
                             c.pairs
                         )
                     })
@@ -350,6 +346,16 @@ fn p_of(c: &Comparison, measure: verdicts::Measure) -> crate::report::stats::PVa
 /// Pairs in which X's measure is the higher.
 fn wins(c: &Comparison, measure: verdicts::Measure) -> usize {
     c.x_ahead[measure.index()]
+}
+
+/// A cell's X − Y with its interval, "+182 [+59, +301]".
+fn effect(c: &Cell) -> String {
+    format!(
+        "{} [{}, {}]",
+        number(c.effect, c.measure),
+        number(c.low, c.measure),
+        number(c.high, c.measure)
+    )
 }
 
 /// A value as the table shows it: returns whole, rates to two places, variances in

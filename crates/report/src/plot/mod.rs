@@ -136,7 +136,6 @@ pub fn dimension_words(dimension: &str) -> &str {
         "variant" | "algorithm" => "algorithm",
         "appo.arms" => "arm set",
         "env.difficulty" => "difficulty",
-        "seed" => "seed",
         other => other,
     }
 }

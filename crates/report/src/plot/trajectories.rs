@@ -31,11 +31,6 @@ pub fn outcome_style(outcome: Outcome) -> (&'static str, &'static str, &'static 
     }
 }
 
-/// A path's colour by outcome.
-pub fn outcome_colour(outcome: Outcome) -> &'static str {
-    outcome_style(outcome).0
-}
-
 /// Panels per row.
 const COLUMNS: usize = 2;
 
@@ -181,29 +176,28 @@ pub fn render(title: &str, panels: &[TrajectoryPanel]) -> String {
 
 /// One panel, `width` px wide, its top-left corner at (0, 0).
 fn draw_panel(canvas: &mut Canvas, panel: &TrajectoryPanel, width: f64) {
-    let (x0, y0) = (0.0, 0.0);
     let site = &panel.trajectories[0].site;
     let [w, h] = site.size;
     let height = width * h / w.max(1e-9);
     canvas.text(
-        x0,
-        y0 + svg::LABEL,
+        0.0,
+        svg::LABEL,
         svg::LABEL,
         "start",
         "#1d3557",
         &format!("{} · seed {}", panel.group, panel.seed),
     );
     canvas.text(
-        x0,
-        y0 + 2.0 * svg::LABEL + 4.0,
+        0.0,
+        2.0 * svg::LABEL + 4.0,
         svg::TICK,
         "start",
         "#444",
         &panel.layout,
     );
-    let top = y0 + 2.0 * (svg::LABEL + 4.0) + 8.0;
-    let axes = Axes::new((x0, top, width, height), (0.0, w), (0.0, h));
-    canvas.rect(x0, top, width, height, "#f3f8fb");
+    let top = 2.0 * (svg::LABEL + 4.0) + 8.0;
+    let axes = Axes::new((0.0, top, width, height), (0.0, w), (0.0, h));
+    canvas.rect(0.0, top, width, height, "#f3f8fb");
     axes.draw(canvas, "x (m)", "y (m)", true);
     let metres = |r: f64| r * width / (axes.x.domain.1 - axes.x.domain.0);
     for o in &site.obstacles {
@@ -292,7 +286,7 @@ fn draw_panel(canvas: &mut Canvas, panel: &TrajectoryPanel, width: f64) {
             path_caption(t)
         };
         canvas.text(
-            x0,
+            0.0,
             top + height + svg::X_LABEL_DROP + 8.0 + (svg::TICK + 4.0) * (i as f64 + 1.0),
             svg::TICK,
             "start",

@@ -54,6 +54,20 @@ impl Store {
             .collect()
     }
 
+    /// The job's held-out evaluation on layouts from `layout_seed`, in episode order
+    /// (empty if it has none).
+    pub fn held_out_evaluation(
+        &self,
+        key: &str,
+        layout_seed: u64,
+    ) -> Result<Vec<HeldOutEpisode>, StoreError> {
+        Ok(self
+            .held_out_episodes(key)?
+            .into_iter()
+            .filter(|e| e.layout_seed == layout_seed)
+            .collect())
+    }
+
     /// Stores one held-out evaluation of the done job `key` on layouts from
     /// `layout_seed`, made by this farm's numerics revision, in one transaction. A job holds one evaluation per layout seed: the
     /// same rows again are no change, other rows for that seed are refused (evaluations
