@@ -370,6 +370,8 @@ fn stores_before_schema_5_get_the_same_best_windows() {
          ALTER TABLE jobs DROP COLUMN numerics;
          DROP TABLE updates;
          DROP TABLE held_out_episodes;
+         DROP TABLE pauses;
+         DROP TABLE trial_budgets;
          DELETE FROM _sqlx_migrations WHERE version >= 5;",
     );
     assert!(old.success(), "sqlite3 failed");

@@ -173,6 +173,12 @@ fn absolute(path: &Path) -> Result<PathBuf> {
 
 pub fn slurm(args: &SlurmArgs) -> Result<()> {
     let (manifest, jobs, _) = super::common::load_manifest(&args.manifest)?;
+    if manifest.search.is_some() {
+        bail!(UsageError(format!(
+            "{} is a search: its rungs are barriers that need every trial's score in one store, so it does not run as a job array yet; run it with `farm run` on one machine (docs/MANIFEST.md, Searches)",
+            args.manifest.display()
+        )));
+    }
     if args.shards == 0 {
         bail!(UsageError("--shards must be at least 1".into()));
     }

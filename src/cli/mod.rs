@@ -27,6 +27,7 @@ pub mod plot_cmd;
 pub mod report_cmd;
 mod reporter;
 pub mod run_cmd;
+mod search_view;
 pub mod train_cmd;
 mod verdicts_cmd;
 mod verify_cmd;

@@ -61,6 +61,11 @@ pub struct ReportArgs {
     /// α, mean Q, …), averaged over the group's runs.
     #[arg(long, visible_alias = "updates")]
     diagnostics: bool,
+    /// For a search sweep: its rungs, every trial (its values, the budget it got, where it
+    /// stopped, its score), the winner, and the compute spent against the full grid of
+    /// the same trials. Markdown or CSV only.
+    #[arg(long)]
+    search: bool,
     #[command(flatten)]
     bootstrap: BootstrapArgs,
     /// Also write one self-contained HTML page (manifest, tables, statistics, figures).
@@ -175,6 +180,9 @@ pub fn status(args: &StatusArgs) -> Result<()> {
                 "  throughput {rate:.0} env steps/s overall; {per_job:.1} s per job; {left} left {worker}, {wall}",
             )?;
         }
+        if let Some(search) = super::search_view::view(&store, &sweep)? {
+            search.status_lines(&mut out)?;
+        }
         let checkpoints = super::common::checkpoint_dir(&args.db);
         for job in jobs.iter().filter(|j| j.status == "running") {
             let age = std::fs::metadata(crate::farm::checkpoint::path(&checkpoints, &job.key))
@@ -234,6 +242,38 @@ pub fn status(args: &StatusArgs) -> Result<()> {
     Ok(())
 }
 
+/// `farm report --search`: every chosen sweep that is a search, or an error naming the
+/// sweeps when none is.
+fn search_report(store: &crate::farm::store::Store, args: &ReportArgs) -> Result<()> {
+    if args.format == Format::Json {
+        anyhow::bail!(super::UsageError(
+            "--search writes Markdown or CSV: drop --format json".into()
+        ));
+    }
+    let mut out = std::io::stdout().lock();
+    let mut any = false;
+    for sweep in chosen_sweeps(store, &args.db, &args.sweep)? {
+        if let Some(search) = super::search_view::view(store, &sweep)? {
+            if any {
+                writeln!(out)?;
+            }
+            search.report(&sweep, &mut out, args.format == Format::Md)?;
+            any = true;
+        }
+    }
+    if !any {
+        anyhow::bail!(super::UsageError(format!(
+            "no search sweep in {}{}: --search reports manifests with a `search` section",
+            args.db.display(),
+            args.sweep
+                .as_deref()
+                .map(|s| format!(" named {s}"))
+                .unwrap_or_default()
+        )));
+    }
+    Ok(())
+}
+
 /// The diagnostics columns of each learner's table, after sweep, group, runs and
 /// updates per run (the counters per record are left out).
 const PPO_DIAGNOSTICS: [&str; 10] = [
@@ -263,6 +303,9 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         super::output::check_output(path, Some(&args.db))?;
     }
     let store = open_existing(&args.db)?;
+    if args.search {
+        return search_report(&store, args);
+    }
     let bootstrap = args.bootstrap.bootstrap()?;
     let mut rows: Vec<GroupRow> = Vec::new();
     let mut group_stats: Vec<StatisticsRow> = Vec::new();

@@ -158,6 +158,14 @@ impl Reporter {
                     &key[..12]
                 ));
             }
+            RunEvent::JobPaused { key, episodes } => {
+                self.progress.remove(&key);
+                let label = self.close(&key);
+                self.line(format!(
+                    "farm: trial {label} ({}) paused after episode {episodes}, its rung's budget",
+                    &key[..12]
+                ));
+            }
             RunEvent::JobResumed { key, episodes } => {
                 let label = self.running.get(&key).map_or("", |r| r.0.as_str());
                 self.line(format!(

@@ -126,6 +126,21 @@ pub fn run(args: &RunArgs) -> Result<()> {
         )));
     }
     let (manifest, jobs, text) = super::common::load_manifest(&args.manifest)?;
+    let search = manifest
+        .search_plan()
+        .map_err(|e| super::UsageError(format!("{}: {e}", args.manifest.display())))?;
+    if search.is_some() {
+        if args.checkpoint_every.0.is_none() {
+            bail!(super::UsageError(
+                "a search pauses its trials at checkpoints and continues the promoted ones from them: run it without `--checkpoint-every off`".into()
+            ));
+        }
+        if args.shard.is_some() {
+            bail!(super::UsageError(
+                "a search's rungs are barriers that need every trial's score, so it runs in one store: drop --shard (several `farm run` processes on one machine share a store and its rungs)".into()
+            ));
+        }
+    }
     let store = super::common::open_for_writing(&args.db)?;
     init_logging(&args.db)?;
     tracing::info!(sweep = %manifest.name, jobs = jobs.len(), db = %args.db.display(), "run started");
@@ -203,18 +218,24 @@ pub fn run(args: &RunArgs) -> Result<()> {
     options.forward_records = live.is_some();
     let started = Instant::now();
     let mut reporter = super::reporter::Reporter::new(total, before.done, args.quiet);
-    let stats = runner::run(
-        &store,
-        &manifest.name,
-        &options,
-        stop.clone(),
-        &mut |event| {
-            if let Some(live) = &mut live {
-                live.observe(&event);
-            }
-            reporter.report(event)
-        },
-    )?;
+    let mut run_pool = |store: &Store| {
+        runner::run(
+            store,
+            &manifest.name,
+            &options,
+            stop.clone(),
+            &mut |event| {
+                if let Some(live) = &mut live {
+                    live.observe(&event);
+                }
+                reporter.report(event)
+            },
+        )
+    };
+    let stats = match &search {
+        None => run_pool(&store)?,
+        Some(plan) => run_search(&store, &manifest.name, plan, &stop, &mut run_pool)?,
+    };
     reporter.finish();
     let after = store.counts(&manifest.name, args.shard)?;
     let wall = started.elapsed().as_secs_f64();
@@ -257,6 +278,55 @@ pub fn run(args: &RunArgs) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+/// Runs a search rung by rung: sets every trial's budget from the decisions the store's
+/// rows give, runs what may run, and decides again, until every bracket's last rung is
+/// decided, a stop is asked, or nothing is left that this process can run (trials
+/// running in another process).
+fn run_search(
+    store: &Store,
+    sweep: &str,
+    plan: &crate::farm::manifest::SearchPlan,
+    stop: &AtomicBool,
+    run_pool: &mut dyn FnMut(&Store) -> Result<runner::RunStats, crate::farm::store::StoreError>,
+) -> Result<runner::RunStats> {
+    use crate::farm::search;
+    let mut total = runner::RunStats::default();
+    loop {
+        let (decisions, progress) = search::read_decisions(store, sweep, plan)?;
+        let budgets: Vec<(String, u64)> = plan
+            .jobs
+            .iter()
+            .zip(&decisions.targets)
+            .map(|(job, &budget)| (job.key.clone(), budget))
+            .collect();
+        store.set_trial_budgets(sweep, plan.search.budget, &budgets)?;
+        for rung in decisions.rungs.iter().filter(|r| r.decided) {
+            tracing::info!(
+                bracket = rung.bracket,
+                rung = rung.index,
+                budget = rung.budget,
+                trials = rung.trials.len(),
+                promoted = rung.promoted,
+                "rung decided"
+            );
+        }
+        if decisions.finished(&plan.brackets) || search::runnable(&decisions, &progress).is_empty()
+        {
+            return Ok(total);
+        }
+        let stats = run_pool(store)?;
+        total.finished += stats.finished;
+        total.failed += stats.failed;
+        total.released += stats.released;
+        total.paused += stats.paused;
+        total.deferred += stats.deferred;
+        total.store_seconds += stats.store_seconds;
+        if stop.load(Ordering::SeqCst) || stats.finished + stats.failed + stats.paused == 0 {
+            return Ok(total);
+        }
+    }
 }
 
 /// Removes the checkpoint temporaries that writers killed mid-write left (in the store's

@@ -28,6 +28,8 @@ pub enum Purpose {
     Trajectory = 7,
     /// The bandit's own draws: its first-round order and the random-clip control's choices.
     Bandit = 8,
+    /// A search's trials: the values each trial's config takes (from the search seed).
+    Search = 9,
 }
 
 /// The stream for `purpose` under `seed`.

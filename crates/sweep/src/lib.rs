@@ -16,6 +16,7 @@ pub mod audit;
 pub mod checkpoint;
 pub mod manifest;
 pub mod runner;
+pub mod search;
 pub mod shard;
 pub mod slurm;
 pub mod store;

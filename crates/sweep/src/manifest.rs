@@ -18,6 +18,7 @@
 
 use crate::algo::{LEARNER_SECTIONS, RunConfig};
 use crate::config::ConfigError;
+use crate::search::{Bracket, BudgetUnit, Search, Trial};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -91,6 +92,26 @@ pub struct Manifest {
     /// grid's product is checked before anything is allocated for it.
     #[serde(default = "default_max_jobs")]
     pub max_jobs: u64,
+    /// An adaptive search instead of a grid: trials drawn from a space, stopped early by
+    /// successive halving or Hyperband (`search.rs`, docs/MANIFEST.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub search: Option<Search>,
+}
+
+/// A search manifest's trials: the brackets, each trial's drawn values and its job (the
+/// jobs in trial order, as [`Manifest::expand`] returns them).
+#[derive(Debug, Clone)]
+pub struct SearchPlan {
+    /// The manifest's `search` section.
+    pub search: Search,
+    /// The full budget, in the search's unit.
+    pub max_budget: u64,
+    /// Its brackets (one for successive halving).
+    pub brackets: Vec<Bracket>,
+    /// Every trial, bracket by bracket.
+    pub trials: Vec<Trial>,
+    /// Each trial's job.
+    pub jobs: Vec<Job>,
 }
 
 /// How many jobs a manifest may expand to unless its `max_jobs` says otherwise.
@@ -154,8 +175,76 @@ impl Manifest {
         Ok(manifest)
     }
 
+    /// A search manifest's trials and their jobs (`None` for a grid manifest).
+    pub fn search_plan(&self) -> Result<Option<SearchPlan>, ConfigError> {
+        let Some(search) = &self.search else {
+            return Ok(None);
+        };
+        if !self.grid.is_empty() || !self.variants.is_empty() || !self.include_base {
+            return Err(ConfigError::new(
+                "search",
+                "a search draws its trials from `search.space`, so its manifest has no `grid`, `variants` or `include_base`: put a grid axis into the space as a `choice`, or run the grid as a manifest of its own",
+            ));
+        }
+        let base = RunConfig::resolve(&self.base)?;
+        let max_budget = match search.budget {
+            BudgetUnit::Episodes => base.budget.episodes,
+            BudgetUnit::EnvSteps => base.budget.env_steps,
+        };
+        search.validate(max_budget)?;
+        let max_budget = max_budget.expect("validated");
+        let brackets = search.brackets(max_budget);
+        let total: usize = brackets.iter().map(|b| b.trials).sum();
+        if total as u64 > self.max_jobs {
+            return Err(ConfigError::new(
+                "search.method",
+                format!(
+                    "the search draws {total} trials, more than max_jobs = {}",
+                    self.max_jobs
+                ),
+            ));
+        }
+        let mut jobs: Vec<Job> = Vec::with_capacity(total);
+        let mut seen = std::collections::BTreeSet::new();
+        let trials = search.draw(&brackets, |values| {
+            let config = RunConfig::resolve(&Search::apply(&self.base, values)).map_err(|e| {
+                ConfigError::new(
+                    e.path.clone(),
+                    format!(
+                        "{} (in trial {}{})",
+                        e.message,
+                        jobs.len(),
+                        describe(values)
+                    ),
+                )
+            })?;
+            let key = job_key(&config);
+            if !seen.insert(key.clone()) {
+                return Ok(false);
+            }
+            jobs.push(Job {
+                key,
+                variant: None,
+                axes: values.clone(),
+                config,
+            });
+            Ok(true)
+        })?;
+        Ok(Some(SearchPlan {
+            search: search.clone(),
+            max_budget,
+            brackets,
+            trials,
+            jobs,
+        }))
+    }
+
     /// Expands into jobs, in a deterministic order; every job is resolved and validated.
+    /// A search manifest's jobs are its trials ([`Manifest::search_plan`]).
     pub fn expand(&self) -> Result<Vec<Job>, ConfigError> {
+        if let Some(plan) = self.search_plan()? {
+            return Ok(plan.jobs);
+        }
         // (variant, JSON path of its grid, the grid it is crossed with)
         let mut groups: Vec<(Option<&Variant>, String, BTreeMap<String, Axis>)> = Vec::new();
         if self.include_base {

@@ -15,8 +15,9 @@ use super::checkpoint::{self, Checkpoint};
 use super::shard::Shard;
 use super::store::{Claim, Store, StoreError, Summary};
 use crate::algo::{self, Checkpoints, EpisodeRecord, LearnerState, TrainEvent};
+use crate::search::BudgetUnit;
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 use std::collections::BTreeSet;
 use std::ops::ControlFlow;
 use std::panic::AssertUnwindSafe;
@@ -98,6 +99,11 @@ enum WorkerEvent {
     Stopped {
         key: String,
     },
+    Paused {
+        key: String,
+        episodes: u64,
+        env_steps: u64,
+    },
     Resumed {
         key: String,
         episodes: u64,
@@ -157,6 +163,14 @@ pub enum RunEvent {
         /// Why.
         reason: String,
     },
+    /// A search's trial used the budget its rung allows and waits at a checkpoint for the
+    /// rung's decision.
+    JobPaused {
+        /// Job key.
+        key: String,
+        /// Episodes it finished.
+        episodes: u64,
+    },
     /// A job continues from its checkpoint.
     JobResumed {
         /// Job key.
@@ -182,6 +196,8 @@ pub struct RunStats {
     pub failed: u64,
     /// Jobs interrupted and given back (Ctrl-C).
     pub released: u64,
+    /// Search trials paused at their rung's budget.
+    pub paused: u64,
     /// Jobs left pending because they need more memory than this process may take.
     pub deferred: u64,
     /// Wall time spent in store calls (claims, writes, heartbeats): the farm's overhead.
@@ -325,6 +341,19 @@ pub fn run(
                         stats.released += 1;
                         tracing::info!(job = %key, "stopped; released to be redone");
                     }
+                    WorkerEvent::Paused {
+                        key,
+                        episodes,
+                        env_steps,
+                    } => {
+                        timed(&mut stats.store_seconds, || {
+                            store.pause(&key, episodes, env_steps)
+                        })?;
+                        running.remove(&key);
+                        stats.paused += 1;
+                        tracing::info!(job = %key, episodes, env_steps, "paused at its rung's budget");
+                        report(RunEvent::JobPaused { key, episodes });
+                    }
                     WorkerEvent::Train { .. }
                     | WorkerEvent::Resumed { .. }
                     | WorkerEvent::CheckpointRefused { .. } => unreachable!("handled above"),
@@ -376,11 +405,30 @@ struct JobCheckpoints<'a> {
     last: Instant,
     started: Instant,
     wall_before: f64,
+    /// A search trial's rung budget: past it, the run pauses at its next checkpoint.
+    stop_after: Option<(BudgetUnit, u64)>,
+    /// (episodes finished, env steps at the last one's end), kept by the sink.
+    progress: &'a Cell<(u64, u64)>,
+    /// Set when the run stops because it used its rung's budget.
+    paused: &'a Cell<bool>,
+}
+
+impl JobCheckpoints<'_> {
+    fn budget_used(&self) -> bool {
+        let (episodes, env_steps) = self.progress.get();
+        match self.stop_after {
+            Some((BudgetUnit::Episodes, budget)) => episodes >= budget,
+            Some((BudgetUnit::EnvSteps, budget)) => env_steps >= budget,
+            None => false,
+        }
+    }
 }
 
 impl Checkpoints for JobCheckpoints<'_> {
     fn due(&mut self) -> bool {
-        self.stop.load(Ordering::SeqCst) || self.last.elapsed() >= self.options.every
+        self.stop.load(Ordering::SeqCst)
+            || self.last.elapsed() >= self.options.every
+            || self.budget_used()
     }
 
     fn save(&mut self, state: LearnerState) -> ControlFlow<()> {
@@ -403,7 +451,10 @@ impl Checkpoints for JobCheckpoints<'_> {
             Err(e) => tracing::warn!(job = %self.key, "could not write a checkpoint: {e}"),
         }
         self.last = Instant::now();
-        if self.stop.load(Ordering::SeqCst) {
+        if self.budget_used() {
+            self.paused.set(true);
+            ControlFlow::Break(())
+        } else if self.stop.load(Ordering::SeqCst) {
             ControlFlow::Break(())
         } else {
             ControlFlow::Continue(())
@@ -472,8 +523,13 @@ fn run_job(
         }
     }));
     let event = match result {
-        Ok((Ok(outcome), _, _)) if outcome.stopped => WorkerEvent::Stopped { key },
-        Ok((Ok(outcome), episodes, wall_before)) => WorkerEvent::Finished {
+        Ok((Ok(outcome), episodes, _, true)) if outcome.stopped => WorkerEvent::Paused {
+            key,
+            episodes: episodes.len() as u64,
+            env_steps: episodes.last().map_or(0, |e| e.env_steps),
+        },
+        Ok((Ok(outcome), ..)) if outcome.stopped => WorkerEvent::Stopped { key },
+        Ok((Ok(outcome), episodes, wall_before, _)) => WorkerEvent::Finished {
             summary: Summary::of(
                 &episodes,
                 outcome.env_steps,
@@ -503,7 +559,8 @@ fn run_job(
 }
 
 /// One training attempt of `claim`'s job, from `resume` if given: its result, every
-/// episode of the run (the checkpoint's included) and the wall time before this attempt.
+/// episode of the run (the checkpoint's included), the wall time before this attempt, and
+/// whether it paused at its rung's budget.
 /// The checkpoint's events are sent again just before the resumed run's first event (or
 /// at its end), so a state the learner refuses has sent nothing.
 fn train_job(
@@ -517,13 +574,24 @@ fn train_job(
     Result<algo::TrainOutcome, algo::TrainError>,
     Vec<EpisodeRecord>,
     f64,
+    bool,
 ) {
     let key = &claim.key;
     let mut episodes: Vec<EpisodeRecord> = Vec::new();
     let history = RefCell::new(Vec::new());
+    let progress = Cell::new((0, 0));
+    let paused = Cell::new(false);
     let (state, mut pending, wall_before) = match resume {
         Some(c) => {
             let resumed_at = c.state.episodes();
+            if let Some(TrainEvent::EpisodeFinished(e)) = c
+                .events
+                .iter()
+                .rev()
+                .find(|e| matches!(e, TrainEvent::EpisodeFinished(_)))
+            {
+                progress.set((e.index + 1, e.env_steps));
+            }
             *history.borrow_mut() = c.events.clone();
             (Some(c.state), Some((c.events, resumed_at)), c.wall_seconds)
         }
@@ -551,6 +619,7 @@ fn train_job(
         let mut sink = |event: TrainEvent| {
             replay(&mut episodes);
             if let TrainEvent::EpisodeFinished(e) = &event {
+                progress.set((e.index + 1, e.env_steps));
                 episodes.push(e.clone());
             }
             if checkpoints.is_some() {
@@ -583,6 +652,9 @@ fn train_job(
                     last: Instant::now(),
                     started,
                     wall_before,
+                    stop_after: claim.stop_after,
+                    progress: &progress,
+                    paused: &paused,
                 },
             ),
             None => algo::train_resumable(&claim.config, None, &mut sink, &mut algo::NoCheckpoints),
@@ -591,5 +663,5 @@ fn train_job(
     if result.is_ok() {
         replay(&mut episodes);
     }
-    (result, episodes, wall_before)
+    (result, episodes, wall_before, paused.get())
 }

@@ -5,6 +5,7 @@ use super::{Store, StoreError, now, owner_is_gone, text_hash};
 use crate::algo::RunConfig;
 use crate::env::EnvConfig;
 use crate::manifest::{Job, Manifest};
+use crate::search::BudgetUnit;
 use crate::shard::{Partition, Shard};
 use rayon::prelude::*;
 use sqlx::{Row, Sqlite, Transaction};
@@ -32,6 +33,9 @@ pub struct Claim {
     pub config: RunConfig,
     /// Attempts so far, this one included.
     pub attempts: i64,
+    /// For a search's trial: the budget its rung allows, where it pauses
+    /// ([`Store::pause`]) instead of running on to its config's budget.
+    pub stop_after: Option<(BudgetUnit, u64)>,
 }
 
 /// Jobs per INSERT statement of [`Store::register`]: 8 parameters each, well below
@@ -110,6 +114,7 @@ pub(super) async fn discard_partial(
         "DELETE FROM trajectories WHERE job = ?",
         "DELETE FROM policies WHERE job = ?",
         "DELETE FROM held_out_episodes WHERE job = ?",
+        "DELETE FROM pauses WHERE job = ?",
     ] {
         sqlx::query(statement).bind(key).execute(&mut **tx).await?;
     }
@@ -224,6 +229,9 @@ impl Store {
                             "SELECT j.key, s.position FROM sweep_jobs s JOIN jobs j ON j.key = s.key
                              WHERE s.sweep = ? AND s.position > ? AND j.status = 'pending'
                                  AND s.position % ? = ?
+                                 AND NOT EXISTS (SELECT 1 FROM pauses p JOIN trial_budgets t
+                                     ON t.key = p.job AND t.sweep = s.sweep WHERE p.job = j.key
+                                     AND (CASE t.unit WHEN 'episodes' THEN p.episodes ELSE p.env_steps END) >= t.budget)
                              ORDER BY s.position LIMIT 256",
                         )
                         .bind(sweep)
@@ -303,20 +311,35 @@ impl Store {
                 .fetch_one(&mut *tx)
                 .await?;
                 let (config, attempts): (String, i64) = (row.get(0), row.get(1));
+                let stop_after: Option<(String, i64)> =
+                    sqlx::query_as("SELECT unit, budget FROM trial_budgets WHERE sweep = ? AND key = ?")
+                        .bind(sweep)
+                        .bind(&key)
+                        .fetch_optional(&mut *tx)
+                        .await?;
                 tx.commit().await?;
-                Ok(Some((key, config, attempts)))
+                Ok(Some((key, config, attempts, stop_after)))
             })?;
         claimed
-            .map(|(key, config, attempts)| {
+            .map(|(key, config, attempts, stop_after)| {
                 let config: RunConfig =
                     serde_json::from_str(&config).map_err(|e| StoreError::Other {
                         path: self.path.clone(),
                         message: format!("job {key}: stored config does not parse: {e}"),
                     })?;
+                let stop_after = stop_after.map(|(unit, budget)| {
+                    let unit = if unit == "env_steps" {
+                        BudgetUnit::EnvSteps
+                    } else {
+                        BudgetUnit::Episodes
+                    };
+                    (unit, budget as u64)
+                });
                 Ok(Claim {
                     key,
                     config,
                     attempts,
+                    stop_after,
                 })
             })
             .transpose()
@@ -364,6 +387,57 @@ impl Store {
             .bind(key)
             .execute(&mut *tx)
             .await?;
+            tx.commit().await
+        })
+    }
+
+    /// Pauses a search's trial that used the budget its rung allows: pending again, its
+    /// rows kept (the rung's score is read from them), how far it got recorded; its
+    /// checkpoint at that point is where it continues if promoted. Not claimed again
+    /// while its sweep's budget for it is no larger.
+    pub fn pause(&self, key: &str, episodes: u64, env_steps: u64) -> Result<(), StoreError> {
+        self.run(async {
+            let mut tx = self.pool.begin().await?;
+            sqlx::query(
+                "UPDATE jobs SET status = 'pending', owner = NULL, heartbeat = NULL WHERE key = ?",
+            )
+            .bind(key)
+            .execute(&mut *tx)
+            .await?;
+            sqlx::query(
+                "INSERT OR REPLACE INTO pauses (job, episodes, env_steps) VALUES (?, ?, ?)",
+            )
+            .bind(key)
+            .bind(episodes as i64)
+            .bind(env_steps as i64)
+            .execute(&mut *tx)
+            .await?;
+            tx.commit().await
+        })
+    }
+
+    /// Sets the budget each listed trial of search `sweep` may run to (in `unit`), in one
+    /// transaction.
+    pub fn set_trial_budgets(
+        &self,
+        sweep: &str,
+        unit: BudgetUnit,
+        budgets: &[(String, u64)],
+    ) -> Result<(), StoreError> {
+        self.run(async {
+            let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+            for (key, budget) in budgets {
+                sqlx::query(
+                    "INSERT INTO trial_budgets (sweep, key, unit, budget) VALUES (?, ?, ?, ?)
+                     ON CONFLICT(sweep, key) DO UPDATE SET unit = excluded.unit, budget = excluded.budget",
+                )
+                .bind(sweep)
+                .bind(key)
+                .bind(unit.as_str())
+                .bind(*budget as i64)
+                .execute(&mut *tx)
+                .await?;
+            }
             tx.commit().await
         })
     }

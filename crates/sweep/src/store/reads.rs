@@ -318,6 +318,31 @@ impl Store {
         })
     }
 
+    /// The paused jobs of `sweep` (a search's trials stopped at their rung's budget): key →
+    /// (episodes, env steps) they reached. None before schema 9.
+    pub fn pauses(
+        &self,
+        sweep: &str,
+    ) -> Result<std::collections::BTreeMap<String, (u64, u64)>, StoreError> {
+        if self.schema < 9 {
+            return Ok(Default::default());
+        }
+        self.run(
+            sqlx::query_as::<_, (String, i64, i64)>(
+                "SELECT p.job, p.episodes, p.env_steps FROM pauses p
+                 JOIN sweep_jobs s ON s.key = p.job JOIN jobs j ON j.key = p.job
+                 WHERE s.sweep = ? AND j.status = 'pending'",
+            )
+            .bind(sweep)
+            .fetch_all(&self.pool),
+        )
+        .map(|rows| {
+            rows.into_iter()
+                .map(|(k, e, s)| (k, (e as u64, s as u64)))
+                .collect()
+        })
+    }
+
     /// Names of the sweeps in the store, oldest first.
     pub fn sweeps(&self) -> Result<Vec<String>, StoreError> {
         self.run(

@@ -1,0 +1,295 @@
+//! What `farm status` and `farm report --search` show of a search: its rungs, every
+//! trial with the budget it got and where it stopped, the winner, and the compute spent
+//! against running every trial to the full budget.
+
+use crate::farm::manifest::{Manifest, SearchPlan};
+use crate::farm::search::{self, Decisions, Method, Progress};
+use crate::farm::store::Store;
+use anyhow::Result;
+use serde::Serialize;
+use serde_json::{Map, Value};
+use std::io::Write;
+
+/// A search sweep as the store holds it now.
+pub struct SearchView {
+    pub plan: SearchPlan,
+    pub decisions: Decisions,
+    pub progress: Vec<Progress>,
+    /// Units each trial has used (episodes or env steps stored).
+    pub spent: Vec<u64>,
+}
+
+/// The search of `sweep`, if its stored manifest has one.
+pub fn view(store: &Store, sweep: &str) -> Result<Option<SearchView>> {
+    let Some(text) = store.manifest(sweep)? else {
+        return Ok(None);
+    };
+    // A sweep registered by an older farm may not parse today: then it is no search.
+    let Ok(manifest) = Manifest::parse(&text) else {
+        return Ok(None);
+    };
+    let Some(plan) = manifest.search_plan()? else {
+        return Ok(None);
+    };
+    let (decisions, progress) = search::read_decisions(store, sweep, &plan)?;
+    let jobs: std::collections::BTreeMap<String, (i64, i64)> = store
+        .jobs(sweep)?
+        .into_iter()
+        .map(|j| (j.key, (j.episodes, j.env_steps)))
+        .collect();
+    let spent = plan
+        .jobs
+        .iter()
+        .map(|job| {
+            let (episodes, env_steps) = jobs.get(&job.key).copied().unwrap_or((0, 0));
+            match plan.search.budget {
+                search::BudgetUnit::Episodes => episodes as u64,
+                search::BudgetUnit::EnvSteps => env_steps as u64,
+            }
+        })
+        .collect();
+    Ok(Some(SearchView {
+        plan,
+        decisions,
+        progress,
+        spent,
+    }))
+}
+
+/// One rung of a bracket, as a table row.
+#[derive(Debug, Default, Serialize)]
+pub struct RungRow {
+    pub bracket: usize,
+    pub rung: usize,
+    pub budget: u64,
+    pub trials: usize,
+    pub reached: usize,
+    pub decided: bool,
+    pub promoted: usize,
+    pub best: Option<f64>,
+    pub best_trial: Option<usize>,
+}
+
+impl SearchView {
+    fn method(&self) -> String {
+        match &self.plan.search.method {
+            Method::SuccessiveHalving {
+                trials,
+                eta,
+                min_budget,
+            } => format!("successive halving, {trials} trials, η = {eta}, first rung {min_budget}"),
+            Method::Hyperband { eta, min_budget } => format!(
+                "Hyperband, {} brackets, {} trials, η = {eta}, smallest rung {min_budget}",
+                self.plan.brackets.len(),
+                self.plan.trials.len()
+            ),
+        }
+    }
+
+    fn unit(&self) -> &'static str {
+        self.plan.search.budget.as_str()
+    }
+
+    /// Every rung opened so far, and those not yet opened (no trials).
+    pub fn rungs(&self) -> Vec<RungRow> {
+        let mut rows = Vec::new();
+        for bracket in &self.plan.brackets {
+            for (index, (&budget, &size)) in bracket.budgets.iter().zip(&bracket.sizes).enumerate()
+            {
+                let opened = self
+                    .decisions
+                    .rungs
+                    .iter()
+                    .find(|r| r.bracket == bracket.index && r.index == index);
+                let row = match opened {
+                    Some(r) => {
+                        let best = r
+                            .trials
+                            .iter()
+                            .zip(&r.scores)
+                            .filter_map(|(&t, s)| s.map(|s| (t, s)))
+                            .next()
+                            .filter(|_| r.decided);
+                        RungRow {
+                            bracket: bracket.index,
+                            rung: index,
+                            budget,
+                            trials: r.trials.len(),
+                            reached: r.scores.iter().filter(|s| s.is_some()).count(),
+                            decided: r.decided,
+                            promoted: r.promoted,
+                            best: best.map(|b| b.1),
+                            best_trial: best.map(|b| b.0),
+                        }
+                    }
+                    None => RungRow {
+                        bracket: bracket.index,
+                        rung: index,
+                        budget,
+                        trials: size,
+                        ..RungRow::default()
+                    },
+                };
+                rows.push(row);
+            }
+        }
+        rows
+    }
+
+    /// One row per trial: its values, how far it ran, where it stopped and its last score.
+    pub fn trials(&self) -> Vec<Value> {
+        let winner = self.winner();
+        (0..self.plan.trials.len())
+            .map(|t| {
+                let mut row = Map::new();
+                row.insert("trial".into(), t.into());
+                row.insert("bracket".into(), self.plan.trials[t].bracket.into());
+                row.insert("key".into(), self.plan.jobs[t].key[..12].into());
+                for (path, value) in &self.plan.trials[t].values {
+                    row.insert(path.clone(), value.clone());
+                }
+                row.insert(self.unit().into(), self.spent[t].into());
+                let last = self
+                    .decisions
+                    .rungs
+                    .iter()
+                    .rev()
+                    .find_map(|r| r.trials.iter().position(|&x| x == t).map(|i| (r, i)));
+                let (rung, score) =
+                    last.map_or((None, None), |(r, i)| (Some(r.index), r.scores[i]));
+                let state = match (self.progress[t], last) {
+                    (Progress::Failed, _) => "failed".to_string(),
+                    _ if winner == Some(t) => "winner".to_string(),
+                    (Progress::Done, _) => "ran to the full budget".to_string(),
+                    (_, Some((r, i))) if r.decided && i >= r.promoted => {
+                        format!("stopped at rung {}", r.index)
+                    }
+                    (Progress::Paused { .. }, _) => "waiting for its rung".to_string(),
+                    _ => "to run".to_string(),
+                };
+                row.insert("rung".into(), rung.into());
+                row.insert("score".into(), score.into());
+                row.insert("state".into(), state.into());
+                Value::Object(row)
+            })
+            .collect()
+    }
+
+    pub fn winner(&self) -> Option<usize> {
+        let keys: Vec<String> = self.plan.jobs.iter().map(|j| j.key.clone()).collect();
+        self.decisions
+            .winner(&self.plan.brackets, &self.plan.search.metric, &keys)
+    }
+
+    /// (units spent, units a full run of every trial takes).
+    pub fn compute(&self) -> (u64, u64) {
+        (
+            self.spent.iter().sum(),
+            self.plan.max_budget * self.plan.trials.len() as u64,
+        )
+    }
+
+    /// `farm status`'s lines: one per rung.
+    pub fn status_lines(&self, out: &mut impl Write) -> std::io::Result<()> {
+        writeln!(
+            out,
+            "  search: {}; budgets in {}",
+            self.method(),
+            self.unit()
+        )?;
+        for r in self.rungs() {
+            let state = if r.decided {
+                format!("decided, {} promoted", r.promoted)
+            } else {
+                "open".to_string()
+            };
+            writeln!(
+                out,
+                "    bracket {} rung {} (budget {}): {} trials, {} reached it; {state}",
+                r.bracket, r.rung, r.budget, r.trials, r.reached
+            )?;
+        }
+        let (spent, full) = self.compute();
+        writeln!(
+            out,
+            "    {spent} {} run of {full} for every trial at the full budget ({:.0} %)",
+            self.unit(),
+            100.0 * spent as f64 / full.max(1) as f64
+        )?;
+        Ok(())
+    }
+
+    /// `farm report --search`'s text: the rungs, the trials, the winner and the compute.
+    pub fn report(&self, sweep: &str, out: &mut impl Write, markdown: bool) -> Result<()> {
+        let metric = &self.plan.search.metric;
+        writeln!(
+            out,
+            "Search {sweep}: {}; metric: mean {} over the last {} episodes within a rung's budget, {} is better; budgets in {}.\n",
+            self.method(),
+            match metric.score {
+                search::Score::Return => "return",
+                search::Score::Success => "success",
+            },
+            metric.last,
+            match metric.goal {
+                search::Goal::Max => "higher",
+                search::Goal::Min => "lower",
+            },
+            self.unit()
+        )?;
+        let rungs = self.rungs();
+        super::report_cmd::write_table(
+            out,
+            &crate::report::tables::objects(&rungs),
+            &crate::report::tables::header::<RungRow>(),
+            markdown,
+            &[],
+        )?;
+        writeln!(out)?;
+        let trials = self.trials();
+        let mut columns: Vec<String> = vec!["trial".into(), "bracket".into(), "key".into()];
+        columns.extend(self.plan.search.space.keys().cloned());
+        columns.extend([
+            self.unit().to_string(),
+            "rung".into(),
+            "score".into(),
+            "state".into(),
+        ]);
+        let as_written: Vec<String> = self.plan.search.space.keys().cloned().collect();
+        super::report_cmd::write_table(out, &trials, &columns, markdown, &as_written)?;
+        writeln!(out)?;
+        match self.winner() {
+            Some(t) => {
+                let values: Vec<String> = self.plan.trials[t]
+                    .values
+                    .iter()
+                    .map(|(k, v)| format!("{k} = {v}"))
+                    .collect();
+                let score = self
+                    .decisions
+                    .rungs
+                    .iter()
+                    .rev()
+                    .find_map(|r| r.trials.iter().position(|&x| x == t).map(|i| r.scores[i]))
+                    .flatten();
+                writeln!(
+                    out,
+                    "Winner: trial {t} ({}), {}; score {} at the full budget.",
+                    &self.plan.jobs[t].key[..12],
+                    values.join(", "),
+                    score.map_or("none".into(), |s| format!("{s:.4}"))
+                )?;
+            }
+            None => writeln!(out, "No winner yet: a rung is still open.")?,
+        }
+        let (spent, full) = self.compute();
+        writeln!(
+            out,
+            "Compute: {spent} {} run, against {full} for the full grid of these {} trials ({:.1} %).",
+            self.unit(),
+            self.plan.trials.len(),
+            100.0 * spent as f64 / full.max(1) as f64
+        )?;
+        Ok(())
+    }
+}

@@ -1,0 +1,192 @@
+//! Adaptive searches through the binary: a promoted trial continues from its checkpoint
+//! and ends with the rows of a straight run of its config, and a search's decisions and
+//! stored rows do not depend on `--jobs`, interruptions or `kill -9`.
+
+mod common;
+
+use common::{farm_ok, run_command, scratch};
+use farm::farm::store::Store;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::Duration;
+
+/// Successive halving over the learner and PPO's step size on Pendulum: 8 trials, rungs
+/// at 8, 16, 32 and 64 episodes. Every learner pauses and continues (APPO and PPO at update
+/// boundaries, SAC between steps).
+fn search_manifest(dir: &Path) -> PathBuf {
+    let path = dir.join("search.json");
+    std::fs::write(
+        &path,
+        r#"{"name": "halving", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+            "budget": {"episodes": 64},
+            "ppo": {"hidden": [16, 16], "rollout": {"steps": 256}, "num_envs": 2, "anneal_lr": true},
+            "appo": {"arms": [0.1, 0.3], "eval_episodes": 1},
+            "sac": {"hidden": [16, 16], "batch_size": 32, "learning_starts": 300}},
+            "search": {"space": {"algorithm": {"choice": ["ppo", "appo", "sac"]},
+                                 "ppo.learning_rate": {"log_uniform": [1e-4, 3e-2]}},
+                       "method": {"successive_halving": {"trials": 8, "eta": 2, "min_budget": 8}},
+                       "seed": 3}}"#,
+    )
+    .unwrap();
+    path
+}
+
+/// Every stored row a trial has: status, episodes, updates, bandit pulls, evaluations,
+/// the pause and the policy.
+type Rows = Vec<(String, String, String, Option<(u64, u64)>)>;
+
+fn rows(db: &Path, sweep: &str) -> Rows {
+    let store = Store::open_read_only(db).unwrap();
+    let pauses = store.pauses(sweep).unwrap();
+    store
+        .jobs(sweep)
+        .unwrap()
+        .into_iter()
+        .map(|job| {
+            let stored = format!(
+                "{:?}{:?}{:?}{:?}{:?}",
+                store.episodes(&job.key).unwrap(),
+                store.updates(&job.key).unwrap(),
+                store.bandit_pulls(&job.key).unwrap(),
+                store.evaluations(&job.key).unwrap(),
+                store.policy(&job.key).unwrap(),
+            );
+            (
+                job.key.clone(),
+                job.status,
+                stored,
+                pauses.get(&job.key).copied(),
+            )
+        })
+        .collect()
+}
+
+fn search_report(db: &Path) -> String {
+    String::from_utf8(farm_ok(&["report", "--search", "--db", db.to_str().unwrap()]).stdout)
+        .unwrap()
+}
+
+fn run_search(manifest: &Path, db: &Path, jobs: &str) -> String {
+    let output = run_command(manifest, db, jobs).output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr).to_string();
+    assert!(output.status.success(), "{stderr}");
+    stderr
+}
+
+#[test]
+fn a_promoted_trial_continues_from_its_checkpoint_and_ends_as_a_straight_run() {
+    let dir = scratch("search-straight");
+    let manifest = search_manifest(&dir);
+    let db = dir.join("search.sqlite");
+    let stderr = run_search(&manifest, &db, "2");
+    assert!(stderr.contains("paused after episode"), "{stderr}");
+    assert!(stderr.contains("continues from its checkpoint"), "{stderr}");
+    let report = search_report(&db);
+    assert!(report.contains("Winner: trial"), "{report}");
+    assert!(report.contains("stopped at rung 0"), "{report}");
+
+    let store = Store::open_read_only(&db).unwrap();
+    let searched = rows(&db, "halving");
+    assert!(searched.iter().any(|r| r.1 == "done"), "{report}");
+    assert!(searched.iter().any(|r| r.3.is_some()), "{report}");
+    for (key, status, stored, pause) in &searched {
+        // The trial's config as a grid job of its own, run straight to its budget in a
+        // store of its own: the same key, and the rows the search stored are its rows
+        // (a stopped trial's, the first ones).
+        let config = &store.jobs_by_key_prefix(key).unwrap()[0].1;
+        let straight_manifest = dir.join(format!("{key}.json"));
+        std::fs::write(
+            &straight_manifest,
+            format!(r#"{{"name": "straight", "base": {config}}}"#),
+        )
+        .unwrap();
+        let straight_db = dir.join(format!("{key}.sqlite"));
+        run_search(&straight_manifest, &straight_db, "1");
+        let straight = rows(&straight_db, "straight");
+        assert_eq!(&straight[0].0, key, "a trial's key is its config's");
+        if status == "done" {
+            assert_eq!(&straight[0].2, stored, "trial {key}");
+        } else {
+            let (episodes, _) = pause.expect("a stopped trial is paused");
+            let straight_store = Store::open_read_only(&straight_db).unwrap();
+            let all = straight_store.episodes(key).unwrap();
+            assert_eq!(
+                store.episodes(key).unwrap(),
+                all[..episodes as usize],
+                "trial {key}: its first {episodes} episodes"
+            );
+        }
+    }
+}
+
+#[test]
+fn decisions_and_rows_do_not_depend_on_jobs_or_kill_9() {
+    let dir = scratch("search-kill");
+    let manifest = search_manifest(&dir);
+    let one = dir.join("one.sqlite");
+    run_search(&manifest, &one, "1");
+    let two = dir.join("two.sqlite");
+    run_search(&manifest, &two, "2");
+    assert_eq!(rows(&one, "halving"), rows(&two, "halving"));
+    assert_eq!(search_report(&one), search_report(&two));
+
+    // Killed (SIGKILL) again and again, each time a little later, then resumed by the
+    // same command, until a run gets to the end.
+    let killed = dir.join("killed.sqlite");
+    let mut kills = 0;
+    for attempt in 1.. {
+        let mut child = run_command(&manifest, &killed, "2")
+            .args(["--checkpoint-every", "50ms"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(50 * attempt));
+        match child.try_wait().unwrap() {
+            Some(status) => {
+                assert!(status.success());
+                break;
+            }
+            None => {
+                child.kill().unwrap();
+                child.wait().unwrap();
+                kills += 1;
+            }
+        }
+        assert!(attempt < 100, "the search never finished");
+    }
+    assert!(kills > 1, "the search finished after {kills} kill(s)");
+    assert_eq!(rows(&one, "halving"), rows(&killed, "halving"));
+    assert_eq!(search_report(&one), search_report(&killed));
+}
+
+#[test]
+fn a_search_manifest_with_a_grid_or_without_checkpoints_is_refused() {
+    let dir = scratch("search-refused");
+    let manifest = search_manifest(&dir);
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    let with_grid = dir.join("grid.json");
+    std::fs::write(
+        &with_grid,
+        text.replace(r#""search":"#, r#""grid": {"seed": [0, 1]}, "search":"#),
+    )
+    .unwrap();
+    let db = dir.join("store.sqlite");
+    let output = run_command(&with_grid, &db, "1").output().unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("has no `grid`"));
+    let output = run_command(&manifest, &db, "1")
+        .args(["--checkpoint-every", "off"])
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("checkpoints"));
+    let seeds = dir.join("seeds.json");
+    std::fs::write(
+        &seeds,
+        text.replace(r#""space": {"#, r#""space": {"seed": {"int": [0, 9]}, "#),
+    )
+    .unwrap();
+    let output = run_command(&seeds, &db, "1").output().unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("base.seed"));
+}
