@@ -20,12 +20,46 @@ pub const PALETTE: [&str; 7] = [
 /// solid).
 pub const DASHES: [&str; 7] = ["", "7 4", "2 3", "10 3 2 3", "4 2", "12 4", "1 2"];
 
-/// The colour of the `index`-th group.
+/// Groups that keep one palette slot in every figure and on the report page, whichever
+/// other groups they are drawn with: a reader learns "SAC is green" once.
+pub const FIXED_SLOTS: [(&str, usize); 5] = [
+    ("APPO", 0),
+    ("PPO", 1),
+    ("SAC", 2),
+    ("APPO, random clip", 3),
+    ("APPO as written", 4),
+];
+
+/// Each group's palette slot, by its label: a label of [`FIXED_SLOTS`] has its own; the
+/// others take the free slots in order (after the palette, slots go on, and
+/// [`colour`]/[`dash`] wrap).
+pub fn slots<'a>(labels: impl IntoIterator<Item = &'a str>) -> Vec<usize> {
+    let labels: Vec<&str> = labels.into_iter().collect();
+    let fixed = |label: &str| {
+        FIXED_SLOTS
+            .iter()
+            .find(|(name, _)| *name == label)
+            .map(|&(_, slot)| slot)
+    };
+    let mut taken: Vec<usize> = labels.iter().filter_map(|l| fixed(l)).collect();
+    labels
+        .iter()
+        .map(|label| {
+            fixed(label).unwrap_or_else(|| {
+                let free = (0..).find(|s| !taken.contains(s)).expect("a free slot");
+                taken.push(free);
+                free
+            })
+        })
+        .collect()
+}
+
+/// The colour of palette slot `index`.
 pub fn colour(index: usize) -> &'static str {
     PALETTE[index % PALETTE.len()]
 }
 
-/// The line style of the `index`-th group (after the palette wraps, the style shifts, so
+/// The line style of palette slot `index` (after the palette wraps, the style shifts, so
 /// group 7 does not look like group 0).
 pub fn dash(index: usize) -> &'static str {
     DASHES[(index + index / PALETTE.len()) % DASHES.len()]
@@ -451,12 +485,14 @@ pub fn legend_rows(width: f64, items: &[LegendItem]) -> usize {
 
 /// Legend entries for groups in palette order, drawn as lines: "label (n seeds)".
 pub fn group_items<'a>(groups: impl IntoIterator<Item = (&'a str, usize)>) -> Vec<LegendItem> {
+    let groups: Vec<(&str, usize)> = groups.into_iter().collect();
+    let slots = slots(groups.iter().map(|g| g.0));
     groups
-        .into_iter()
-        .enumerate()
-        .map(|(i, (label, seeds))| LegendItem {
-            colour: colour(i).into(),
-            dash: Some(dash(i)),
+        .iter()
+        .zip(slots)
+        .map(|(&(label, seeds), slot)| LegendItem {
+            colour: colour(slot).into(),
+            dash: Some(dash(slot)),
             label: seeds_label(label, seeds),
         })
         .collect()
@@ -464,10 +500,12 @@ pub fn group_items<'a>(groups: impl IntoIterator<Item = (&'a str, usize)>) -> Ve
 
 /// Legend entries for groups in palette order, drawn as filled swatches (bars).
 pub fn group_swatches<'a>(groups: impl IntoIterator<Item = (&'a str, usize)>) -> Vec<LegendItem> {
+    let groups: Vec<(&str, usize)> = groups.into_iter().collect();
+    let slots = slots(groups.iter().map(|g| g.0));
     groups
-        .into_iter()
-        .enumerate()
-        .map(|(i, (label, seeds))| LegendItem::swatch(colour(i), seeds_label(label, seeds)))
+        .iter()
+        .zip(slots)
+        .map(|(&(label, seeds), slot)| LegendItem::swatch(colour(slot), seeds_label(label, seeds)))
         .collect()
 }
 
@@ -502,6 +540,11 @@ pub fn heading(canvas: &mut Canvas, left: f64, title: &str, note: &str) -> f64 {
 }
 
 impl Chart {
+    /// The legend's entries, one per group in order: each group's colour and line style.
+    pub fn legend_items(&self) -> &[LegendItem] {
+        &self.items
+    }
+
     /// A chart of data ranges `x` and `y`, `plot_height` px tall, with axis labels, a
     /// title and a note under it that says how to read it (empty: none).
     pub fn new(
@@ -542,7 +585,21 @@ impl Chart {
 
 #[cfg(test)]
 mod tests {
-    use super::tick_label;
+    use super::{colour, dash, group_items, slots, tick_label};
+
+    #[test]
+    fn the_named_groups_keep_their_colour_whatever_they_are_drawn_with() {
+        assert_eq!(slots(["APPO", "PPO", "SAC"]), vec![0, 1, 2]);
+        assert_eq!(slots(["PPO", "SAC"]), vec![1, 2]);
+        // Other labels take the free slots in order, around the fixed ones.
+        assert_eq!(
+            slots(["SAC", "APPO, 9 arms", "APPO", "APPO, 12 arms"]),
+            vec![2, 1, 0, 3]
+        );
+        let items = group_items([("SAC", 5), ("PPO", 5)]);
+        assert_eq!(items[0].colour, colour(2));
+        assert_eq!(items[1].dash, Some(dash(1)));
+    }
 
     #[test]
     fn large_ticks_are_written_in_thousands_or_millions() {

@@ -2,8 +2,8 @@
 //! pulled at each update, and each arm's final value estimate per group.
 
 use super::svg::{
-    self, Canvas, LEGEND_DROP, LEGEND_ROW, LegendItem, Scale, colour, escape, group_items, heading,
-    legend, legend_rows,
+    self, Canvas, LEGEND_DROP, LEGEND_ROW, LegendItem, Scale, escape, group_items, heading, legend,
+    legend_rows,
 };
 
 /// One APPO run's bandit history.
@@ -377,7 +377,7 @@ pub fn render_values(title: &str, runs: &[BanditRun]) -> String {
                 } else {
                     0.0
                 };
-                canvas.circle((x + offset, axes.y.at(v)), 2.5, colour(g));
+                canvas.circle((x + offset, axes.y.at(v)), 2.5, &items[g].colour);
             }
             if !per_run.is_empty() {
                 let mean = per_run.iter().sum::<f64>() / per_run.len() as f64;

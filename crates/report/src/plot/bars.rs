@@ -1,9 +1,7 @@
 //! Fig. 5: the mean and the variance of the last-100-episode return per group, as bars
 //! (the mean over seeds) with bootstrap error bars (95 % by default) and each seed as a dot.
 
-use super::svg::{
-    self, Axes, Canvas, LEGEND_ROW, colour, group_swatches, heading, legend, legend_rows,
-};
+use super::svg::{self, Axes, Canvas, LEGEND_ROW, group_swatches, heading, legend, legend_rows};
 use crate::report::stats::{self, Bootstrap};
 use crate::rng::ChaCha8Rng;
 use rand::SeedableRng;
@@ -110,7 +108,7 @@ pub fn render(title: &str, groups: &[BarGroup], bootstrap: &Bootstrap) -> String
                 top.min(zero),
                 bar,
                 (zero - top).abs(),
-                colour(i),
+                &items[i].colour,
             );
             if interval.low.is_finite() {
                 let (y0, y1) = (axes.y.at(interval.low), axes.y.at(interval.high));

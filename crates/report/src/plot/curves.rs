@@ -2,7 +2,7 @@
 //! seeds with a shaded percentile-bootstrap interval.
 
 use super::svg::{
-    self, Axes, Canvas, Chart, LEGEND_DROP, LEGEND_ROW, colour, dash, group_items, legend,
+    self, Axes, Canvas, Chart, LEGEND_DROP, LEGEND_ROW, LegendItem, group_items, legend,
     legend_rows,
 };
 use crate::report::stats::{self, Bootstrap};
@@ -124,7 +124,8 @@ pub fn render(title: &str, groups: &[CurveGroup], options: &CurveOptions) -> Str
         ("training episode", "episode return"),
         group_items(groups.iter().map(|g| (g.label.as_str(), g.runs.len()))),
     );
-    draw_bands(&mut chart.canvas, &chart.axes, &bands);
+    let styles = chart.legend_items().to_vec();
+    draw_bands(&mut chart.canvas, &chart.axes, &bands, &styles);
     chart.finish()
 }
 
@@ -146,16 +147,16 @@ fn bands_and_range(groups: &[CurveGroup], options: &CurveOptions) -> (Vec<Band>,
 
 /// Each band as a light shaded interval under a thin mean line (five overlapping bands
 /// must stay readable).
-fn draw_bands(canvas: &mut Canvas, axes: &Axes, bands: &[Band]) {
-    for (i, band) in bands.iter().enumerate() {
+fn draw_bands(canvas: &mut Canvas, axes: &Axes, bands: &[Band], styles: &[LegendItem]) {
+    for (band, style) in bands.iter().zip(styles) {
         if band.is_empty() {
             continue;
         }
         let mut outline: Vec<(f64, f64)> = band.iter().map(|p| axes.at(p.0, p.3)).collect();
         outline.extend(band.iter().rev().map(|p| axes.at(p.0, p.2)));
-        canvas.polygon(&outline, colour(i), 0.12);
+        canvas.polygon(&outline, &style.colour, 0.12);
         let line: Vec<(f64, f64)> = band.iter().map(|p| axes.at(p.0, p.1)).collect();
-        canvas.dashed_polyline(&line, colour(i), 2.0, dash(i));
+        canvas.dashed_polyline(&line, &style.colour, 2.0, style.dash.unwrap_or(""));
     }
 }
 
@@ -215,7 +216,7 @@ pub fn render_panels(
             (y_lo, y_hi),
         );
         axes.draw(&mut canvas, "training episode", "episode return", true);
-        draw_bands(&mut canvas, &axes, bands);
+        draw_bands(&mut canvas, &axes, bands, items);
         legend(
             &mut canvas,
             left,

@@ -154,7 +154,8 @@ pub fn render(title: &str, learner: Learner, groups: &[DiagnosticsGroup]) -> Str
                 .iter()
                 .map(|&(x, y)| axes.at(x, y.clamp(lo, hi)))
                 .collect();
-            canvas.dashed_polyline(&points, svg::colour(g), 1.8, svg::dash(g));
+            let style = &items[g];
+            canvas.dashed_polyline(&points, &style.colour, 1.8, style.dash.unwrap_or(""));
         }
     }
     svg::legend(
