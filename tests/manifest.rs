@@ -281,8 +281,17 @@ fn every_shipped_manifest_expands_under_the_name_of_its_file() {
     // same keys as another under another name is fine; an empty one is not.
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/experiments");
     let mut checked = 0;
+    // The top level, and one level of folders (a family of manifests, as search_pendulum/).
+    let mut paths: Vec<std::path::PathBuf> = Vec::new();
     for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
+        if path.is_dir() && path.file_name().is_some_and(|n| n != "claims") {
+            paths.extend(std::fs::read_dir(&path).unwrap().map(|e| e.unwrap().path()));
+        } else {
+            paths.push(path);
+        }
+    }
+    for path in paths {
         if path.extension().and_then(|e| e.to_str()) != Some("json") {
             continue;
         }

@@ -85,6 +85,25 @@ fn a_promoted_trial_continues_from_its_checkpoint_and_ends_as_a_straight_run() {
     assert!(report.contains("Winner: trial"), "{report}");
     assert!(report.contains("stopped at rung 0"), "{report}");
 
+    // `farm plot` draws the search's own figure, and only it, with readable text.
+    let figures = dir.join("figures");
+    farm_ok(&[
+        "plot",
+        "--db",
+        db.to_str().unwrap(),
+        "--out",
+        figures.to_str().unwrap(),
+    ]);
+    let drawn: Vec<String> = std::fs::read_dir(figures.join("halving"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(drawn.len(), 2, "{drawn:?}");
+    let svg = std::fs::read_to_string(figures.join("halving/search.svg")).unwrap();
+    let problems = farm::plot::png::text_problems(&svg, farm::plot::print_width("search")).unwrap();
+    assert!(problems.is_empty(), "{problems:?}");
+    assert!(svg.contains("winner"));
+
     let store = Store::open_read_only(&db).unwrap();
     let searched = rows(&db, "halving");
     assert!(searched.iter().any(|r| r.1 == "done"), "{report}");

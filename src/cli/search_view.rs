@@ -15,7 +15,7 @@ pub struct SearchView {
     pub plan: SearchPlan,
     pub decisions: Decisions,
     pub progress: Vec<Progress>,
-    /// Units each trial has used (episodes or env steps stored).
+    /// The budget each trial got: its highest rung's (in the search's unit).
     pub spent: Vec<u64>,
 }
 
@@ -32,22 +32,10 @@ pub fn view(store: &Store, sweep: &str) -> Result<Option<SearchView>> {
         return Ok(None);
     };
     let (decisions, progress) = search::read_decisions(store, sweep, &plan)?;
-    let jobs: std::collections::BTreeMap<String, (i64, i64)> = store
-        .jobs(sweep)?
-        .into_iter()
-        .map(|j| (j.key, (j.episodes, j.env_steps)))
-        .collect();
-    let spent = plan
-        .jobs
-        .iter()
-        .map(|job| {
-            let (episodes, env_steps) = jobs.get(&job.key).copied().unwrap_or((0, 0));
-            match plan.search.budget {
-                search::BudgetUnit::Episodes => episodes as u64,
-                search::BudgetUnit::EnvSteps => env_steps as u64,
-            }
-        })
-        .collect();
+    // What the search gave each trial: the budget of the highest rung it entered. Its
+    // stored rows may go further (to the next checkpoint, or because another sweep of the
+    // store ran the same key on), and are not this search's spending.
+    let spent = decisions.targets.clone();
     Ok(Some(SearchView {
         plan,
         decisions,
@@ -148,7 +136,7 @@ impl SearchView {
                 for (path, value) in &self.plan.trials[t].values {
                     row.insert(path.clone(), value.clone());
                 }
-                row.insert(self.unit().into(), self.spent[t].into());
+                row.insert("budget".into(), self.spent[t].into());
                 let last = self
                     .decisions
                     .rungs
@@ -157,12 +145,17 @@ impl SearchView {
                     .find_map(|r| r.trials.iter().position(|&x| x == t).map(|i| (r, i)));
                 let (rung, score) =
                     last.map_or((None, None), |(r, i)| (Some(r.index), r.scores[i]));
+                // The search's decision first: in a store shared with other sweeps, a
+                // trial it stopped may have been run on to the end by another.
+                let full = self.plan.max_budget;
                 let state = match (self.progress[t], last) {
                     (Progress::Failed, _) => "failed".to_string(),
                     _ if winner == Some(t) => "winner".to_string(),
-                    (Progress::Done, _) => "ran to the full budget".to_string(),
-                    (_, Some((r, i))) if r.decided && i >= r.promoted => {
+                    (_, Some((r, i))) if r.decided && i >= r.promoted && r.budget < full => {
                         format!("stopped at rung {}", r.index)
+                    }
+                    (_, Some((r, _))) if r.decided && r.budget == full => {
+                        "ran to the full budget".to_string()
                     }
                     (Progress::Paused { .. }, _) => "waiting for its rung".to_string(),
                     _ => "to run".to_string(),
@@ -212,7 +205,7 @@ impl SearchView {
         let (spent, full) = self.compute();
         writeln!(
             out,
-            "    {spent} {} run of {full} for every trial at the full budget ({:.0} %)",
+            "    {spent} {} given to the trials so far, of {full} for every trial at the full budget ({:.0} %)",
             self.unit(),
             100.0 * spent as f64 / full.max(1) as f64
         )?;
@@ -250,7 +243,7 @@ impl SearchView {
         let mut columns: Vec<String> = vec!["trial".into(), "bracket".into(), "key".into()];
         columns.extend(self.plan.search.space.keys().cloned());
         columns.extend([
-            self.unit().to_string(),
+            "budget".into(),
             "rung".into(),
             "score".into(),
             "state".into(),
@@ -285,7 +278,7 @@ impl SearchView {
         let (spent, full) = self.compute();
         writeln!(
             out,
-            "Compute: {spent} {} run, against {full} for the full grid of these {} trials ({:.1} %).",
+            "Compute: {spent} {} given to the trials (each its highest rung's budget), against {full} for the full grid of these {} trials ({:.1} %).",
             self.unit(),
             self.plan.trials.len(),
             100.0 * spent as f64 / full.max(1) as f64

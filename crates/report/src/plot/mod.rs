@@ -9,6 +9,7 @@ pub mod bars;
 pub mod curves;
 pub mod diagnostics;
 pub mod png;
+pub mod search;
 pub mod trajectories;
 
 // The SVG primitives and the site drawing, shared with the Python package.
@@ -157,6 +158,11 @@ pub fn sweep_figures(
     jobs: &[JobRow],
     options: &FigureOptions,
 ) -> Result<(Vec<Figure>, Vec<String>), StoreError> {
+    // A search's trials are one group each, so the paper's figures would be a line, a
+    // bar and a panel per trial: a search gets its own figure instead.
+    if let Some(figure) = search_figure(store, sweep, options.smoothing)? {
+        return Ok((vec![figure], Vec::new()));
+    }
     let done: Vec<JobRow> = jobs
         .iter()
         .filter(|j| j.status == "done")
@@ -300,6 +306,79 @@ pub fn sweep_figures(
         }
     }
     Ok((figures, skipped))
+}
+
+/// A search sweep's trials with its rungs and promotions (`None` for a grid sweep, or
+/// one whose stored manifest no longer parses).
+fn search_figure(
+    store: &Store,
+    sweep: &str,
+    smoothing: usize,
+) -> Result<Option<Figure>, StoreError> {
+    use crate::farm::manifest::Manifest;
+    use crate::farm::search::{self, BudgetUnit};
+    let Some(plan) = store
+        .manifest(sweep)?
+        .and_then(|text| Manifest::parse(&text).ok())
+        .and_then(|m| m.search_plan().ok().flatten())
+    else {
+        return Ok(None);
+    };
+    let (decisions, _) = search::read_decisions(store, sweep, &plan)?;
+    let keys: Vec<String> = plan.jobs.iter().map(|j| j.key.clone()).collect();
+    let winner = decisions.winner(&plan.brackets, &plan.search.metric, &keys);
+    let unit = plan.search.budget;
+    let mut trials = Vec::with_capacity(plan.trials.len());
+    for (t, trial) in plan.trials.iter().enumerate() {
+        let budget = decisions.targets[t];
+        let episodes: Vec<(f64, f64)> = store
+            .episodes(&keys[t])?
+            .iter()
+            .filter(|e| match unit {
+                BudgetUnit::Episodes => e.index < budget,
+                BudgetUnit::EnvSteps => e.env_steps <= budget,
+            })
+            .map(|e| {
+                let x = match unit {
+                    BudgetUnit::Episodes => (e.index + 1) as f64,
+                    BudgetUnit::EnvSteps => e.env_steps as f64,
+                };
+                (x, e.episode_return)
+            })
+            .collect();
+        trials.push(self::search::TrialCurve {
+            bracket: trial.bracket,
+            episodes,
+            budget: budget as f64,
+            winner: winner == Some(t),
+        });
+    }
+    let rungs: Vec<self::search::RungMarks> = decisions
+        .rungs
+        .iter()
+        .map(|r| self::search::RungMarks {
+            bracket: r.bracket,
+            index: r.index,
+            budget: r.budget as f64,
+            scores: r
+                .trials
+                .iter()
+                .enumerate()
+                .filter_map(|(i, _)| r.scores[i].map(|s| (s, r.decided && i < r.promoted)))
+                .collect(),
+            entered: r.trials.len(),
+            promoted: r.promoted,
+        })
+        .collect();
+    let axis = match unit {
+        BudgetUnit::Episodes => "training episode",
+        BudgetUnit::EnvSteps => "training env steps",
+    };
+    Ok(Some(Figure::new(
+        "search",
+        "Trials of the search, rung by rung".to_string(),
+        |title| self::search::render(title, axis, &trials, &rungs, smoothing),
+    )))
 }
 
 /// Starts per Fig. 4 panel.
