@@ -184,9 +184,19 @@ impl SearchView {
 
     /// `farm status`'s lines: one per rung.
     pub fn status_lines(&self, out: &mut impl Write) -> std::io::Result<()> {
+        let states: Vec<String> = self
+            .trials()
+            .iter()
+            .map(|t| t["state"].as_str().unwrap_or_default().to_string())
+            .collect();
+        let stopped = states.iter().filter(|s| s.starts_with("stopped")).count();
+        let waiting = states
+            .iter()
+            .filter(|s| *s == "waiting for its rung")
+            .count();
         writeln!(
             out,
-            "  search: {}; budgets in {}",
+            "  search: {}; budgets in {}; {stopped} trial(s) stopped early, {waiting} paused until their rung is decided (pending above)",
             self.method(),
             self.unit()
         )?;
@@ -198,7 +208,7 @@ impl SearchView {
             };
             writeln!(
                 out,
-                "    bracket {} rung {} (budget {}): {} trials, {} reached it; {state}",
+                "    bracket {} rung {} (budget {}): {} trial(s), {} reached it; {state}",
                 r.bracket, r.rung, r.budget, r.trials, r.reached
             )?;
         }

@@ -378,19 +378,23 @@ impl Search {
 }
 
 fn halving(index: usize, trials: usize, eta: u64, first: u64, max_budget: u64) -> Bracket {
+    // Rungs at first·η^i while that is within the full budget and more than one trial is
+    // left; the last of them becomes the full budget, so the winner's result is a full
+    // run (Li et al.'s rungs, with R not a power of η: 111, 333, 1000, never 999 then 1000).
     let mut budgets = vec![first.min(max_budget)];
     let mut sizes = vec![trials];
-    while *budgets.last().expect("one rung") < max_budget && *sizes.last().expect("one rung") > 1 {
-        budgets.push(
-            budgets
-                .last()
-                .expect("one rung")
-                .saturating_mul(eta)
-                .min(max_budget),
+    loop {
+        let (budget, size) = (
+            *budgets.last().expect("one rung"),
+            *sizes.last().expect("one rung"),
         );
-        sizes.push((sizes.last().expect("one rung") / eta as usize).max(1));
+        let next = budget.saturating_mul(eta);
+        if size <= 1 || next > max_budget {
+            break;
+        }
+        budgets.push(next);
+        sizes.push((size / eta as usize).max(1));
     }
-    // The last rung runs to the full budget: the winner's result is a full run.
     *budgets.last_mut().expect("one rung") = max_budget;
     Bracket {
         index,
@@ -755,10 +759,14 @@ mod tests {
         assert_eq!(brackets.len(), 1);
         assert_eq!(brackets[0].budgets, vec![3, 9, 27]);
         assert_eq!(brackets[0].sizes, vec![9, 3, 1]);
-        // A full budget off the geometric ladder: the last rung is the full budget.
+        // A full budget off the geometric ladder: its last rung within the budget becomes
+        // the full budget (111, 333, 999 → 111, 333, 1000), never a rung just below it.
+        let b = &halving_search(27, 3, 111).brackets(1000)[0];
+        assert_eq!(b.budgets, vec![111, 333, 1000]);
+        assert_eq!(b.sizes, vec![27, 9, 3]);
         let b = &halving_search(10, 3, 4).brackets(30)[0];
-        assert_eq!(b.budgets, vec![4, 12, 30]);
-        assert_eq!(b.sizes, vec![10, 3, 1]);
+        assert_eq!(b.budgets, vec![4, 30]);
+        assert_eq!(b.sizes, vec![10, 3]);
         // One trial runs straight to the full budget.
         assert_eq!(halving_search(1, 3, 4).brackets(30)[0].budgets, vec![30]);
     }
