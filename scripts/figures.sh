@@ -24,6 +24,13 @@ fi
 "$farm" plot --db "$db" --sweep paper_comparison --out results/figures \
     --fig3-panels paper_comparison,ablation_arms,generalization > /dev/null
 "$farm" report --db "$db" --html results/report.html > /dev/null
+# Successive halving and Hyperband on Pendulum (docs/SEARCH.md): each search's figure.
+search_db=${FARM_SEARCH_DB:-results/search_pendulum.sqlite}
+if [[ -f $search_db ]]; then
+    for sweep in search_pendulum_halving_s0 search_pendulum_hyperband_s0; do
+        "$farm" plot --db "$search_db" --sweep "$sweep" --out results/figures > /dev/null
+    done
+fi
 # Stores of the later parts of scripts/reproduce.sh, where they exist.
 [[ -f $faithful_db ]] || { echo "wrote results/figures/ and results/report.html"; exit 0; }
 for sweep in paper_faithful_comparison paper_faithful_comparison_ten_seeds; do

@@ -260,10 +260,26 @@ pub fn nice_ticks(lo: f64, hi: f64, count: usize) -> Vec<f64> {
     };
     let rough = (hi - lo) / count.max(1) as f64;
     let magnitude = crate::math::powf(10f64, crate::math::log10(rough).floor());
-    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+    // Of the round steps that give at most `count` + 3 intervals, the one whose ticks
+    // waste the least room beyond the data (−1050…2100 by 500s is −1500…2500; by 1000s
+    // it was −2000…3000, a third of the axis empty); of equal ones, the one nearest
+    // `count` intervals.
+    let span = |step: f64| ((hi / step).ceil() - (lo / step).floor()) * step;
+    let off_count = |step: f64| (span(step) / step - count as f64).abs();
+    let step = [0.5, 1.0, 2.0, 2.5, 5.0, 10.0, 20.0]
         .iter()
         .map(|m| m * magnitude)
-        .find(|s| *s >= rough)
+        .filter(|&s| span(s) / s <= (count + 3) as f64 + 1e-9)
+        .min_by(|a, b| {
+            let wider = span(*a).total_cmp(&span(*b));
+            // Spans a rounding apart are equal.
+            let wider = if (span(*a) - span(*b)).abs() <= 1e-9 * span(*a).abs().max(1.0) {
+                std::cmp::Ordering::Equal
+            } else {
+                wider
+            };
+            wider.then(off_count(*a).total_cmp(&off_count(*b)))
+        })
         .unwrap_or(10.0 * magnitude);
     let first = (lo / step).floor() as i64;
     let last = (hi / step).ceil() as i64;
@@ -599,6 +615,96 @@ mod tests {
         let items = group_items([("SAC", 5), ("PPO", 5)]);
         assert_eq!(items[0].colour, colour(2));
         assert_eq!(items[1].dash, Some(dash(1)));
+    }
+
+    /// CIELAB (D65) of an sRGB colour seen through a colour-vision-deficiency matrix (Machado,
+    /// Oliveira & Fernandes 2009, severity 1, applied in linear RGB).
+    fn seen(hex: &str, deficiency: &[[f64; 3]; 3]) -> [f64; 3] {
+        use farm_sim::math::powf;
+        let channel = |i: usize| {
+            let c = u8::from_str_radix(&hex[1 + 2 * i..3 + 2 * i], 16).unwrap() as f64 / 255.0;
+            if c <= 0.04045 {
+                c / 12.92
+            } else {
+                powf((c + 0.055) / 1.055, 2.4)
+            }
+        };
+        let linear = [channel(0), channel(1), channel(2)];
+        let [r, g, b] = std::array::from_fn(|i| {
+            (0..3)
+                .map(|j| deficiency[i][j] * linear[j])
+                .sum::<f64>()
+                .clamp(0.0, 1.0)
+        });
+        let xyz = [
+            (0.4124 * r + 0.3576 * g + 0.1805 * b) / 0.95047,
+            0.2126 * r + 0.7152 * g + 0.0722 * b,
+            (0.0193 * r + 0.1192 * g + 0.9505 * b) / 1.08883,
+        ];
+        let f = |t: f64| {
+            if t > 0.008856 {
+                powf(t, 1.0 / 3.0)
+            } else {
+                7.787 * t + 16.0 / 116.0
+            }
+        };
+        let [fx, fy, fz] = xyz.map(f);
+        [116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)]
+    }
+
+    #[test]
+    fn the_palette_stays_apart_under_colour_blindness() {
+        const DEFICIENCIES: [(&str, [[f64; 3]; 3]); 4] = [
+            (
+                "normal vision",
+                [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            ),
+            (
+                "deuteranopia",
+                [
+                    [0.367322, 0.860646, -0.227968],
+                    [0.280085, 0.672501, 0.047413],
+                    [-0.011820, 0.042940, 0.968881],
+                ],
+            ),
+            (
+                "protanopia",
+                [
+                    [0.152286, 1.052583, -0.204868],
+                    [0.114503, 0.786281, 0.099216],
+                    [-0.003882, -0.048116, 1.051998],
+                ],
+            ),
+            (
+                "tritanopia",
+                [
+                    [1.255528, -0.076749, -0.178779],
+                    [-0.078411, 0.930809, 0.147602],
+                    [0.004733, 0.691367, 0.303900],
+                ],
+            ),
+        ];
+        // ΔE76 ≥ 15 between every two palette colours, under every simulation (the
+        // Okabe–Ito palette gives 16.1 at its closest, tritanopia's green and sky blue;
+        // deuteranopia's closest is 17.0). Lines differ by dash as well (DASHES).
+        for (name, deficiency) in DEFICIENCIES {
+            for (i, a) in super::PALETTE.iter().enumerate() {
+                for b in &super::PALETTE[i + 1..] {
+                    let (x, y) = (seen(a, &deficiency), seen(b, &deficiency));
+                    let distance = (0..3).map(|k| (x[k] - y[k]).powi(2)).sum::<f64>().sqrt();
+                    assert!(
+                        distance >= 15.0,
+                        "{name}: {a} and {b} are ΔE {distance:.1} apart"
+                    );
+                }
+            }
+        }
+        let dashes: std::collections::BTreeSet<&str> = super::DASHES.iter().copied().collect();
+        assert_eq!(
+            dashes.len(),
+            super::DASHES.len(),
+            "every slot has its own dash"
+        );
     }
 
     #[test]
