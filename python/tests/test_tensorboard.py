@@ -66,8 +66,8 @@ def test_exported_runs_hold_every_episode_evaluation_pull_and_update(tmp_path):
             "SELECT env_steps FROM episodes WHERE job = ? ORDER BY episode", (key,))]
         assert [e.step for e in returns] == steps
         assert "episode/reward/goal" in scalars
-        variant = run.name.split(",")[0]
-        variant = "appo" if variant == "base" else variant
+        # Runs are named by their group's label, as the figures' legends name it.
+        variant = run.name.split(",")[0].lower()
         assert count("updates") > 0
         updates = acc.Scalars(UPDATE_TAG[variant])
         assert len(updates) == count("updates")

@@ -37,13 +37,10 @@ pub fn run(command: &ExportCommand) -> Result<()> {
         .map_or(0.0, |d| d.as_secs_f64());
     let mut runs = 0;
     for sweep in chosen_sweeps(&store, &args.db, &args.sweep)? {
-        for job in store.jobs(&sweep)? {
-            let dir = args.out.join(file_name(&sweep)).join(run_name(
-                job.variant.as_deref(),
-                job.axes.iter(),
-                job.seed,
-                &job.key,
-            ));
+        let jobs = store.jobs(&sweep)?;
+        let names = run_names(&jobs);
+        for job in jobs {
+            let dir = args.out.join(file_name(&sweep)).join(&names[&job.key]);
             let events = job_events(&store, &job, now)?;
             std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
             let file = dir.join(format!("events.out.tfevents.{}.farm", now as u64));
@@ -72,22 +69,37 @@ fn file_name(text: &str) -> String {
         .collect()
 }
 
-/// A job's run directory name: variant, grid values, seed and key prefix, so runs sort by
-/// setting and stay apart.
-fn run_name<'a>(
-    variant: Option<&str>,
-    axes: impl Iterator<Item = (&'a String, &'a serde_json::Value)>,
-    seed: i64,
-    key: &str,
-) -> String {
-    let mut parts = vec![variant.unwrap_or("base").to_string()];
-    parts.extend(
-        axes.filter(|(k, _)| k.as_str() != "seed")
-            .map(|(k, v)| format!("{k}={}", crate::report::value_text(v))),
-    );
-    parts.push(format!("seed{seed}"));
-    parts.push(key[..12].to_string());
-    file_name(&parts.join(","))
+/// Each job's run directory name: its group's label as the figures' legends write it
+/// ("APPO", "PPO, ε = 0.2", "APPO, random clip"), its seed and its key prefix, so that
+/// TensorBoard's runs are named and sorted as the figures name the groups.
+pub(crate) fn run_names(jobs: &[JobRow]) -> HashMap<String, String> {
+    let groups = crate::report::group(jobs, &crate::report::default_dimensions(jobs));
+    let mut names = HashMap::new();
+    for g in &groups {
+        let mut label = String::new();
+        for c in g.label.chars() {
+            let c = if c.is_ascii_alphanumeric() || ".-=".contains(c) {
+                c
+            } else {
+                '_'
+            };
+            if !(c == '_' && label.ends_with('_')) {
+                label.push(c);
+            }
+        }
+        for job in &g.jobs {
+            names.insert(
+                job.key.clone(),
+                file_name(&format!(
+                    "{},seed{},{}",
+                    label.trim_matches('_'),
+                    job.seed,
+                    &job.key[..12]
+                )),
+            );
+        }
+    }
+    names
 }
 
 /// A run's first events: the config as text. Returns the env's reward term names (none
@@ -166,6 +178,7 @@ impl LiveRuns {
         dir: &std::path::Path,
         sweep: &str,
         jobs: &[crate::farm::manifest::Job],
+        names: &HashMap<String, String>,
         store: &std::path::Path,
     ) -> Result<LiveRuns> {
         super::output::check_output(dir, Some(store))?;
@@ -173,12 +186,10 @@ impl LiveRuns {
         let jobs = jobs
             .iter()
             .map(|j| {
-                let name = run_name(
-                    j.variant.as_deref(),
-                    j.axes.iter(),
-                    j.config.seed as i64,
-                    &j.key,
-                );
+                let name = names
+                    .get(&j.key)
+                    .cloned()
+                    .unwrap_or_else(|| format!("seed{},{}", j.config.seed, &j.key[..12]));
                 let config = serde_json::to_string(&j.config).expect("configs serialise");
                 (j.key.clone(), (sweep_dir.join(name), config))
             })

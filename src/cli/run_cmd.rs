@@ -213,7 +213,11 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let mut live = args
         .tensorboard
         .as_deref()
-        .map(|dir| super::export_cmd::LiveRuns::new(dir, &manifest.name, &jobs, &args.db))
+        .map(|dir| {
+            // The store's rows of the sweep's jobs give the groups' labels (run names).
+            let names = super::export_cmd::run_names(&store.jobs(&manifest.name)?);
+            super::export_cmd::LiveRuns::new(dir, &manifest.name, &jobs, &names, &args.db)
+        })
         .transpose()?;
     options.forward_records = live.is_some();
     let started = Instant::now();
