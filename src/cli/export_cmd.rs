@@ -77,7 +77,8 @@ pub(crate) fn run_names(jobs: &[JobRow]) -> HashMap<String, String> {
     let mut names = HashMap::new();
     for g in &groups {
         let mut label = String::new();
-        for c in g.label.chars() {
+        // "PPO, ε = 0.2" is PPO_eps=0.2: ASCII a shell and a path take as they are.
+        for c in g.label.replace('ε', "eps").replace(" = ", "=").chars() {
             let c = if c.is_ascii_alphanumeric() || ".-=".contains(c) {
                 c
             } else {
