@@ -752,8 +752,12 @@ fn every_figure_has_readable_text_at_print_size() {
             "fixture,fixture,fixture",
         ],
     );
+    // Two groups (the difficulties): Fig. 4 in one row as well.
+    let by_difficulty = dir_of(db, "figures-text-row");
+    plot(db, &by_difficulty, &["--group-by", "env.difficulty"]);
+    assert!(by_difficulty.join("fixture/fig4_row.svg").exists());
     let mut svgs: Vec<PathBuf> = Vec::new();
-    let mut stack = vec![out.clone()];
+    let mut stack = vec![out.clone(), by_difficulty];
     while let Some(dir) = stack.pop() {
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();

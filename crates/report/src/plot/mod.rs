@@ -185,8 +185,11 @@ pub fn sweep_figures(
     ));
 
     let mut panels = Vec::new();
+    let mut trained = Vec::new();
     for g in &groups {
-        panels.extend(difficulty_panels(store, g)?);
+        let group_panels = difficulty_panels(store, g)?;
+        trained.extend(group_panels.first().cloned());
+        panels.extend(group_panels);
     }
     if panels.is_empty() {
         skipped.push(format!(
@@ -198,6 +201,15 @@ pub fn sweep_figures(
             "Paths of the final policies".to_string(),
             |title| trajectories::render(title, &panels),
         ));
+        // The paper's layout: one row, a panel per group (its difficulty), each on the
+        // layout its first panel shows (the last it trained on).
+        if (2..=3).contains(&groups.len()) && trained.len() == groups.len() {
+            figures.push(Figure::new(
+                "fig4_row",
+                "Paths of the final policies on the last layouts they trained on".to_string(),
+                |title| trajectories::render_row(title, &trained),
+            ));
+        }
     }
 
     let bars: Vec<bars::BarGroup> = groups

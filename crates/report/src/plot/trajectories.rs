@@ -31,7 +31,7 @@ pub fn outcome_style(outcome: Outcome) -> (&'static str, &'static str, &'static 
     }
 }
 
-/// Panels per row.
+/// Panels per row of [`render`].
 const COLUMNS: usize = 2;
 
 const OBSTACLE: &str = "#6c757d";
@@ -67,6 +67,17 @@ fn path_caption(t: &TrajectoryRecord) -> String {
             "{}, return {:.0}, path {length:.1} m",
             t.outcome, t.episode_return
         )
+    }
+}
+
+/// [`path_caption`] for a narrow panel: "collision, −968, 32 m" (the figure's note names
+/// the three).
+fn short_caption(t: &TrajectoryRecord) -> String {
+    let length = path_length(&t.path);
+    if length < STILL_METRES {
+        format!("{}, {:.0}, never moved", t.outcome, t.episode_return)
+    } else {
+        format!("{}, {:.0}, {length:.0} m", t.outcome, t.episode_return)
     }
 }
 
@@ -113,13 +124,24 @@ fn end_mark(canvas: &mut Canvas, (x, y): (f64, f64), kind: &str, colour: &str) {
 /// obstacles (dashed: + l_safe), targets (dashed: l_max), the paths from lettered starts
 /// styled by outcome, and a caption per path; one legend for all.
 pub fn render(title: &str, panels: &[TrajectoryPanel]) -> String {
+    render_columns(title, panels, COLUMNS)
+}
+
+/// [`render`] with all `panels` in one row, as the paper lays out its three difficulties.
+pub fn render_row(title: &str, panels: &[TrajectoryPanel]) -> String {
+    render_columns(title, panels, panels.len().max(1))
+}
+
+fn render_columns(title: &str, panels: &[TrajectoryPanel], columns: usize) -> String {
     let panels: Vec<&TrajectoryPanel> = panels
         .iter()
         .filter(|p| !p.trajectories.is_empty())
         .collect();
     let left = svg::CHART_LEFT - 30.0;
-    let gap = 80.0;
-    let panel_w = (svg::WIDTH - left - 20.0 - gap * (COLUMNS - 1) as f64) / COLUMNS as f64;
+    // Three or more to a row: short captions, and the layout is the figure's title's.
+    let narrow = columns > 2;
+    let gap = if narrow { 64.0 } else { 80.0 };
+    let panel_w = (svg::WIDTH - left - 20.0 - gap * (columns - 1) as f64) / columns as f64;
     let line = svg::TICK + 4.0;
     let site_h = |p: &TrajectoryPanel| {
         let [w, h] = p.trajectories[0].site.size;
@@ -139,7 +161,7 @@ pub fn render(title: &str, panels: &[TrajectoryPanel]) -> String {
             + line * caption_lines as f64
             + 16.0
     };
-    let rows: Vec<&[&TrajectoryPanel]> = panels.chunks(COLUMNS).collect();
+    let rows: Vec<&[&TrajectoryPanel]> = panels.chunks(columns).collect();
     let mut items: Vec<LegendItem> = vec![
         LegendItem::swatch(OBSTACLE, "obstacle (dashed: + l_safe)"),
         LegendItem::swatch(TARGET, "target (dashed: l_max)"),
@@ -159,12 +181,16 @@ pub fn render(title: &str, panels: &[TrajectoryPanel]) -> String {
         &mut canvas,
         left,
         title,
-        "Letters mark each start and its target; a path's style says how it ended",
+        if narrow {
+            "Letters mark each start and its target; captions: outcome, return, path length"
+        } else {
+            "Letters mark each start and its target; a path's style says how it ended"
+        },
     );
     for row in &rows {
         for (c, panel) in row.iter().enumerate() {
             let mut inner = Canvas::new(panel_w, 0.0);
-            draw_panel(&mut inner, panel, panel_w);
+            draw_panel(&mut inner, panel, panel_w, narrow);
             canvas.place(left + c as f64 * (panel_w + gap), top, inner);
         }
         top += row_h(row);
@@ -175,7 +201,7 @@ pub fn render(title: &str, panels: &[TrajectoryPanel]) -> String {
 }
 
 /// One panel, `width` px wide, its top-left corner at (0, 0).
-fn draw_panel(canvas: &mut Canvas, panel: &TrajectoryPanel, width: f64) {
+fn draw_panel(canvas: &mut Canvas, panel: &TrajectoryPanel, width: f64, narrow: bool) {
     let site = &panel.trajectories[0].site;
     let [w, h] = site.size;
     let height = width * h / w.max(1e-9);
@@ -187,14 +213,16 @@ fn draw_panel(canvas: &mut Canvas, panel: &TrajectoryPanel, width: f64) {
         "#1d3557",
         &format!("{} · seed {}", panel.group, panel.seed),
     );
-    canvas.text(
-        0.0,
-        2.0 * svg::LABEL + 4.0,
-        svg::TICK,
-        "start",
-        "#444",
-        &panel.layout,
-    );
+    if !narrow {
+        canvas.text(
+            0.0,
+            2.0 * svg::LABEL + 4.0,
+            svg::TICK,
+            "start",
+            "#444",
+            &panel.layout,
+        );
+    }
     let top = 2.0 * (svg::LABEL + 4.0) + 8.0;
     let axes = Axes::new((0.0, top, width, height), (0.0, w), (0.0, h));
     canvas.rect(0.0, top, width, height, "#f3f8fb");
@@ -280,10 +308,15 @@ fn draw_panel(canvas: &mut Canvas, panel: &TrajectoryPanel, width: f64) {
                 );
             }
         }
-        let caption = if several {
-            format!("{}: {}", letter(i), path_caption(t))
+        let text = if narrow {
+            short_caption(t)
         } else {
             path_caption(t)
+        };
+        let caption = if several {
+            format!("{}: {text}", letter(i))
+        } else {
+            text
         };
         canvas.text(
             0.0,
