@@ -6,7 +6,10 @@
 # (experiments/paper_faithful_*.json) into results/paper_faithful.sqlite (or
 # $FARM_PAPER_FAITHFUL_DB), and their paired comparisons (results/readings_tables.md);
 # held-out evaluations for C3 (results/held_out.sqlite) and twenty seeds of the first
-# reading's C1 (results/paper_twenty_seeds.sqlite); last, every figure and the HTML
+# reading's C1 (results/paper_twenty_seeds.sqlite); the paper-faithful reading with
+# target_kl (results/paper_faithful_fixes.sqlite); the tuned reading's searches and
+# winners (results/tuned.sqlite) and the Pendulum search check (results/search_pendulum.sqlite);
+# last, every figure and the HTML
 # report (scripts/figures.sh) and the verdicts table of results/REPRODUCTION.md (farm
 # verdicts). FARM_SKIP_READINGS=1 stops after the first part.
 # Rerun the same command after any interruption: finished jobs are kept, running ones
@@ -103,6 +106,17 @@ twenty_db=${FARM_TWENTY_SEEDS_DB:-results/paper_twenty_seeds.sqlite}
 # The paper-faithful reading with PPO's target_kl back on (issue 35), in a store of its own.
 fixes_db=${FARM_PAPER_FAITHFUL_FIXES_DB:-results/paper_faithful_fixes.sqlite}
 "$farm" run experiments/paper_faithful_target_kl.json --db "$fixes_db" "$@"
+"$farm" run experiments/paper_faithful_target_kl_ten_seeds.json --db "$fixes_db" "$@"
+# The tuned reading (issue 36): one search per learner on the tuning seed, then the
+# winners on seeds 0-9 beside the defaults (the first store's ten-seed jobs, merged).
+tuned_db=${FARM_TUNED_DB:-results/tuned.sqlite}
+for search in tuned_ppo_search tuned_appo_search tuned_sac_search; do
+    "$farm" run "experiments/$search.json" --db "$tuned_db" "$@"
+done
+"$farm" merge --into "$tuned_db" --sweep paper_comparison_ten_seeds "$db"
+"$farm" run experiments/tuned_comparison.json --db "$tuned_db" "$@"
+# Successive halving and Hyperband against the full grid on Pendulum (docs/SEARCH.md).
+scripts/search_vs_grid.py --db "${FARM_SEARCH_DB:-results/search_pendulum.sqlite}"
 
 # Every figure and the HTML report, from the stores above.
 scripts/figures.sh
