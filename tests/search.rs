@@ -209,3 +209,41 @@ fn a_search_manifest_with_a_grid_or_without_checkpoints_is_refused() {
     assert_eq!(output.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&output.stderr).contains("base.seed"));
 }
+
+/// Hyperband with budgets in env steps: its brackets decide the same with one worker or
+/// two, every stopped trial paused past its rung's steps, and the report names a winner.
+#[test]
+fn a_hyperband_search_in_env_steps_decides_the_same_with_one_or_two_workers() {
+    let dir = scratch("search-hyperband");
+    let manifest = dir.join("hyperband.json");
+    std::fs::write(
+        &manifest,
+        r#"{"name": "hyperband", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+            "budget": {"env_steps": 12800},
+            "ppo": {"hidden": [16, 16], "rollout": {"steps": 256}, "num_envs": 2}},
+            "search": {"space": {"ppo.learning_rate": {"log_uniform": [1e-4, 3e-2]},
+                                 "ppo.update_epochs": {"int": [1, 6]}},
+                       "method": {"hyperband": {"eta": 2, "min_budget": 1600}},
+                       "metric": {"last": 5},
+                       "budget": "env_steps", "seed": 11}}"#,
+    )
+    .unwrap();
+    let one = dir.join("one.sqlite");
+    let two = dir.join("two.sqlite");
+    run_search(&manifest, &one, "1");
+    run_search(&manifest, &two, "2");
+    assert_eq!(rows(&one, "hyperband"), rows(&two, "hyperband"));
+    let report = search_report(&one);
+    assert_eq!(report, search_report(&two));
+    assert!(report.contains("Hyperband, 4 brackets"), "{report}");
+    assert!(report.contains("Winner: trial"), "{report}");
+    let store = Store::open_read_only(&one).unwrap();
+    let pauses = store.pauses("hyperband").unwrap();
+    assert!(!pauses.is_empty(), "{report}");
+    for (_, env_steps) in pauses.values() {
+        assert!(
+            *env_steps >= 1600,
+            "paused at {env_steps} env steps, before the first rung"
+        );
+    }
+}
