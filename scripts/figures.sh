@@ -23,7 +23,8 @@ fi
 # The paper's Fig. 3 layout: (a) algorithms, (b) arm counts, (c) difficulties.
 "$farm" plot --db "$db" --sweep paper_comparison --out results/figures \
     --fig3-panels paper_comparison,ablation_arms,generalization > /dev/null
-"$farm" report --db "$db" --html results/report.html > /dev/null
+"$farm" report --db "$db" --html results/report.html \
+    --fig3-panels paper_comparison,ablation_arms,generalization > /dev/null
 # Successive halving and Hyperband on Pendulum (docs/SEARCH.md): each search's figure.
 search_db=${FARM_SEARCH_DB:-results/search_pendulum.sqlite}
 if [[ -f $search_db ]]; then
@@ -39,4 +40,8 @@ for sweep in paper_faithful_comparison paper_faithful_comparison_ten_seeds; do
 done
 "$farm" plot --db "$faithful_db" --sweep paper_faithful_comparison --out results/figures/paper_faithful \
     --fig3-panels paper_faithful_comparison,paper_faithful_ablation,paper_faithful_generalization > /dev/null
-echo "wrote results/figures/ and results/report.html"
+# Its report page: the comparison (every figure) with the paper's Fig. 3 panels; the
+# whole store's page would be 7.6 MB, most of it per-update bandit strips.
+"$farm" report --db "$faithful_db" --sweep paper_faithful_comparison --html results/report_paper_faithful.html \
+    --fig3-panels paper_faithful_comparison,paper_faithful_ablation,paper_faithful_generalization > /dev/null
+echo "wrote results/figures/, results/report.html and results/report_paper_faithful.html"

@@ -786,3 +786,36 @@ fn every_figure_has_readable_text_at_print_size() {
         problems.join("\n")
     );
 }
+
+/// `--fig3-panels` puts the paper's panel layout on the page, first in its sweep's
+/// section; a first panel with no section on the page is refused.
+#[test]
+fn the_html_report_can_hold_the_fig3_panels() {
+    let db = fixture();
+    let path = db.parent().unwrap().join("report-panels.html");
+    farm(&[
+        "report",
+        "--db",
+        db.to_str().unwrap(),
+        "--html",
+        path.to_str().unwrap(),
+        "--resamples",
+        "200",
+        "--fig3-panels",
+        "fixture,fixture",
+    ]);
+    let page = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(page.matches("<figure").count(), FIGURES.len() + 1);
+    assert!(page.contains("(a) by "), "the panels' captions");
+    let output = common::farm_output(&[
+        "report",
+        "--db",
+        db.to_str().unwrap(),
+        "--html",
+        path.to_str().unwrap(),
+        "--fig3-panels",
+        "nosuch",
+    ]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("no sweep nosuch"));
+}

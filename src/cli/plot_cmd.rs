@@ -65,31 +65,43 @@ pub fn run(args: &PlotArgs) -> Result<()> {
         }
     }
     if let Some(sweeps) = &args.fig3_panels {
-        let known = store.sweeps()?;
-        let mut panels = Vec::new();
-        for sweep in sweeps {
-            if !known.contains(sweep) {
-                bail!(super::UsageError(format!(
-                    "--fig3-panels: no sweep {sweep} in {} (it has: {})",
-                    args.db.display(),
-                    known.join(", ")
-                )));
-            }
-            let jobs = store.jobs(sweep)?;
-            let dims = dimensions(&jobs, &None)?;
-            panels.push((sweep.clone(), jobs, dims));
-        }
-        let options = FigureOptions {
-            group_by: Vec::new(),
-            smoothing: args.smoothing.max(1),
-            bootstrap,
-        };
-        let figure = plot::fig3_panels(&store, &panels, &options)?;
+        let figure = fig3_panels(&store, &args.db, sweeps, args.smoothing, bootstrap)?;
         std::fs::create_dir_all(&args.out)
             .with_context(|| format!("failed to create {}", args.out.display()))?;
         write_figure(&mut out, &args.out, &figure, &args.db)?;
     }
     Ok(())
+}
+
+/// The paper's Fig. 3 layout of `sweeps` (one panel each, in order, each grouped by its
+/// own default dimensions), for `farm plot` and the HTML page alike.
+pub(crate) fn fig3_panels(
+    store: &crate::farm::store::Store,
+    db: &std::path::Path,
+    sweeps: &[String],
+    smoothing: usize,
+    bootstrap: crate::report::stats::Bootstrap,
+) -> Result<plot::Figure> {
+    let known = store.sweeps()?;
+    let mut panels = Vec::new();
+    for sweep in sweeps {
+        if !known.contains(sweep) {
+            bail!(super::UsageError(format!(
+                "--fig3-panels: no sweep {sweep} in {} (it has: {})",
+                db.display(),
+                known.join(", ")
+            )));
+        }
+        let jobs = store.jobs(sweep)?;
+        let dims = dimensions(&jobs, &None)?;
+        panels.push((sweep.clone(), jobs, dims));
+    }
+    let options = FigureOptions {
+        group_by: Vec::new(),
+        smoothing: smoothing.max(1),
+        bootstrap,
+    };
+    Ok(plot::fig3_panels(store, &panels, &options)?)
 }
 
 /// `dir/<name>.svg` and its PNG.

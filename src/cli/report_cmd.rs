@@ -71,6 +71,15 @@ pub struct ReportArgs {
     /// Also write one self-contained HTML page (manifest, tables, statistics, figures).
     #[arg(long, value_name = "PATH")]
     html: Option<PathBuf>,
+    /// The HTML page also shows the paper's Fig. 3 layout of these sweeps (one panel each,
+    /// in order), in the first one's section.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "SWEEP,SWEEP,…",
+        requires = "html"
+    )]
+    fig3_panels: Option<Vec<String>>,
     /// Reward-curve smoothing window of the HTML page's figures (episodes).
     #[arg(long, default_value_t = 20)]
     smoothing: usize,
@@ -477,6 +486,19 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         }
     }
     if let Some(path) = &args.html {
+        if let Some(sweeps) = &args.fig3_panels {
+            let figure =
+                super::plot_cmd::fig3_panels(&store, &args.db, sweeps, args.smoothing, bootstrap)?;
+            // In the first panel's section, before that sweep's own figures.
+            if let Some(section) = sections.iter_mut().find(|s| s.sweep == sweeps[0]) {
+                section.figures.insert(0, figure);
+            } else {
+                anyhow::bail!(super::UsageError(format!(
+                    "--fig3-panels: the page has no section for {}; add `--sweep {}` or drop --sweep",
+                    sweeps[0], sweeps[0]
+                )));
+            }
+        }
         super::output::write_output(path, page::render(&sections).as_bytes(), Some(&args.db))?;
         writeln!(out, "wrote {}", path.display())?;
     }
