@@ -321,12 +321,7 @@ fn run_search(
             return Ok(total);
         }
         let stats = run_pool(store)?;
-        total.finished += stats.finished;
-        total.failed += stats.failed;
-        total.released += stats.released;
-        total.paused += stats.paused;
-        total.deferred += stats.deferred;
-        total.store_seconds += stats.store_seconds;
+        total += stats;
         if stop.load(Ordering::SeqCst) || stats.finished + stats.failed + stats.paused == 0 {
             return Ok(total);
         }

@@ -2,7 +2,7 @@
 //! trial with the budget it got and where it stopped, the winner, and the compute spent
 //! against running every trial to the full budget.
 
-use crate::farm::manifest::{Manifest, SearchPlan};
+use crate::farm::manifest::SearchPlan;
 use crate::farm::search::{self, Decisions, Method, Progress};
 use crate::farm::store::Store;
 use anyhow::Result;
@@ -15,32 +15,18 @@ pub struct SearchView {
     pub plan: SearchPlan,
     pub decisions: Decisions,
     pub progress: Vec<Progress>,
-    /// The budget each trial got: its highest rung's (in the search's unit).
-    pub spent: Vec<u64>,
 }
 
 /// The search of `sweep`, if its stored manifest has one.
 pub fn view(store: &Store, sweep: &str) -> Result<Option<SearchView>> {
-    let Some(text) = store.manifest(sweep)? else {
-        return Ok(None);
-    };
-    // A sweep registered by an older farm may not parse today: then it is no search.
-    let Ok(manifest) = Manifest::parse(&text) else {
-        return Ok(None);
-    };
-    let Some(plan) = manifest.search_plan()? else {
+    let Some(plan) = search::stored_plan(store, sweep)? else {
         return Ok(None);
     };
     let (decisions, progress) = search::read_decisions(store, sweep, &plan)?;
-    // What the search gave each trial: the budget of the highest rung it entered. Its
-    // stored rows may go further (to the next checkpoint, or because another sweep of the
-    // store ran the same key on), and are not this search's spending.
-    let spent = decisions.targets.clone();
     Ok(Some(SearchView {
         plan,
         decisions,
         progress,
-        spent,
     }))
 }
 
@@ -72,6 +58,13 @@ impl SearchView {
                 self.plan.trials.len()
             ),
         }
+    }
+
+    /// What the search gave trial `t`: the budget of the highest rung it entered. Its
+    /// stored rows may go further (to the next checkpoint, or because another sweep of
+    /// the store ran the same key on), and are not this search's spending.
+    fn budget_given(&self, t: usize) -> u64 {
+        self.decisions.targets[t]
     }
 
     fn unit(&self) -> &'static str {
@@ -136,7 +129,7 @@ impl SearchView {
                 for (path, value) in &self.plan.trials[t].values {
                     row.insert(path.clone(), value.clone());
                 }
-                row.insert("budget".into(), self.spent[t].into());
+                row.insert("budget".into(), self.budget_given(t).into());
                 let last = self
                     .decisions
                     .rungs
@@ -169,7 +162,7 @@ impl SearchView {
     }
 
     pub fn winner(&self) -> Option<usize> {
-        let keys: Vec<String> = self.plan.jobs.iter().map(|j| j.key.clone()).collect();
+        let keys = self.plan.keys();
         self.decisions
             .winner(&self.plan.brackets, &self.plan.search.metric, &keys)
     }
@@ -177,7 +170,9 @@ impl SearchView {
     /// (units spent, units a full run of every trial takes).
     pub fn compute(&self) -> (u64, u64) {
         (
-            self.spent.iter().sum(),
+            (0..self.plan.trials.len())
+                .map(|t| self.budget_given(t))
+                .sum(),
             self.plan.max_budget * self.plan.trials.len() as u64,
         )
     }

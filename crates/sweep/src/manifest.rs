@@ -114,6 +114,13 @@ pub struct SearchPlan {
     pub jobs: Vec<Job>,
 }
 
+impl SearchPlan {
+    /// Each trial's job key, in trial order (what ties are broken by).
+    pub fn keys(&self) -> Vec<String> {
+        self.jobs.iter().map(|j| j.key.clone()).collect()
+    }
+}
+
 /// How many jobs a manifest may expand to unless its `max_jobs` says otherwise.
 pub const DEFAULT_MAX_JOBS: u64 = 1_000_000;
 

@@ -204,6 +204,18 @@ pub struct RunStats {
     pub store_seconds: f64,
 }
 
+impl std::ops::AddAssign for RunStats {
+    /// The stats of two runs one after the other (a search runs the pool rung by rung).
+    fn add_assign(&mut self, other: RunStats) {
+        self.finished += other.finished;
+        self.failed += other.failed;
+        self.released += other.released;
+        self.paused += other.paused;
+        self.deferred += other.deferred;
+        self.store_seconds += other.store_seconds;
+    }
+}
+
 /// Runs `f`, adding its wall time to `total`.
 fn timed<T>(total: &mut f64, f: impl FnOnce() -> T) -> T {
     let start = Instant::now();

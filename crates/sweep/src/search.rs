@@ -663,6 +663,18 @@ pub fn runnable(decisions: &Decisions, progress: &[Progress]) -> BTreeSet<usize>
         .collect()
 }
 
+/// The search of sweep `sweep` as its stored manifest defines it, or `None` for a grid
+/// sweep, or one whose manifest (registered by an older farm) no longer parses or expands.
+pub fn stored_plan(
+    store: &crate::store::Store,
+    sweep: &str,
+) -> Result<Option<crate::manifest::SearchPlan>, crate::store::StoreError> {
+    Ok(store
+        .manifest(sweep)?
+        .and_then(|text| crate::manifest::Manifest::parse(&text).ok())
+        .and_then(|m| m.search_plan().ok().flatten()))
+}
+
 /// A search sweep's decisions from what `store` holds now: each trial's progress (done,
 /// failed, paused and how far, or neither) and its score at every rung it reached, read
 /// from its stored episodes.
@@ -678,7 +690,7 @@ pub fn read_decisions(
         .collect();
     let pauses = store.pauses(sweep)?;
     let unit = plan.search.budget;
-    let keys: Vec<String> = plan.jobs.iter().map(|j| j.key.clone()).collect();
+    let keys = plan.keys();
     let progress: Vec<Progress> = keys
         .iter()
         .map(|key| match statuses.get(key).map(String::as_str) {

@@ -327,17 +327,12 @@ fn search_figure(
     sweep: &str,
     smoothing: usize,
 ) -> Result<Option<Figure>, StoreError> {
-    use crate::farm::manifest::Manifest;
     use crate::farm::search::{self, BudgetUnit};
-    let Some(plan) = store
-        .manifest(sweep)?
-        .and_then(|text| Manifest::parse(&text).ok())
-        .and_then(|m| m.search_plan().ok().flatten())
-    else {
+    let Some(plan) = search::stored_plan(store, sweep)? else {
         return Ok(None);
     };
     let (decisions, _) = search::read_decisions(store, sweep, &plan)?;
-    let keys: Vec<String> = plan.jobs.iter().map(|j| j.key.clone()).collect();
+    let keys = plan.keys();
     let winner = decisions.winner(&plan.brackets, &plan.search.metric, &keys);
     let unit = plan.search.budget;
     let mut trials = Vec::with_capacity(plan.trials.len());
