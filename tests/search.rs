@@ -208,6 +208,32 @@ fn a_search_manifest_with_a_grid_or_without_checkpoints_is_refused() {
     let output = run_command(&seeds, &db, "1").output().unwrap();
     assert_eq!(output.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&output.stderr).contains("base.seed"));
+
+    // `--rungs-from` is a search shard's: not without --shard, not for a grid, and not
+    // the shard's own store.
+    let merged = dir.join("merged.sqlite");
+    let output = run_command(&manifest, &db, "1")
+        .args(["--rungs-from", merged.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("--shard"));
+    let grid = dir.join("plain.json");
+    std::fs::write(&grid, r#"{"name": "plain", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"}, "budget": {"episodes": 2}}}"#).unwrap();
+    let output = run_command(&grid, &db, "1")
+        .args(["--shard", "0/2", "--rungs-from", merged.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("no `search` section"));
+    let own = dir.join("own.sqlite");
+    drop(Store::open(&own).unwrap());
+    let output = run_command(&manifest, &own, "1")
+        .args(["--shard", "0/2", "--rungs-from", own.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("own store"));
 }
 
 /// Hyperband with budgets in env steps: its brackets decide the same with one worker or
@@ -246,4 +272,143 @@ fn a_hyperband_search_in_env_steps_decides_the_same_with_one_or_two_workers() {
             "paused at {env_steps} env steps, before the first rung"
         );
     }
+}
+
+/// Two shards of a search, each in its own store, meeting once per rung at a merged store
+/// (`--rungs-from`), end with the rows and decisions of one store's run; a shard killed
+/// mid-round and resumed changes nothing.
+#[test]
+fn two_shards_meeting_at_a_merged_store_decide_as_one_store() {
+    let dir = scratch("search-shards");
+    let manifest = search_manifest(&dir);
+    let one = dir.join("one.sqlite");
+    run_search(&manifest, &one, "2");
+
+    let merged = dir.join("merged.sqlite");
+    let shard_store = |m: usize| dir.join(format!("shard{m}.sqlite"));
+    let shard_run = |m: usize| {
+        let mut command = run_command(&manifest, &shard_store(m), "1");
+        command.args([
+            "--shard",
+            &format!("{m}/2"),
+            "--rungs-from",
+            merged.to_str().unwrap(),
+        ]);
+        command
+    };
+    let mut rounds = 0;
+    loop {
+        rounds += 1;
+        assert!(rounds <= 4, "four rungs take at most four rounds");
+        for m in 0..2 {
+            if rounds == 2 && m == 0 {
+                // Killed partway through its round, then the same command again.
+                let mut child = shard_run(m)
+                    .args(["--checkpoint-every", "50ms"])
+                    .stderr(Stdio::null())
+                    .spawn()
+                    .unwrap();
+                std::thread::sleep(Duration::from_millis(400));
+                let _ = child.kill();
+                child.wait().unwrap();
+            }
+            let output = shard_run(m).output().unwrap();
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            assert!(output.status.success(), "{stderr}");
+            if rounds == 1 {
+                assert!(stderr.contains("is at a rung"), "{stderr}");
+            }
+        }
+        farm_ok(&[
+            "merge",
+            "--into",
+            merged.to_str().unwrap(),
+            shard_store(0).to_str().unwrap(),
+            shard_store(1).to_str().unwrap(),
+        ]);
+        if search_report(&merged).contains("Winner: trial") {
+            break;
+        }
+    }
+    assert!(rounds > 1, "the search needed the shards to meet");
+    assert_eq!(rows(&one, "halving"), rows(&merged, "halving"));
+    assert_eq!(search_report(&one), search_report(&merged));
+    // Merging a shard again changes nothing.
+    farm_ok(&[
+        "merge",
+        "--into",
+        merged.to_str().unwrap(),
+        shard_store(1).to_str().unwrap(),
+    ]);
+    assert_eq!(rows(&one, "halving"), rows(&merged, "halving"));
+}
+
+/// `farm slurm` for a search, on the one-node Slurm of `scripts/test.sh`: rounds chained
+/// with dependencies (`--submit`) and rounds waited for one by one (`--wait`) both end
+/// with one store's rows and decisions.
+#[test]
+#[ignore = "needs Slurm; run by scripts/test.sh"]
+fn a_search_as_slurm_rounds_ends_as_one_store() {
+    let dir = scratch("search-slurm");
+    let manifest = search_manifest(&dir);
+    let one = dir.join("one.sqlite");
+    run_search(&manifest, &one, "2");
+    let slurm = |name: &str, how: &str| {
+        let merged = dir.join(format!("{name}.sqlite"));
+        let output = common::farm()
+            .current_dir(&dir)
+            .args([
+                "slurm",
+                manifest.to_str().unwrap(),
+                "--shards",
+                "2",
+                "--cpus-per-task",
+                "1",
+                "--shards-dir",
+                dir.join(format!("{name}-shards")).to_str().unwrap(),
+                "--script-dir",
+                dir.join(format!("{name}-slurm")).to_str().unwrap(),
+                "--into",
+                merged.to_str().unwrap(),
+                how,
+            ])
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&output.stdout).to_string();
+        assert!(
+            output.status.success(),
+            "farm slurm {how}: {stdout}{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        (merged, stdout)
+    };
+
+    let (chained, stdout) = slurm("chained", "--submit");
+    // The last round's merge job: wait for it (an empty job after it).
+    let last = stdout
+        .rsplit(" then ")
+        .next()
+        .and_then(|rest| rest.split(';').next())
+        .expect("job ids")
+        .trim()
+        .to_string();
+    let waited = std::process::Command::new("sbatch")
+        .args([
+            "--wait",
+            &format!("--dependency=afterok:{last}"),
+            "--quiet",
+            "--wrap",
+            "true",
+            "--output",
+            "/dev/null",
+        ])
+        .status()
+        .unwrap();
+    assert!(waited.success(), "the chain did not end well: {stdout}");
+    assert_eq!(rows(&one, "halving"), rows(&chained, "halving"));
+    assert_eq!(search_report(&one), search_report(&chained));
+
+    let (waited, stdout) = slurm("waited", "--wait");
+    assert!(stdout.contains("finished after"), "{stdout}");
+    assert_eq!(rows(&one, "halving"), rows(&waited, "halving"));
 }

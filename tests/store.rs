@@ -473,3 +473,61 @@ fn shard_counts_and_claims_cover_exactly_the_shards_jobs() {
         }
     }
 }
+
+/// `merge_from` and a search's paused trials: the copy further along is taken, the same
+/// pause with the same rows is identical, the same pause with other rows is refused, and
+/// a failure reaches a store that has the trial pending.
+#[test]
+fn a_merge_takes_the_trial_paused_further_along_and_refuses_two_rows_at_one_pause() {
+    let (ahead, ahead_path, _a) = fresh_store("merge-ahead");
+    let (behind, behind_path, _b) = fresh_store("merge-behind");
+    let pause_after = |store: &Store, episodes: u64, shift: f64| {
+        let claim = store.claim("tiny", None, STALE, false).unwrap().unwrap();
+        let events: Vec<_> = (0..episodes)
+            .map(|i| {
+                let mut event = episode(i);
+                if let TrainEvent::EpisodeFinished(e) = &mut event {
+                    e.episode_return += shift;
+                }
+                (claim.key.clone(), event)
+            })
+            .collect();
+        store.record(&events).unwrap();
+        store.pause(&claim.key, episodes, 200 * episodes).unwrap();
+        claim.key
+    };
+    let key = pause_after(&ahead, 2, 0.0);
+    assert_eq!(pause_after(&behind, 1, 0.0), key);
+    let stats = behind.merge_from(&ahead_path).unwrap();
+    assert_eq!(stats.advanced, 1, "{stats:?}");
+    assert_eq!(
+        behind.episodes(&key).unwrap(),
+        ahead.episodes(&key).unwrap()
+    );
+    assert_eq!(behind.pauses("tiny").unwrap()[&key], (2, 400));
+    // Again: the same pause, the same rows. The other way: behind is not further along.
+    assert_eq!(behind.merge_from(&ahead_path).unwrap().identical, 1);
+    assert_eq!(ahead.merge_from(&behind_path).unwrap().advanced, 0);
+
+    let (other, other_path, _c) = fresh_store("merge-other");
+    assert_eq!(pause_after(&other, 2, 0.5), key);
+    let refused = behind.merge_from(&other_path).unwrap_err().to_string();
+    assert!(
+        refused.contains("paused at the same point in both stores with different rows"),
+        "{refused}"
+    );
+    assert_eq!(
+        behind.episodes(&key).unwrap(),
+        ahead.episodes(&key).unwrap()
+    );
+
+    // A failure in the source marks the target's pending (unpaused) job failed.
+    let failed = other.claim("tiny", None, STALE, false).unwrap().unwrap();
+    other.fail(&failed.key, "diverged").unwrap();
+    let (fresh, _, _d) = fresh_store("merge-failed");
+    drop(other);
+    let stats = fresh.merge_from(&other_path).unwrap();
+    assert_eq!((stats.advanced, stats.unfinished), (1, 3), "{stats:?}");
+    let counts = fresh.counts("tiny", None).unwrap();
+    assert_eq!((counts.failed, counts.pending), (1, 3), "{counts:?}");
+}

@@ -1,5 +1,6 @@
 //! `farm merge` and `farm slurm`: a sweep past one machine. Shards run anywhere with
-//! `farm run --shard M/N` into their own stores; `merge` folds them into one.
+//! `farm run --shard M/N` into their own stores; `merge` folds them into one. A search's
+//! shards meet at a merged store once per rung (`farm run --rungs-from`).
 
 use super::UsageError;
 use super::common::choice;
@@ -79,13 +80,21 @@ fn merge_into(into: &Path, shards: &[PathBuf], only: &[String]) -> Result<MergeS
             .with_context(|| format!("nothing was merged into {}", into.display()))?
     };
     eprintln!(
-        "farm: merged {} store{} into {}: {} new jobs, {} completed here, {} already identical, {} unfinished there",
+        "farm: merged {} store{} into {}: {} new jobs, {} completed here, {} already identical, {}{} unfinished there",
         shards.len(),
         if shards.len() == 1 { "" } else { "s" },
         into.display(),
         stats.added,
         stats.completed,
         stats.identical,
+        if stats.advanced > 0 {
+            format!(
+                "{} search trials paused further along taken, ",
+                stats.advanced
+            )
+        } else {
+            String::new()
+        },
         stats.unfinished
     );
     Ok(stats)
@@ -173,12 +182,9 @@ fn absolute(path: &Path) -> Result<PathBuf> {
 
 pub fn slurm(args: &SlurmArgs) -> Result<()> {
     let (manifest, jobs, _) = super::common::load_manifest(&args.manifest)?;
-    if manifest.search.is_some() {
-        bail!(UsageError(format!(
-            "{} is a search: its rungs are barriers that need every trial's score in one store, so it does not run as a job array yet; run it with `farm run` on one machine (docs/MANIFEST.md, Searches)",
-            args.manifest.display()
-        )));
-    }
+    let search = manifest
+        .search_plan()
+        .map_err(|e| UsageError(format!("{}: {e}", args.manifest.display())))?;
     if args.shards == 0 {
         bail!(UsageError("--shards must be at least 1".into()));
     }
@@ -191,6 +197,7 @@ pub fn slurm(args: &SlurmArgs) -> Result<()> {
         Some(path) => absolute(path)?,
         None => std::env::current_exe().context("cannot find the farm binary; pass --farm")?,
     };
+    let into = absolute(&args.into)?;
     let array = ArrayJob {
         sweep: manifest.name.clone(),
         manifest: absolute(&args.manifest)?,
@@ -204,6 +211,7 @@ pub fn slurm(args: &SlurmArgs) -> Result<()> {
         time: args.time.clone(),
         cpus_per_task: args.cpus_per_task,
         shard_by: args.shard_by,
+        rungs_from: search.as_ref().map(|_| into.clone()),
     };
     for dir in [&array.shards_dir, &array.logs_dir] {
         std::fs::create_dir_all(dir)
@@ -234,28 +242,34 @@ pub fn slurm(args: &SlurmArgs) -> Result<()> {
             String::new()
         }
     );
+    if let Some(plan) = &search {
+        let merge_script = array
+            .logs_dir
+            .join(format!("{}-merge.sbatch", manifest.name));
+        super::output::write_output(&merge_script, array.merge_script(&into).as_bytes(), None)?;
+        println!(
+            "wrote {}: search {} runs in at most {} rounds, each the array, then this merge into {}, which the next round's tasks take the rungs from",
+            merge_script.display(),
+            manifest.name,
+            plan.rounds(),
+            args.into.display()
+        );
+        if !(args.submit || args.wait) {
+            println!(
+                "submit the rounds with: farm slurm {} --shards {} --submit (or --wait)",
+                args.manifest.display(),
+                args.shards
+            );
+            return Ok(());
+        }
+        return submit_search(args, &array, plan, &script, &merge_script);
+    }
     if !(args.submit || args.wait) {
         println!("submit it with: sbatch {}", script.display());
         return Ok(());
     }
-    let mut sbatch = Command::new("sbatch");
-    sbatch.arg("--parsable");
-    if args.wait {
-        sbatch.arg("--wait");
-    }
-    let output = sbatch
-        .arg(&script)
-        .output()
-        .context("failed to run sbatch: is Slurm installed and on PATH?")?;
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    let job_id = stdout.trim().split(';').next().unwrap_or("").to_string();
+    let (job_id, output) = sbatch(&script, None, args.wait)?;
     if !args.wait {
-        if !output.status.success() {
-            bail!(
-                "sbatch refused the script: {}",
-                String::from_utf8_lossy(&output.stderr).trim()
-            );
-        }
         println!(
             "submitted job array {job_id}; when it is done: farm merge --into {} {}/{}-*.sqlite",
             args.into.display(),
@@ -308,4 +322,99 @@ pub fn slurm(args: &SlurmArgs) -> Result<()> {
         args.into.display()
     );
     Ok(())
+}
+
+/// Submits `script` with sbatch (after job `after` has succeeded, if given; waiting for
+/// it to end with `wait`): its job id, and sbatch's output. Without `wait`, a refusal is
+/// an error.
+fn sbatch(
+    script: &Path,
+    after: Option<&str>,
+    wait: bool,
+) -> Result<(String, std::process::Output)> {
+    let mut sbatch = Command::new("sbatch");
+    sbatch.arg("--parsable");
+    if let Some(job) = after {
+        // A failed round cancels the rounds after it instead of leaving them pending.
+        sbatch.arg(format!("--dependency=afterok:{job}"));
+        sbatch.arg("--kill-on-invalid-dep=yes");
+    }
+    if wait {
+        sbatch.arg("--wait");
+    }
+    let output = sbatch
+        .arg(script)
+        .output()
+        .context("failed to run sbatch: is Slurm installed and on PATH?")?;
+    if !wait && !output.status.success() {
+        bail!(
+            "sbatch refused {}: {}",
+            script.display(),
+            String::from_utf8_lossy(&output.stderr).trim()
+        );
+    }
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let job_id = stdout.trim().split(';').next().unwrap_or("").to_string();
+    Ok((job_id, output))
+}
+
+/// A search as Slurm jobs, round by round: the array (every shard runs until its trials
+/// reach a rung), then the merge the next round's tasks take the rungs from. `--submit`
+/// chains every round at once with dependencies; `--wait` submits a round, waits for
+/// it, merges here, and stops as soon as the merged store says the search is finished.
+fn submit_search(
+    args: &SlurmArgs,
+    array: &ArrayJob,
+    plan: &crate::farm::manifest::SearchPlan,
+    script: &Path,
+    merge_script: &Path,
+) -> Result<()> {
+    let sweep = &array.sweep;
+    if !args.wait {
+        let mut after: Option<String> = None;
+        let mut submitted = Vec::new();
+        for _ in 0..plan.rounds() {
+            let (tasks, _) = sbatch(script, after.as_deref(), false)?;
+            let (merge, _) = sbatch(merge_script, Some(&tasks), false)?;
+            submitted.push(format!("{tasks} then {merge}"));
+            after = Some(merge);
+        }
+        println!(
+            "submitted search {sweep} as {} rounds (array then merge): {}; when the last is done, `farm status --db {}` shows it",
+            plan.rounds(),
+            submitted.join(", "),
+            args.into.display()
+        );
+        return Ok(());
+    }
+    let shards: Vec<PathBuf> = (0..args.shards).map(|m| array.shard_store(m)).collect();
+    for round in 1..=plan.rounds() {
+        let (job_id, output) = sbatch(script, None, true)?;
+        let present: Vec<PathBuf> = shards.iter().filter(|p| p.exists()).cloned().collect();
+        if !present.is_empty() {
+            merge_into(&args.into, &present, std::slice::from_ref(sweep))?;
+        }
+        if !output.status.success() || present.len() < shards.len() {
+            bail!(
+                "round {round} of search {sweep} (job array {job_id}) did not finish every shard (sbatch: {}); logs in {}; the same `farm slurm … --wait` resumes it",
+                String::from_utf8_lossy(&output.stderr).trim(),
+                array.logs_dir.display()
+            );
+        }
+        let merged = Store::open_read_only(&args.into)?;
+        let (decisions, _) = crate::farm::search::read_decisions(&merged, sweep, plan)?;
+        if decisions.finished(&plan.brackets) {
+            println!(
+                "search {sweep} finished after {round} round(s) of job arrays; merged into {}",
+                args.into.display()
+            );
+            return Ok(());
+        }
+    }
+    bail!(
+        "search {sweep} did not finish in {} rounds: `farm status --db {}` shows where it stands (a failed shard task leaves its trials unfinished; its log is in {})",
+        plan.rounds(),
+        args.into.display(),
+        array.logs_dir.display()
+    )
 }

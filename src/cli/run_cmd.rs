@@ -35,6 +35,11 @@ pub struct RunArgs {
     /// edits), `count:M/N` by manifest position (balanced to one job).
     #[arg(long, value_name = "M/N")]
     shard: Option<Shard>,
+    /// A search's shard: first take the search's progress from STORE, where the shards
+    /// are merged, so the rungs the other shards' trials reached are decided here
+    /// (docs/SEARCH.md, "Past one machine"). A missing STORE is a first round.
+    #[arg(long, value_name = "STORE", requires = "shard")]
+    rungs_from: Option<PathBuf>,
     /// How often a running job writes a checkpoint (`checkpoints/` beside the store), so
     /// that a job stopped any way continues where it was: `90s`, `5m`, `1h`, or `off`.
     /// Ctrl-C and SIGTERM write one at once.
@@ -135,17 +140,20 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 "a search pauses its trials at checkpoints and continues the promoted ones from them: run it without `--checkpoint-every off`".into()
             ));
         }
-        if args.shard.is_some() {
-            bail!(super::UsageError(
-                "a search's rungs are barriers that need every trial's score, so it runs in one store: drop --shard (several `farm run` processes on one machine share a store and its rungs)".into()
-            ));
-        }
+    } else if args.rungs_from.is_some() {
+        bail!(super::UsageError(format!(
+            "--rungs-from is for a search's shards, and {} has no `search` section: a grid's shards need nothing from each other",
+            args.manifest.display()
+        )));
     }
     let store = super::common::open_for_writing(&args.db)?;
     init_logging(&args.db)?;
     tracing::info!(sweep = %manifest.name, jobs = jobs.len(), db = %args.db.display(), "run started");
     let registering = Instant::now();
     store.register(&manifest, &text, &jobs)?;
+    if let Some(merged) = &args.rungs_from {
+        take_rungs_from(&store, &args.db, merged, &manifest.name)?;
+    }
     let stale = store.stale_jobs(&manifest.name)?;
     if !stale.is_empty() {
         if !args.recompute_stale {
@@ -236,11 +244,20 @@ pub fn run(args: &RunArgs) -> Result<()> {
             },
         )
     };
-    let stats = match &search {
-        None => run_pool(&store)?,
-        Some(plan) => run_search(&store, &manifest.name, plan, &stop, &mut run_pool)?,
+    let (stats, waiting) = match &search {
+        None => (run_pool(&store)?, None),
+        Some(plan) => {
+            let (stats, finished) = run_search(&store, &manifest.name, plan, &stop, &mut run_pool)?;
+            (stats, (!finished).then_some(plan.rounds()))
+        }
     };
     reporter.finish();
+    if let (Some(shard), Some(rounds), false) = (args.shard, waiting, stop.load(Ordering::SeqCst)) {
+        super::note!(
+            "farm: shard {shard} of search {} is at a rung: its other trials wait for the other shards' scores. Merge the shards (`farm merge --into MERGED SHARD_STORES…`), then run every shard again with `--rungs-from MERGED`; the search takes at most {rounds} such rounds",
+            manifest.name
+        );
+    }
     let after = store.counts(&manifest.name, args.shard)?;
     let wall = started.elapsed().as_secs_f64();
     // The store's share of the wall time says something only when jobs trained; a
@@ -287,14 +304,14 @@ pub fn run(args: &RunArgs) -> Result<()> {
 /// Runs a search rung by rung: sets every trial's budget from the decisions the store's
 /// rows give, runs what may run, and decides again, until every bracket's last rung is
 /// decided, a stop is asked, or nothing is left that this process can run (trials
-/// running in another process).
+/// running in another process, or in another shard). Says whether the search finished.
 fn run_search(
     store: &Store,
     sweep: &str,
     plan: &crate::farm::manifest::SearchPlan,
     stop: &AtomicBool,
     run_pool: &mut dyn FnMut(&Store) -> Result<runner::RunStats, crate::farm::store::StoreError>,
-) -> Result<runner::RunStats> {
+) -> Result<(runner::RunStats, bool)> {
     use crate::farm::search;
     let mut total = runner::RunStats::default();
     loop {
@@ -316,16 +333,55 @@ fn run_search(
                 "rung decided"
             );
         }
-        if decisions.finished(&plan.brackets) || search::runnable(&decisions, &progress).is_empty()
-        {
-            return Ok(total);
+        let finished = decisions.finished(&plan.brackets);
+        if finished || search::runnable(&decisions, &progress).is_empty() {
+            return Ok((total, finished));
         }
         let stats = run_pool(store)?;
         total += stats;
         if stop.load(Ordering::SeqCst) || stats.finished + stats.failed + stats.paused == 0 {
-            return Ok(total);
+            return Ok((total, false));
         }
     }
+}
+
+/// A search shard's start: the sweep's rows from the store the shards are merged into,
+/// so this shard's store holds every trial's progress and decides the rungs the others
+/// reached. Nothing there yet (a first round) is no error.
+fn take_rungs_from(
+    store: &Store,
+    db: &std::path::Path,
+    merged: &std::path::Path,
+    sweep: &str,
+) -> Result<()> {
+    if std::fs::canonicalize(merged).ok() == std::fs::canonicalize(db).ok() {
+        bail!(super::UsageError(format!(
+            "--rungs-from {} is this shard's own store (--db): give the store the shards are merged into",
+            merged.display()
+        )));
+    }
+    let has_sweep = merged.exists()
+        && super::common::open_existing(merged)?
+            .sweeps()?
+            .iter()
+            .any(|s| s == sweep);
+    if !has_sweep {
+        super::note!(
+            "farm: {} holds no sweep {sweep} yet: a first round, decided from this shard's trials alone",
+            merged.display()
+        );
+        return Ok(());
+    }
+    let stats = store
+        .merge_sweeps_from(merged, &[sweep.to_string()])
+        .with_context(|| format!("taking search {sweep}'s rungs from {}", merged.display()))?;
+    super::note!(
+        "farm: took search {sweep}'s progress from {}: {} trials done there, {} paused further along",
+        merged.display(),
+        stats.completed,
+        stats.advanced
+    );
+    Ok(())
 }
 
 /// Removes the checkpoint temporaries that writers killed mid-write left (in the store's

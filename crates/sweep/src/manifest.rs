@@ -119,6 +119,17 @@ impl SearchPlan {
     pub fn keys(&self) -> Vec<String> {
         self.jobs.iter().map(|j| j.key.clone()).collect()
     }
+
+    /// How many rounds shards of the search run, meeting at a merged store after each:
+    /// a round decides at most one more rung of every bracket, so the longest bracket's
+    /// rung count.
+    pub fn rounds(&self) -> usize {
+        self.brackets
+            .iter()
+            .map(|b| b.budgets.len())
+            .max()
+            .unwrap_or(0)
+    }
 }
 
 /// How many jobs a manifest may expand to unless its `max_jobs` says otherwise.

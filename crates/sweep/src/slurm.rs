@@ -1,5 +1,6 @@
 //! The sbatch script of a sweep: a Slurm job array whose task M runs `farm run --shard M/N`
-//! into its own SQLite file. Writing the text is here; submitting it is the CLI's.
+//! into its own SQLite file; for a search, also the merge step its rounds meet at.
+//! Writing the text is here; submitting it is the CLI's.
 
 use std::fmt::Write;
 use std::path::PathBuf;
@@ -31,6 +32,9 @@ pub struct ArrayJob {
     pub cpus_per_task: u64,
     /// How jobs are dealt to the tasks.
     pub shard_by: crate::shard::Partition,
+    /// For a search: the store the shards are merged into after every round, which each
+    /// task takes the other shards' progress from first (`farm run --rungs-from`).
+    pub rungs_from: Option<PathBuf>,
 }
 
 impl ArrayJob {
@@ -79,9 +83,14 @@ impl ArrayJob {
         );
         let _ = writeln!(s, "set -euo pipefail");
         let _ = writeln!(s, "cd {}", quote(&self.workdir));
+        let rungs_from = self
+            .rungs_from
+            .as_deref()
+            .map(|merged| format!(" --rungs-from {}", quote(merged)))
+            .unwrap_or_default();
         let _ = writeln!(
             s,
-            "exec {} run {} --shard \"{}${{SLURM_ARRAY_TASK_ID}}/{}\" --db {}/{}-\"${{SLURM_ARRAY_TASK_ID}}\".sqlite --jobs \"${{SLURM_CPUS_PER_TASK:-{}}}\" --quiet",
+            "exec {} run {} --shard \"{}${{SLURM_ARRAY_TASK_ID}}/{}\" --db {}/{}-\"${{SLURM_ARRAY_TASK_ID}}\".sqlite --jobs \"${{SLURM_CPUS_PER_TASK:-{}}}\"{rungs_from} --quiet",
             quote(&self.farm),
             quote(&self.manifest),
             match self.shard_by {
@@ -92,6 +101,46 @@ impl ArrayJob {
             quote(&self.shards_dir),
             shell_quote(&self.sweep),
             self.cpus_per_task
+        );
+        s
+    }
+
+    /// A search's merge step: one task that folds every shard store into `into` (the
+    /// store the next round's tasks take the rungs from), run after each array.
+    pub fn merge_script(&self, into: &std::path::Path) -> String {
+        let quote = |p: &std::path::Path| shell_quote(&p.to_string_lossy());
+        let mut s = String::new();
+        let _ = writeln!(s, "#!/bin/bash");
+        let _ = writeln!(
+            s,
+            "# Written by `farm slurm` for search {}: after a round of its array, the shards meet here.",
+            self.sweep
+        );
+        let _ = writeln!(s, "#SBATCH --job-name=farm-{}-merge", self.sweep);
+        let _ = writeln!(s, "#SBATCH --ntasks=1");
+        let _ = writeln!(s, "#SBATCH --cpus-per-task=1");
+        if let Some(partition) = &self.partition {
+            let _ = writeln!(s, "#SBATCH --partition={partition}");
+        }
+        let _ = writeln!(
+            s,
+            "#SBATCH --output={}",
+            self.logs_dir
+                .join(format!("{}-merge-%j.out", self.sweep))
+                .display()
+        );
+        let _ = writeln!(s, "set -euo pipefail");
+        let _ = writeln!(s, "cd {}", quote(&self.workdir));
+        let shards: Vec<String> = (0..self.shards)
+            .map(|m| quote(&self.shard_store(m)))
+            .collect();
+        let _ = writeln!(
+            s,
+            "exec {} merge --into {} --sweep {} {}",
+            quote(&self.farm),
+            quote(into),
+            shell_quote(&self.sweep),
+            shards.join(" ")
         );
         s
     }

@@ -12,8 +12,13 @@ pub struct MergeStats {
     pub added: u64,
     /// Jobs done in the source and not in the target, whose results were taken.
     pub completed: u64,
-    /// Jobs done in both with identical results (nothing to do).
+    /// Jobs done in both, or search trials paused at the same point in both, with
+    /// identical results (nothing to do).
     pub identical: u64,
+    /// Search trials the source has paused further along than the target (or the target
+    /// has not started), whose rows and pause were taken: a trial's rows up to a pause
+    /// are the first rows of its straight run, so the one further along holds the other.
+    pub advanced: u64,
     /// Jobs the source has not finished, left as the target has them.
     pub unfinished: u64,
 }
@@ -99,7 +104,9 @@ pub(super) async fn merge_attached(
                          WHERE sweep IN (SELECT name FROM temp.merged_sweeps))"
     };
     let jobs = sqlx::query(sqlx::AssertSqlSafe(format!(
-        "SELECT s.key, s.status, m.status FROM source.jobs s LEFT JOIN main.jobs m ON m.key = s.key
+        "SELECT s.key, s.status, m.status, sp.episodes, sp.env_steps, mp.episodes, mp.env_steps
+         FROM source.jobs s LEFT JOIN main.jobs m ON m.key = s.key
+         LEFT JOIN source.pauses sp ON sp.job = s.key LEFT JOIN main.pauses mp ON mp.job = s.key
          {jobs_taken} ORDER BY s.key"
     )))
     .fetch_all(&mut *tx)
@@ -107,6 +114,16 @@ pub(super) async fn merge_attached(
     for row in &jobs {
         let (key, theirs, ours): (String, String, Option<String>) =
             (row.get(0), row.get(1), row.get(2));
+        // A pause counts on a pending job only (a claim deletes it with the rows).
+        let pause = |status: Option<&str>, episodes: usize, steps: usize| {
+            let at: (Option<i64>, Option<i64>) = (row.get(episodes), row.get(steps));
+            match (status, at) {
+                (Some("pending"), (Some(e), Some(s))) => Some((e, s)),
+                _ => None,
+            }
+        };
+        let their_pause = pause(Some(theirs.as_str()), 3, 4);
+        let our_pause = pause(ours.as_deref(), 5, 6);
         match (theirs.as_str(), ours.as_deref()) {
             (_, None) => {
                 // A job the target has never seen: as the source has it if finished (done
@@ -124,6 +141,9 @@ pub(super) async fn merge_attached(
                     .bind(&key)
                     .execute(&mut *tx)
                     .await?;
+                    if their_pause.is_some() {
+                        copy_pause(&mut tx, &key).await?;
+                    }
                 }
                 stats.added += 1;
             }
@@ -164,6 +184,39 @@ pub(super) async fn merge_attached(
                 .await?;
                 copy_results(&mut tx, &key).await?;
                 stats.completed += 1;
+            }
+            ("pending", Some("pending")) if their_pause.is_some() => {
+                let theirs = their_pause.expect("matched");
+                match our_pause {
+                    Some(ours) if ours == theirs => {
+                        if let Some(table) = first_difference(&mut tx, &key).await? {
+                            return Ok(Err(format!(
+                                "search trial {key} is paused at the same point in both stores with different rows (table `{table}` differs); the two runs did not compute the same thing — check the farm versions and CPU types, then keep one store's copy"
+                            )));
+                        }
+                        stats.identical += 1;
+                    }
+                    Some(ours) if ours.0 >= theirs.0 && ours.1 >= theirs.1 => stats.unfinished += 1,
+                    _ => {
+                        discard_partial(&mut tx, &key).await?;
+                        copy_pause(&mut tx, &key).await?;
+                        stats.advanced += 1;
+                    }
+                }
+            }
+            ("failed", Some("pending")) if our_pause.is_none() => {
+                // The failure is news here (a search ranks a failed trial last, and its
+                // rungs wait for it); its partial rows stay in the source, for diagnosis.
+                discard_partial(&mut tx, &key).await?;
+                sqlx::query(
+                    "UPDATE main.jobs SET (status, attempts, error, started_at, finished_at) =
+                     (SELECT status, attempts, error, started_at, finished_at FROM source.jobs
+                      WHERE key = ?1) WHERE key = ?1",
+                )
+                .bind(&key)
+                .execute(&mut *tx)
+                .await?;
+                stats.unfinished += 1;
             }
             _ => stats.unfinished += 1,
         }
@@ -225,6 +278,17 @@ async fn merge_held_out(
     Ok(None)
 }
 
+/// Copies a paused search trial: its rows so far and how far it got (its job row, pending,
+/// is the target's already).
+async fn copy_pause(tx: &mut Transaction<'_, Sqlite>, key: &str) -> Result<(), sqlx::Error> {
+    copy_results(tx, key).await?;
+    sqlx::query("INSERT INTO main.pauses SELECT * FROM source.pauses WHERE job = ?")
+        .bind(key)
+        .execute(&mut **tx)
+        .await?;
+    Ok(())
+}
+
 pub(super) async fn copy_results(
     tx: &mut Transaction<'_, Sqlite>,
     key: &str,
@@ -273,8 +337,9 @@ pub(super) async fn first_difference(
 
 impl Store {
     /// Folds the store at `source` into this one, in one transaction: sweeps and their job
-    /// lists are united, and each job done in the source and not here is copied with all
-    /// its rows. Idempotent: a job done in both is kept once, and must have the same
+    /// lists are united, each job done in the source and not here is copied with all its
+    /// rows, and each search trial paused further along there than here is taken with its
+    /// rows so far (a shard's trials meet the others' at a rung this way). Idempotent: a job done in both is kept once, and must have the same
     /// results in both (wall-clock times aside), else nothing is merged and the error
     /// names the job. A sweep registered from different manifests in the two is refused.
     pub fn merge_from(&self, source: &Path) -> Result<MergeStats, StoreError> {
