@@ -412,3 +412,127 @@ fn a_search_as_slurm_rounds_ends_as_one_store() {
     assert!(stdout.contains("finished after"), "{stdout}");
     assert_eq!(rows(&one, "halving"), rows(&waited, "halving"));
 }
+
+/// PBT over PPO's step size, clip bound and epochs on Pendulum: 4 members, generations
+/// of 16 episodes.
+fn pbt_manifest(dir: &Path) -> PathBuf {
+    let path = dir.join("pbt.json");
+    std::fs::write(
+        &path,
+        r#"{"name": "pbt", "base": {"algorithm": "ppo", "env": {"kind": "pendulum"},
+            "budget": {"episodes": 64},
+            "ppo": {"hidden": [16, 16], "rollout": {"steps": 256}, "num_envs": 2}},
+            "search": {"space": {"ppo.learning_rate": {"log_uniform": [1e-4, 3e-2]},
+                                 "ppo.clip_coef": {"uniform": [0.05, 0.5]},
+                                 "ppo.update_epochs": {"int": [1, 8]}},
+                       "method": {"pbt": {"population": 4, "generation": 16}},
+                       "metric": {"last": 10}, "seed": 5}}"#,
+    )
+    .unwrap();
+    path
+}
+
+/// A PBT search: the same segments, rows, lineage and report with `--jobs 1`, `--jobs 2`
+/// and a run SIGKILLed again and again; a member that copied another starts with the
+/// other's episodes and goes on under perturbed values.
+#[test]
+fn a_pbt_search_decides_the_same_with_one_or_two_workers_and_after_kill_9() {
+    let dir = scratch("search-pbt");
+    let manifest = pbt_manifest(&dir);
+    let one = dir.join("one.sqlite");
+    let two = dir.join("two.sqlite");
+    run_search(&manifest, &one, "1");
+    run_search(&manifest, &two, "2");
+    assert_eq!(rows(&one, "pbt"), rows(&two, "pbt"));
+    let report = search_report(&one);
+    assert_eq!(report, search_report(&two));
+    assert!(report.contains("Winner: member"), "{report}");
+    let store = Store::open_read_only(&one).unwrap();
+    let lineage = store.lineage("pbt").unwrap();
+    assert_eq!(
+        lineage,
+        Store::open_read_only(&two).unwrap().lineage("pbt").unwrap()
+    );
+    assert_eq!(lineage.len(), 4 * 4, "every member in every generation");
+    let copies: Vec<_> = lineage.iter().filter(|r| r.parent.is_some()).collect();
+    assert_eq!(
+        copies.len(),
+        3,
+        "one of four copies at each of three boundaries"
+    );
+    let configs: std::collections::BTreeMap<String, String> = store
+        .jobs("pbt")
+        .unwrap()
+        .into_iter()
+        .map(|j| (j.key.clone(), format!("{:?}", j.axes)))
+        .collect();
+    for copy in &copies {
+        let (_, parent) = copy.parent.as_ref().unwrap();
+        let start = 16 * copy.generation;
+        let (child_rows, parent_rows) = (
+            store.episodes(&copy.key).unwrap(),
+            store.episodes(parent).unwrap(),
+        );
+        assert!(
+            child_rows.len() >= start + 16,
+            "a segment's rows are its whole lineage's, to its generation's end"
+        );
+        assert_eq!(
+            child_rows[..start],
+            parent_rows[..start],
+            "segment {} starts from its parent's episodes",
+            copy.key
+        );
+        assert_ne!(configs[&copy.key], configs[parent], "and goes on perturbed");
+        let overlap = child_rows.len().min(parent_rows.len());
+        assert_ne!(child_rows[start..overlap], parent_rows[start..overlap]);
+    }
+
+    let killed = dir.join("killed.sqlite");
+    let mut kills = 0;
+    for attempt in 1.. {
+        let mut child = run_command(&manifest, &killed, "2")
+            .args(["--checkpoint-every", "50ms"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(40 * attempt));
+        match child.try_wait().unwrap() {
+            Some(status) => {
+                assert!(status.success());
+                break;
+            }
+            None => {
+                child.kill().unwrap();
+                child.wait().unwrap();
+                kills += 1;
+            }
+        }
+        assert!(attempt < 100, "the search never finished");
+    }
+    assert!(kills > 1, "the search finished after {kills} kill(s)");
+    assert_eq!(rows(&one, "pbt"), rows(&killed, "pbt"));
+    assert_eq!(report, search_report(&killed));
+
+    // `farm plot` draws the members and their schedules, with readable text.
+    let figures = dir.join("figures");
+    farm_ok(&[
+        "plot",
+        "--db",
+        one.to_str().unwrap(),
+        "--out",
+        figures.to_str().unwrap(),
+    ]);
+    let svg = std::fs::read_to_string(figures.join("pbt/search.svg")).unwrap();
+    let problems = farm::plot::png::text_problems(&svg, farm::plot::print_width("search")).unwrap();
+    assert!(problems.is_empty(), "{problems:?}");
+    assert!(svg.contains("log10 ppo.learning_rate"));
+
+    // PBT refuses shards: its members copy each other's checkpoints.
+    let output = run_command(&manifest, &dir.join("shard.sqlite"), "1")
+        .args(["--shard", "0/2"])
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("checkpoints"));
+}

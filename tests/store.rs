@@ -372,6 +372,7 @@ fn stores_before_schema_5_get_the_same_best_windows() {
          DROP TABLE held_out_episodes;
          DROP TABLE pauses;
          DROP TABLE trial_budgets;
+         DROP TABLE pbt_lineage;
          DELETE FROM _sqlx_migrations WHERE version >= 5;",
     );
     assert!(old.success(), "sqlite3 failed");

@@ -185,6 +185,15 @@ pub fn slurm(args: &SlurmArgs) -> Result<()> {
     let search = manifest
         .search_plan()
         .map_err(|e| UsageError(format!("{}: {e}", args.manifest.display())))?;
+    if search
+        .as_ref()
+        .is_some_and(|plan| matches!(plan.search.method, crate::farm::search::Method::Pbt(_)))
+    {
+        bail!(UsageError(format!(
+            "{} is a PBT search: its members start generations from each other's checkpoints, so it runs in one store, not as a job array; run it with `farm run` on one machine",
+            args.manifest.display()
+        )));
+    }
     if args.shards == 0 {
         bail!(UsageError("--shards must be at least 1".into()));
     }
@@ -402,7 +411,7 @@ fn submit_search(
             );
         }
         let merged = Store::open_read_only(&args.into)?;
-        let (decisions, _) = crate::farm::search::read_decisions(&merged, sweep, plan)?;
+        let (decisions, _) = crate::farm::search::read_decisions(&merged, plan)?;
         if decisions.finished(&plan.brackets) {
             println!(
                 "search {sweep} finished after {round} round(s) of job arrays; merged into {}",

@@ -134,6 +134,14 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let search = manifest
         .search_plan()
         .map_err(|e| super::UsageError(format!("{}: {e}", args.manifest.display())))?;
+    let pbt = search
+        .as_ref()
+        .is_some_and(|plan| matches!(plan.search.method, crate::farm::search::Method::Pbt(_)));
+    if pbt && args.shard.is_some() {
+        bail!(super::UsageError(
+            "a PBT search's members start generations from each other's checkpoints, which a shard's store does not have: run it in one store, without --shard (several `farm run` processes on one machine can share it)".into()
+        ));
+    }
     if search.is_some() {
         if args.checkpoint_every.0.is_none() {
             bail!(super::UsageError(
@@ -150,7 +158,14 @@ pub fn run(args: &RunArgs) -> Result<()> {
     init_logging(&args.db)?;
     tracing::info!(sweep = %manifest.name, jobs = jobs.len(), db = %args.db.display(), "run started");
     let registering = Instant::now();
-    store.register(&manifest, &text, &jobs)?;
+    match &search {
+        // The segments made so far stay on the sweep's list: their rows are the search's.
+        Some(plan) if pbt => {
+            let population = crate::farm::pbt::read_population(&store, plan)?;
+            store.register(&manifest, &text, &population.jobs())?;
+        }
+        _ => store.register(&manifest, &text, &jobs)?,
+    }
     if let Some(merged) = &args.rungs_from {
         take_rungs_from(&store, &args.db, merged, &manifest.name)?;
     }
@@ -246,6 +261,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
     };
     let (stats, waiting) = match &search {
         None => (run_pool(&store)?, None),
+        Some(plan) if pbt => {
+            let dir = super::common::checkpoint_dir(&args.db);
+            let (stats, finished) =
+                run_pbt(&store, (&manifest, &text), plan, &dir, &stop, &mut run_pool)?;
+            (stats, (!finished).then_some(plan.rounds()))
+        }
         Some(plan) => {
             let (stats, finished) = run_search(&store, &manifest.name, plan, &stop, &mut run_pool)?;
             (stats, (!finished).then_some(plan.rounds()))
@@ -315,7 +336,7 @@ fn run_search(
     use crate::farm::search;
     let mut total = runner::RunStats::default();
     loop {
-        let (decisions, progress) = search::read_decisions(store, sweep, plan)?;
+        let (decisions, progress) = search::read_decisions(store, plan)?;
         let budgets: Vec<(String, u64)> = plan
             .jobs
             .iter()
@@ -343,6 +364,107 @@ fn run_search(
             return Ok((total, false));
         }
     }
+}
+
+/// Runs a PBT search generation by generation: decides what the stored rows allow, adds
+/// the segments made to the sweep, writes the lineage, copies each new segment's start
+/// from its parent's checkpoint, and only then lets any segment run on — so a parent's
+/// checkpoint is still its state at the generation's end when it is copied.
+fn run_pbt(
+    store: &Store,
+    (manifest, text): (&crate::farm::manifest::Manifest, &str),
+    plan: &crate::farm::manifest::SearchPlan,
+    checkpoint_dir: &std::path::Path,
+    stop: &AtomicBool,
+    run_pool: &mut dyn FnMut(&Store) -> Result<runner::RunStats, crate::farm::store::StoreError>,
+) -> Result<(runner::RunStats, bool)> {
+    use crate::farm::pbt;
+    let sweep = &manifest.name;
+    let mut total = runner::RunStats::default();
+    loop {
+        let population = pbt::read_population(store, plan)?;
+        store.register(manifest, text, &population.jobs())?;
+        store.set_lineage(sweep, &pbt::lineage(&population))?;
+        seed_segments(store, sweep, &population, checkpoint_dir)?;
+        let budgets: Vec<(String, u64)> = population
+            .segments
+            .iter()
+            .zip(population.targets())
+            .map(|(s, budget)| (s.job.key.clone(), budget))
+            .collect();
+        store.set_trial_budgets(sweep, plan.search.budget, &budgets)?;
+        for generation in population.generations.iter().filter(|g| g.decided) {
+            tracing::info!(end = generation.end, "generation decided");
+        }
+        let finished = population.finished(plan);
+        if finished {
+            return Ok((total, true));
+        }
+        let stats = run_pool(store)?;
+        total += stats;
+        if stop.load(Ordering::SeqCst) || stats.finished + stats.failed + stats.paused == 0 {
+            return Ok((total, false));
+        }
+    }
+}
+
+/// Gives each PBT segment that starts from another member (and has not started) its
+/// start: the parent's checkpoint, written as the segment's own. A parent's checkpoint
+/// is taken only while the parent is still paused where it was ranked, so a parent run
+/// on by another process is never copied from a later point.
+fn seed_segments(
+    store: &Store,
+    sweep: &str,
+    population: &crate::farm::pbt::Population,
+    dir: &std::path::Path,
+) -> Result<()> {
+    use crate::farm::checkpoint;
+    let statuses = store.statuses()?;
+    let pauses = store.pauses(sweep)?;
+    for segment in &population.segments {
+        let Some((_, parent)) = segment.parent else {
+            continue;
+        };
+        let key = &segment.job.key;
+        let parent_key = &population.segments[parent].job.key;
+        let started = statuses.get(key).map(String::as_str) != Some("pending")
+            || pauses.contains_key(key)
+            || checkpoint::path(dir, key).exists();
+        if started {
+            continue;
+        }
+        let Some(&(episodes, env_steps)) = pauses.get(parent_key) else {
+            tracing::warn!(segment = %key, parent = %parent_key, "the parent is not paused: its start cannot be copied");
+            continue;
+        };
+        // The pause row goes (in the claim's transaction) before a continued parent
+        // writes a later checkpoint: still there after the read, the file was the pause's.
+        let read = checkpoint::read(dir, parent_key);
+        let still_paused = store.pauses(sweep)?.get(parent_key) == Some(&(episodes, env_steps));
+        match read {
+            Ok(Some(start)) if still_paused && start.state.episodes() == episodes => {
+                checkpoint::write(dir, key, &start).with_context(|| {
+                    format!(
+                        "writing PBT segment {key}'s start (its parent {parent_key}'s checkpoint)"
+                    )
+                })?;
+                tracing::info!(segment = %key, parent = %parent_key, episodes, "PBT segment starts from its parent's checkpoint");
+            }
+            found => {
+                let why = match found {
+                    Ok(Some(c)) if still_paused => format!(
+                        "it is from episode {}, the pause from episode {episodes}",
+                        c.state.episodes()
+                    ),
+                    Ok(Some(_)) => "the parent was continued meanwhile".to_string(),
+                    Ok(None) => "there is none".to_string(),
+                    Err(e) => e.to_string(),
+                };
+                tracing::warn!(segment = %key, parent = %parent_key, "the parent's checkpoint cannot start the segment: {why}");
+            }
+        }
+    }
+    Ok(())
 }
 
 /// A search shard's start: the sweep's rows from the store the shards are merged into,

@@ -3,6 +3,7 @@
 //! against running every trial to the full budget.
 
 use crate::farm::manifest::SearchPlan;
+use crate::farm::pbt::Population;
 use crate::farm::search::{self, Decisions, Method, Progress};
 use crate::farm::store::Store;
 use anyhow::Result;
@@ -15,6 +16,8 @@ pub struct SearchView {
     pub plan: SearchPlan,
     pub decisions: Decisions,
     pub progress: Vec<Progress>,
+    /// A PBT search's members and generations (its trials are the first segments).
+    pub population: Option<Population>,
 }
 
 /// The search of `sweep`, if its stored manifest has one.
@@ -22,12 +25,29 @@ pub fn view(store: &Store, sweep: &str) -> Result<Option<SearchView>> {
     let Some(plan) = search::stored_plan(store, sweep)? else {
         return Ok(None);
     };
-    let (decisions, progress) = search::read_decisions(store, sweep, &plan)?;
+    let (decisions, progress) = search::read_decisions(store, &plan)?;
+    let population = match plan.search.method {
+        Method::Pbt(_) => Some(crate::farm::pbt::read_population(store, &plan)?),
+        _ => None,
+    };
     Ok(Some(SearchView {
         plan,
         decisions,
         progress,
+        population,
     }))
+}
+
+/// One generation of a PBT search, as a table row.
+#[derive(Debug, Default, Serialize)]
+pub struct GenerationRow {
+    pub generation: usize,
+    pub end: u64,
+    pub reached: usize,
+    pub decided: bool,
+    pub best: Option<f64>,
+    pub best_member: Option<usize>,
+    pub copied: usize,
 }
 
 /// One rung of a bracket, as a table row.
@@ -57,7 +77,187 @@ impl SearchView {
                 self.plan.brackets.len(),
                 self.plan.trials.len()
             ),
+            Method::Pbt(pbt) => format!(
+                "PBT, {} members, generations of {} {} ({} in all), the bottom and top {} % exploit and explore (factors {} and {}, resampling {} %)",
+                pbt.population,
+                pbt.generation,
+                self.unit(),
+                self.plan.brackets[0].budgets.len(),
+                pbt.fraction * 100.0,
+                pbt.perturb[0],
+                pbt.perturb[1],
+                pbt.resample * 100.0
+            ),
         }
+    }
+
+    /// A PBT search's generations opened so far, and those to come.
+    pub fn generations(&self, population: &Population) -> Vec<GenerationRow> {
+        self.plan.brackets[0]
+            .budgets
+            .iter()
+            .enumerate()
+            .map(|(g, &end)| match population.generations.get(g) {
+                Some(generation) => {
+                    let best = generation
+                        .order
+                        .first()
+                        .and_then(|&m| generation.scores[m].map(|s| (m, s)));
+                    GenerationRow {
+                        generation: g,
+                        end,
+                        reached: generation.scores.iter().filter(|s| s.is_some()).count(),
+                        decided: generation.decided,
+                        best: best.map(|b| b.1),
+                        best_member: best.map(|b| b.0),
+                        copied: population
+                            .segments
+                            .iter()
+                            .filter(|s| s.generation == g + 1)
+                            .count(),
+                    }
+                }
+                None => GenerationRow {
+                    generation: g,
+                    end,
+                    ..GenerationRow::default()
+                },
+            })
+            .collect()
+    }
+
+    /// Every member in every generation opened: its segment, values, score and the
+    /// member it copied at the generation's start.
+    pub fn lineage(&self, population: &Population) -> Vec<Value> {
+        let mut rows = Vec::new();
+        for row in crate::farm::pbt::lineage(population) {
+            let segment = population
+                .segments
+                .iter()
+                .find(|s| s.job.key == row.key)
+                .expect("a lineage row names a segment");
+            let mut out = Map::new();
+            out.insert("member".into(), row.member.into());
+            out.insert("generation".into(), row.generation.into());
+            out.insert("segment".into(), row.key[..12].into());
+            for (path, value) in &segment.job.axes {
+                out.insert(path.clone(), value.clone());
+            }
+            out.insert("score".into(), row.score.into());
+            out.insert(
+                "copied".into(),
+                row.parent
+                    .map_or(Value::Null, |(m, _)| format!("member {m}").into()),
+            );
+            rows.push(Value::Object(out));
+        }
+        rows
+    }
+
+    fn pbt_status_lines(
+        &self,
+        population: &Population,
+        out: &mut impl Write,
+    ) -> std::io::Result<()> {
+        writeln!(
+            out,
+            "  search: {}; budgets in {}",
+            self.method(),
+            self.unit()
+        )?;
+        for g in self.generations(population) {
+            let state = if g.decided {
+                format!("decided, {} member(s) copied a top member", g.copied)
+            } else if g.reached > 0 || population.generations.len() > g.generation {
+                "open".to_string()
+            } else {
+                "to come".to_string()
+            };
+            writeln!(
+                out,
+                "    generation {} (to {}): {} of {} reached its end; {state}",
+                g.generation,
+                g.end,
+                g.reached,
+                self.plan.trials.len()
+            )?;
+        }
+        Ok(())
+    }
+
+    fn pbt_report(
+        &self,
+        population: &Population,
+        out: &mut impl Write,
+        markdown: bool,
+    ) -> Result<()> {
+        let generations = self.generations(population);
+        super::report_cmd::write_table(
+            out,
+            &crate::report::tables::objects(&generations),
+            &crate::report::tables::header::<GenerationRow>(),
+            markdown,
+            &[],
+        )?;
+        writeln!(out)?;
+        let mut columns: Vec<String> = vec!["member".into(), "generation".into(), "segment".into()];
+        columns.extend(self.plan.search.space.keys().cloned());
+        columns.extend(["score".into(), "copied".into()]);
+        let as_written: Vec<String> = self.plan.search.space.keys().cloned().collect();
+        super::report_cmd::write_table(
+            out,
+            &self.lineage(population),
+            &columns,
+            markdown,
+            &as_written,
+        )?;
+        writeln!(out)?;
+        match population.winner(&self.plan) {
+            Some(m) => {
+                let last = population.generations.last().expect("finished");
+                let segment = &population.segments[last.segments[m]];
+                // Its values from the start, then at each generation it copied another.
+                let schedule: Vec<String> = population
+                    .generations
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(g, generation)| {
+                        let segment = &population.segments[generation.segments[m]];
+                        let values: Vec<String> = segment
+                            .job
+                            .axes
+                            .iter()
+                            .map(|(k, v)| format!("{k} = {v}"))
+                            .collect();
+                        match segment.parent {
+                            _ if g == 0 => Some(format!("from the start {}", values.join(", "))),
+                            Some((p, _)) if segment.generation == g => Some(format!(
+                                "from generation {g}, copying member {p}, {}",
+                                values.join(", ")
+                            )),
+                            _ => None,
+                        }
+                    })
+                    .collect();
+                writeln!(
+                    out,
+                    "Winner: member {m} (segment {}), score {} at the full budget; its values: {}.",
+                    &segment.job.key[..12],
+                    last.scores[m].map_or("none".into(), |s| format!("{s:.4}")),
+                    schedule.join("; ")
+                )?;
+            }
+            None => writeln!(out, "No winner yet: a generation is still open.")?,
+        }
+        writeln!(
+            out,
+            "Compute: every member trains to the full budget, {} {} each ({} in all, as {} full runs); PBT stops no member early.",
+            self.plan.max_budget,
+            self.unit(),
+            self.plan.max_budget * self.plan.trials.len() as u64,
+            self.plan.trials.len()
+        )?;
+        Ok(())
     }
 
     /// What the search gave trial `t`: the budget of the highest rung it entered. Its
@@ -177,8 +377,11 @@ impl SearchView {
         )
     }
 
-    /// `farm status`'s lines: one per rung.
+    /// `farm status`'s lines: one per rung (a PBT search: one per generation).
     pub fn status_lines(&self, out: &mut impl Write) -> std::io::Result<()> {
+        if let Some(population) = &self.population {
+            return self.pbt_status_lines(population, out);
+        }
         let states: Vec<String> = self
             .trials()
             .iter()
@@ -222,19 +425,27 @@ impl SearchView {
         let metric = &self.plan.search.metric;
         writeln!(
             out,
-            "Search {sweep}: {}; metric: mean {} over the last {} episodes within a rung's budget, {} is better; budgets in {}.\n",
+            "Search {sweep}: {}; metric: mean {} over the last {} episodes within a {}'s budget, {} is better; budgets in {}.\n",
             self.method(),
             match metric.score {
                 search::Score::Return => "return",
                 search::Score::Success => "success",
             },
             metric.last,
+            if self.population.is_some() {
+                "generation"
+            } else {
+                "rung"
+            },
             match metric.goal {
                 search::Goal::Max => "higher",
                 search::Goal::Min => "lower",
             },
             self.unit()
         )?;
+        if let Some(population) = &self.population {
+            return self.pbt_report(population, out, markdown);
+        }
         let rungs = self.rungs();
         super::report_cmd::write_table(
             out,

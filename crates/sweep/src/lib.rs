@@ -15,6 +15,7 @@ use farm_sim::{NUMERICS_REVISION, config, env};
 pub mod audit;
 pub mod checkpoint;
 pub mod manifest;
+pub mod pbt;
 pub mod runner;
 pub mod search;
 pub mod shard;

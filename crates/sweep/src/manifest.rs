@@ -112,6 +112,8 @@ pub struct SearchPlan {
     pub trials: Vec<Trial>,
     /// Each trial's job.
     pub jobs: Vec<Job>,
+    /// The manifest's `base`, which a PBT member's perturbed values are set into.
+    pub base: Value,
 }
 
 impl SearchPlan {
@@ -254,6 +256,7 @@ impl Manifest {
             brackets,
             trials,
             jobs,
+            base: self.base.clone(),
         }))
     }
 
@@ -446,6 +449,12 @@ pub fn job_key(config: &RunConfig) -> String {
     }
     let mut canonical = Vec::with_capacity(4096);
     write_canonical(&value, &mut canonical);
+    bytes_key(&canonical)
+}
+
+/// 32 hex digits of the mixed FNV-1a-128 hash of `bytes`: a job key ([`job_key`]), or a
+/// PBT segment's (`crate::pbt`), whose bytes name its config and where it starts.
+pub fn bytes_key(canonical: &[u8]) -> String {
     const OFFSET: u128 = 0x6c62272e07bb014262b821756295c58d;
     const PRIME: u128 = 0x0000000001000000000000000000013B;
     let mut hash = canonical

@@ -515,6 +515,17 @@ fn run_job(
             None
         })
     });
+    if let (Some(parent), None) = (&claim.continues, &resume) {
+        // A PBT segment's start is another member's state: afresh would be another run
+        // under this key.
+        let _ = sender.send(WorkerEvent::Failed {
+            key: key.clone(),
+            error: format!(
+                "this PBT segment starts from member segment {parent}'s checkpoint, copied to its own when its generation was decided, and no usable checkpoint of it is here (checkpoints on, in the directory beside this store?); it never starts afresh"
+            ),
+        });
+        return;
+    }
     let result = std::panic::catch_unwind(AssertUnwindSafe(|| {
         loop {
             let resuming = resume.is_some();
@@ -529,7 +540,11 @@ fn run_job(
             match attempt {
                 // A checkpoint that decodes but does not fit the learner: nothing of it
                 // was sent yet, so the job starts afresh.
-                (Err(algo::TrainError::Resume(reason)), ..) if resuming => refuse(reason),
+                (Err(algo::TrainError::Resume(reason)), ..)
+                    if resuming && claim.continues.is_none() =>
+                {
+                    refuse(reason)
+                }
                 done => return done,
             }
         }

@@ -1,5 +1,5 @@
 //! Adaptive searches: a manifest's `search` section, its trials, and the decisions of
-//! successive halving and Hyperband.
+//! successive halving and Hyperband (PBT's are in `crate::pbt`).
 //!
 //! ```json
 //! "search": {
@@ -91,6 +91,11 @@ pub enum Method {
         /// The smallest rung budget of the most aggressive bracket.
         min_budget: u64,
     },
+    /// Population-based training (`crate::pbt`): `population` members train in
+    /// generations of `generation` units; at each generation's end the bottom `fraction`
+    /// continue from a top member's weights and optimiser state with its hyperparameters
+    /// perturbed.
+    Pbt(crate::pbt::Pbt),
 }
 
 fn default_eta() -> u64 {
@@ -248,6 +253,7 @@ impl Search {
                 min_budget,
             } => (*eta, *min_budget, Some(*trials)),
             Method::Hyperband { eta, min_budget } => (*eta, *min_budget, None),
+            Method::Pbt(pbt) => return pbt.validate(max_budget),
         };
         let name = self.method_name();
         if eta < 2 {
@@ -284,12 +290,15 @@ impl Search {
         match self.method {
             Method::SuccessiveHalving { .. } => "successive_halving",
             Method::Hyperband { .. } => "hyperband",
+            Method::Pbt(_) => "pbt",
         }
     }
 
     /// The brackets of the search for a full budget of `max_budget` units, in order.
     pub fn brackets(&self, max_budget: u64) -> Vec<Bracket> {
         match self.method {
+            // One "bracket" whose rungs are the generations' ends, every member in each.
+            Method::Pbt(ref pbt) => vec![pbt.generations(max_budget)],
             Method::SuccessiveHalving {
                 trials,
                 eta,
@@ -414,7 +423,7 @@ pub struct Trial {
 }
 
 impl Dimension {
-    fn draw(&self, stream: &mut impl Rng) -> Value {
+    pub(crate) fn draw(&self, stream: &mut impl Rng) -> Value {
         // A uniform in [0, 1) from the top 53 bits: the same on every platform.
         let mut unit = || (stream.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
         match self {
@@ -440,7 +449,7 @@ impl Dimension {
 
 /// `x` to six significant digits, so configs and tables show 0.000316228, not
 /// 0.00031622776601683794 (the shortest form of the rounded f64, parsed back).
-fn readable(x: f64) -> f64 {
+pub(crate) fn readable(x: f64) -> f64 {
     format!("{x:.5e}").parse().unwrap_or(x)
 }
 
@@ -458,7 +467,8 @@ pub enum Progress {
 }
 
 impl Progress {
-    fn reached(self, budget: u64) -> bool {
+    /// Whether a trial with this progress has used `budget` units (or cannot use more).
+    pub fn reached(self, budget: u64) -> bool {
         match self {
             Progress::Pending => false,
             Progress::Paused { reached } => reached >= budget,
@@ -532,7 +542,7 @@ impl Decisions {
 }
 
 /// Orders `(trial, score)` best first: by score toward `goal`, then by smaller key.
-fn best_first(mut scored: Vec<(usize, f64)>, goal: Goal, keys: &[String]) -> Vec<usize> {
+pub(crate) fn best_first(mut scored: Vec<(usize, f64)>, goal: Goal, keys: &[String]) -> Vec<usize> {
     scored.sort_by(|(a, x), (b, y)| {
         let by_score = match goal {
             Goal::Max => y.total_cmp(x),
@@ -680,17 +690,39 @@ pub fn stored_plan(
 /// from its stored episodes.
 pub fn read_decisions(
     store: &crate::store::Store,
-    sweep: &str,
     plan: &crate::manifest::SearchPlan,
 ) -> Result<(Decisions, Vec<Progress>), crate::store::StoreError> {
-    let statuses: BTreeMap<String, String> = store
-        .jobs(sweep)?
-        .into_iter()
-        .map(|j| (j.key, j.status))
-        .collect();
-    let pauses = store.pauses(sweep)?;
-    let unit = plan.search.budget;
     let keys = plan.keys();
+    let (progress, episodes) = read_progress(store, &keys, plan.search.budget)?;
+    let metric = &plan.search.metric;
+    let decisions = decide(
+        &plan.brackets,
+        &plan.trials,
+        &keys,
+        &progress,
+        metric.goal,
+        |t, budget| {
+            episodes
+                .get(&t)
+                .and_then(|e| rung_score(e, plan.search.budget, budget, metric))
+        },
+    );
+    Ok((decisions, progress))
+}
+
+/// Episodes as a score reads them: `(units at its end, return, reached its goal)`.
+pub type ScoredEpisodes = Vec<(u64, f64, bool)>;
+
+/// Where each of `keys` stands (progress in `unit`), and the episodes of those that
+/// reached somewhere (paused or done), by index into `keys`. Read by key, whatever sweep
+/// lists the job now.
+pub fn read_progress(
+    store: &crate::store::Store,
+    keys: &[String],
+    unit: BudgetUnit,
+) -> Result<(Vec<Progress>, BTreeMap<usize, ScoredEpisodes>), crate::store::StoreError> {
+    let statuses = store.statuses()?;
+    let pauses = store.all_pauses()?;
     let progress: Vec<Progress> = keys
         .iter()
         .map(|key| match statuses.get(key).map(String::as_str) {
@@ -709,7 +741,7 @@ pub fn read_decisions(
         })
         .collect();
     // Each reached trial's episodes, read once: a rung's score needs only them.
-    let mut episodes: BTreeMap<usize, Vec<(u64, f64, bool)>> = BTreeMap::new();
+    let mut episodes = BTreeMap::new();
     for (t, p) in progress.iter().enumerate() {
         if matches!(p, Progress::Done | Progress::Paused { .. }) {
             let rows = store.episodes(&keys[t])?;
@@ -727,20 +759,7 @@ pub fn read_decisions(
             );
         }
     }
-    let metric = &plan.search.metric;
-    let decisions = decide(
-        &plan.brackets,
-        &plan.trials,
-        &keys,
-        &progress,
-        metric.goal,
-        |t, budget| {
-            episodes
-                .get(&t)
-                .and_then(|e| rung_score(e, unit, budget, metric))
-        },
-    );
-    Ok((decisions, progress))
+    Ok((progress, episodes))
 }
 
 #[cfg(test)]

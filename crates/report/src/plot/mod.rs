@@ -8,6 +8,7 @@ pub mod bandit;
 pub mod bars;
 pub mod curves;
 pub mod diagnostics;
+pub mod pbt;
 pub mod png;
 pub mod search;
 pub mod trajectories;
@@ -331,7 +332,10 @@ fn search_figure(
     let Some(plan) = search::stored_plan(store, sweep)? else {
         return Ok(None);
     };
-    let (decisions, _) = search::read_decisions(store, sweep, &plan)?;
+    if matches!(plan.search.method, search::Method::Pbt(_)) {
+        return pbt_figure(store, &plan, smoothing);
+    }
+    let (decisions, _) = search::read_decisions(store, &plan)?;
     let keys = plan.keys();
     let winner = decisions.winner(&plan.brackets, &plan.search.metric, &keys);
     let unit = plan.search.budget;
@@ -385,6 +389,96 @@ fn search_figure(
         "search",
         "Trials of the search, rung by rung".to_string(),
         |title| self::search::render(title, axis, &trials, &rungs, smoothing),
+    )))
+}
+
+/// A PBT search's members along their lineages, and the searched numbers' schedules.
+fn pbt_figure(
+    store: &Store,
+    plan: &crate::farm::manifest::SearchPlan,
+    smoothing: usize,
+) -> Result<Option<Figure>, StoreError> {
+    use crate::farm::pbt;
+    use crate::farm::search::{BudgetUnit, Dimension};
+    let population = match pbt::read_population(store, plan) {
+        Ok(p) => p,
+        Err(pbt::ReadError::Store(e)) => return Err(e),
+        // A stored manifest whose perturbed configs no longer resolve: no figure.
+        Err(pbt::ReadError::Config(_)) => return Ok(None),
+    };
+    let Some(last) = population.generations.last() else {
+        return Ok(None);
+    };
+    let unit = plan.search.budget;
+    let ends: Vec<f64> = plan.brackets[0].budgets.iter().map(|&b| b as f64).collect();
+    let start = |g: usize| if g == 0 { 0.0 } else { ends[g - 1] };
+    let winner = population.winner(plan);
+    let mut members = Vec::new();
+    for (m, &s) in last.segments.iter().enumerate() {
+        let episodes: Vec<(f64, f64)> = store
+            .episodes(&population.segments[s].job.key)?
+            .iter()
+            .map(|e| {
+                let x = match unit {
+                    BudgetUnit::Episodes => (e.index + 1) as f64,
+                    BudgetUnit::EnvSteps => e.env_steps as f64,
+                };
+                (x, e.episode_return)
+            })
+            .filter(|&(x, _)| x <= *ends.last().expect("one generation"))
+            .collect();
+        let copies = population
+            .generations
+            .iter()
+            .enumerate()
+            .filter_map(|(g, generation)| {
+                let segment = &population.segments[generation.segments[m]];
+                segment
+                    .parent
+                    .filter(|_| segment.generation == g)
+                    .map(|(p, _)| (start(g), p))
+            })
+            .collect();
+        members.push(self::pbt::MemberCurve {
+            episodes,
+            copies,
+            winner: winner == Some(m),
+        });
+    }
+    let schedules: Vec<self::pbt::Schedule> = plan
+        .search
+        .space
+        .iter()
+        .filter(|(_, d)| !matches!(d, Dimension::Choice(_)))
+        .map(|(path, dimension)| self::pbt::Schedule {
+            path: path.clone(),
+            log: matches!(dimension, Dimension::LogUniform(_)),
+            values: (0..last.segments.len())
+                .map(|m| {
+                    population
+                        .generations
+                        .iter()
+                        .enumerate()
+                        .map(|(g, generation)| {
+                            let segment = &population.segments[generation.segments[m]];
+                            (
+                                start(g),
+                                segment.job.axes[path].as_f64().unwrap_or(f64::NAN),
+                            )
+                        })
+                        .collect()
+                })
+                .collect(),
+        })
+        .collect();
+    let axis = match unit {
+        BudgetUnit::Episodes => "training episode",
+        BudgetUnit::EnvSteps => "training env steps",
+    };
+    Ok(Some(Figure::new(
+        "search",
+        "Members of the population-based training".to_string(),
+        |title| self::pbt::render(title, axis, &members, &ends, &schedules, smoothing),
     )))
 }
 

@@ -36,7 +36,7 @@ pub struct RungMarks {
 
 /// A moving average over `window` episodes, from the first full window (or all of them,
 /// if fewer).
-fn smoothed(episodes: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
+pub(super) fn smoothed(episodes: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
     let window = window.clamp(1, episodes.len().max(1));
     let mut sum = 0.0;
     let mut out = Vec::new();

@@ -22,7 +22,7 @@ mod reads;
 pub use events::Summary;
 pub use held_out::{HeldOutEpisode, HeldOutWrite};
 pub use merge::MergeStats;
-pub use queue::{Claim, JobCounts};
+pub use queue::{Claim, JobCounts, LineageRow};
 pub use reads::{JobRow, PullHistory, SUCCESS_WINDOW};
 
 use sqlx::sqlite::{

@@ -36,6 +36,26 @@ pub struct Claim {
     /// For a search's trial: the budget its rung allows, where it pauses
     /// ([`Store::pause`]) instead of running on to its config's budget.
     pub stop_after: Option<(BudgetUnit, u64)>,
+    /// For a PBT segment that starts from another member's weights: that member's
+    /// segment. Such a job only ever continues from its checkpoint (copied from the
+    /// parent's when its generation was decided); without one it fails, never starts
+    /// afresh.
+    pub continues: Option<String>,
+}
+
+/// One member's generation in a PBT sweep's lineage (`pbt_lineage`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LineageRow {
+    /// The member.
+    pub member: usize,
+    /// The generation.
+    pub generation: usize,
+    /// The segment (job) it trained in.
+    pub key: String,
+    /// The member and segment it copied at the generation's start, if it did.
+    pub parent: Option<(usize, String)>,
+    /// Its score at the generation's end, once decided.
+    pub score: Option<f64>,
 }
 
 /// Jobs per INSERT statement of [`Store::register`]: 8 parameters each, well below
@@ -317,11 +337,22 @@ impl Store {
                         .bind(&key)
                         .fetch_optional(&mut *tx)
                         .await?;
+                let continues: Option<String> = if self.schema >= 10 {
+                    sqlx::query_scalar(
+                        "SELECT parent_key FROM pbt_lineage WHERE sweep = ? AND key = ? AND parent_key IS NOT NULL LIMIT 1",
+                    )
+                    .bind(sweep)
+                    .bind(&key)
+                    .fetch_optional(&mut *tx)
+                    .await?
+                } else {
+                    None
+                };
                 tx.commit().await?;
-                Ok(Some((key, config, attempts, stop_after)))
+                Ok(Some((key, config, attempts, stop_after, continues)))
             })?;
         claimed
-            .map(|(key, config, attempts, stop_after)| {
+            .map(|(key, config, attempts, stop_after, continues)| {
                 let config: RunConfig =
                     serde_json::from_str(&config).map_err(|e| StoreError::Other {
                         path: self.path.clone(),
@@ -340,6 +371,7 @@ impl Store {
                     config,
                     attempts,
                     stop_after,
+                    continues,
                 })
             })
             .transpose()
@@ -435,6 +467,34 @@ impl Store {
                 .bind(key)
                 .bind(unit.as_str())
                 .bind(*budget as i64)
+                .execute(&mut *tx)
+                .await?;
+            }
+            tx.commit().await
+        })
+    }
+
+    /// Writes PBT sweep `sweep`'s lineage as decided now, replacing what was there: a
+    /// row per member and generation opened.
+    pub fn set_lineage(&self, sweep: &str, rows: &[LineageRow]) -> Result<(), StoreError> {
+        self.run(async {
+            let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+            sqlx::query("DELETE FROM pbt_lineage WHERE sweep = ?")
+                .bind(sweep)
+                .execute(&mut *tx)
+                .await?;
+            for row in rows {
+                sqlx::query(
+                    "INSERT INTO pbt_lineage (sweep, member, generation, key, parent_member, parent_key, score)
+                     VALUES (?, ?, ?, ?, ?, ?, ?)",
+                )
+                .bind(sweep)
+                .bind(row.member as i64)
+                .bind(row.generation as i64)
+                .bind(&row.key)
+                .bind(row.parent.as_ref().map(|p| p.0 as i64))
+                .bind(row.parent.as_ref().map(|p| p.1.clone()))
+                .bind(row.score)
                 .execute(&mut *tx)
                 .await?;
             }

@@ -343,6 +343,58 @@ impl Store {
         })
     }
 
+    /// PBT sweep `sweep`'s lineage as last written, by member then generation. None
+    /// before schema 10.
+    pub fn lineage(&self, sweep: &str) -> Result<Vec<super::LineageRow>, StoreError> {
+        if self.schema < 10 {
+            return Ok(Vec::new());
+        }
+        self.run(
+            sqlx::query_as::<_, (i64, i64, String, Option<i64>, Option<String>, Option<f64>)>(
+                "SELECT member, generation, key, parent_member, parent_key, score FROM pbt_lineage
+                 WHERE sweep = ? ORDER BY member, generation",
+            )
+            .bind(sweep)
+            .fetch_all(&self.pool),
+        )
+        .map(|rows| {
+            rows.into_iter()
+                .map(
+                    |(member, generation, key, parent_member, parent_key, score)| {
+                        super::LineageRow {
+                            member: member as usize,
+                            generation: generation as usize,
+                            key,
+                            parent: parent_member.zip(parent_key).map(|(m, k)| (m as usize, k)),
+                            score,
+                        }
+                    },
+                )
+                .collect()
+        })
+    }
+
+    /// Every paused job of the store, in any sweep or none (a PBT segment is out of its
+    /// sweep's list between a run's start and its first decision): key → (episodes, env
+    /// steps) reached. None before schema 9.
+    pub fn all_pauses(&self) -> Result<std::collections::BTreeMap<String, (u64, u64)>, StoreError> {
+        if self.schema < 9 {
+            return Ok(Default::default());
+        }
+        self.run(
+            sqlx::query_as::<_, (String, i64, i64)>(
+                "SELECT p.job, p.episodes, p.env_steps FROM pauses p
+                 JOIN jobs j ON j.key = p.job WHERE j.status = 'pending'",
+            )
+            .fetch_all(&self.pool),
+        )
+        .map(|rows| {
+            rows.into_iter()
+                .map(|(k, e, s)| (k, (e as u64, s as u64)))
+                .collect()
+        })
+    }
+
     /// Names of the sweeps in the store, oldest first.
     pub fn sweeps(&self) -> Result<Vec<String>, StoreError> {
         self.run(
