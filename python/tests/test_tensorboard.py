@@ -10,6 +10,7 @@ import pytest
 
 # scripts/test.sh installs tensorboard: a missing reader fails here, it does not skip.
 from tensorboard.backend.event_processing import event_accumulator
+from tensorboard.plugins.hparams import plugin_data_pb2
 
 from farm_binary import farm_bin
 
@@ -81,6 +82,17 @@ def test_exported_runs_hold_every_episode_evaluation_pull_and_update(tmp_path):
             assert len(acc.Scalars("bandit/clip")) == count("bandit_pulls")
         config = acc.Tensors("config")[0].tensor_proto.string_val[0].decode()
         assert key in config and '"algorithm"' in config
+        # The HParams plugin's session: the algorithm as a hyperparameter, the seeds of
+        # one group one session group, and the end of a finished run.
+        def plugin_data(tag):
+            metadata = acc.SummaryMetadata(tag)
+            assert metadata.plugin_data.plugin_name == "hparams"
+            return plugin_data_pb2.HParamsPluginData.FromString(metadata.plugin_data.content)
+        start = plugin_data("_hparams_/session_start_info").session_start_info
+        assert start.hparams["algorithm"].string_value == variant
+        assert "seed" not in start.hparams
+        assert start.group_name.startswith(f"algorithm={variant}")
+        assert plugin_data("_hparams_/session_end_info").session_end_info.status == 1
 
 
 def test_a_live_run_writes_the_same_runs_and_its_updates(tmp_path):

@@ -3,7 +3,7 @@
 
 use super::common::{chosen_sweeps, open_existing};
 use crate::farm::store::{JobRow, Store};
-use crate::tensorboard::{EventWriter, tags};
+use crate::tensorboard::{EventWriter, HParam, tags};
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::collections::HashMap;
@@ -103,6 +103,20 @@ pub(crate) fn run_names(jobs: &[JobRow]) -> HashMap<String, String> {
     names
 }
 
+/// The HParams session group of a run with these hyperparameters: their values, so the
+/// runs of one config (seeds apart) form one group and no two configs share one.
+fn session_group(hparams: &[(String, HParam)]) -> String {
+    hparams
+        .iter()
+        .map(|(name, value)| match value {
+            HParam::Number(x) => format!("{name}={x}"),
+            HParam::Text(text) => format!("{name}={text}"),
+            HParam::Bool(b) => format!("{name}={b}"),
+        })
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
 /// A run's first events: the config as text. Returns the env's reward term names (none
 /// for a config an older farm stored that no longer parses).
 fn begin_run(writer: &mut EventWriter, key: &str, config: &str, wall_time: f64) -> Vec<String> {
@@ -122,7 +136,8 @@ fn begin_run(writer: &mut EventWriter, key: &str, config: &str, wall_time: f64) 
         .unwrap_or_default()
 }
 
-/// The event file of one job: its config, then its episodes, evaluations, updates and pulls.
+/// The event file of one job: its config and hyperparameters, then its episodes,
+/// evaluations, updates and pulls, and the HParams session's end if it ended.
 fn job_events(store: &Store, job: &JobRow, wall_time: f64) -> Result<Vec<u8>> {
     let mut writer = EventWriter::new(wall_time);
     let config = store
@@ -132,6 +147,13 @@ fn job_events(store: &Store, job: &JobRow, wall_time: f64) -> Result<Vec<u8>> {
         .map(|(_, config)| config)
         .unwrap_or_default();
     let terms = begin_run(&mut writer, &job.key, &config, wall_time);
+    let hparams = hparams(&job.algorithm, job.variant.as_deref(), &job.axes);
+    writer.hparams_start(
+        &hparams,
+        &session_group(&hparams),
+        job.started_at.unwrap_or(wall_time),
+        wall_time,
+    );
     for e in store.episodes(&job.key)? {
         tags::episode(&mut writer, &e, &terms, wall_time);
     }
@@ -153,16 +175,49 @@ fn job_events(store: &Store, job: &JobRow, wall_time: f64) -> Result<Vec<u8>> {
             .unwrap_or(p.update as i64);
         tags::pull(&mut writer, &p, step, wall_time);
     }
+    match job.status.as_str() {
+        "done" => writer.hparams_end(true, job.finished_at.unwrap_or(wall_time), wall_time),
+        "failed" => writer.hparams_end(false, job.finished_at.unwrap_or(wall_time), wall_time),
+        _ => {}
+    }
     Ok(writer.bytes().to_vec())
+}
+
+/// A run's hyperparameters for the HParams plugin: its algorithm, its variant and the
+/// values that set it apart in its sweep (grid axes, a search's drawn values), its seed
+/// aside (runs apart only by seed are one session group).
+pub(crate) fn hparams(
+    algorithm: &str,
+    variant: Option<&str>,
+    axes: &serde_json::Map<String, serde_json::Value>,
+) -> Vec<(String, HParam)> {
+    let mut hparams = vec![("algorithm".to_string(), HParam::Text(algorithm.to_string()))];
+    if let Some(variant) = variant {
+        hparams.push(("variant".to_string(), HParam::Text(variant.to_string())));
+    }
+    hparams.extend(
+        axes.iter()
+            .filter(|(name, _)| name.as_str() != "seed")
+            .map(|(name, value)| (name.clone(), HParam::of(value))),
+    );
+    hparams
 }
 
 /// `farm run --tensorboard DIR`: every running job's events appended to its run's event
 /// file as they arrive (TensorBoard picks them up live), in the dispatcher's thread.
 pub(crate) struct LiveRuns {
     dir: PathBuf,
-    /// Per job key: where its run goes (the name's parts, the config as JSON).
-    jobs: HashMap<String, (PathBuf, String)>,
+    /// Per job key: where its run goes, its config as JSON, its hyperparameters and
+    /// session group.
+    jobs: HashMap<String, LiveJob>,
     open: HashMap<String, OpenRun>,
+}
+
+struct LiveJob {
+    dir: PathBuf,
+    config: String,
+    hparams: Vec<(String, HParam)>,
+    group: String,
 }
 
 struct OpenRun {
@@ -192,7 +247,15 @@ impl LiveRuns {
                     .cloned()
                     .unwrap_or_else(|| format!("seed{},{}", j.config.seed, &j.key[..12]));
                 let config = serde_json::to_string(&j.config).expect("configs serialise");
-                (j.key.clone(), (sweep_dir.join(name), config))
+                let axes = j.axes.clone().into_iter().collect();
+                let hparams = hparams(j.config.algorithm.as_str(), j.variant.as_deref(), &axes);
+                let live = LiveJob {
+                    group: session_group(&hparams),
+                    dir: sweep_dir.join(name),
+                    config,
+                    hparams,
+                };
+                (j.key.clone(), live)
             })
             .collect();
         Ok(LiveRuns {
@@ -225,10 +288,8 @@ impl LiveRuns {
                 TrainEvent::Update(u) => tags::update(&mut run.writer, u, wall),
                 TrainEvent::EpisodeFinished(_) | TrainEvent::Trajectory(_) => {}
             }),
-            RunEvent::JobFinished { key, .. } | RunEvent::JobFailed { key, .. } => {
-                self.open.remove(key);
-                Ok(())
-            }
+            RunEvent::JobFinished { key, .. } => self.end(key, true, wall),
+            RunEvent::JobFailed { key, .. } => self.end(key, false, wall),
             _ => Ok(()),
         };
         if let Err(e) = result {
@@ -242,7 +303,13 @@ impl LiveRuns {
     /// A fresh event file for a job that starts (again): a job that continues from its
     /// checkpoint sends its earlier events again, so an older file would repeat them.
     fn start(&mut self, key: &str, wall: f64) -> Result<()> {
-        let Some((dir, config)) = self.jobs.get(key) else {
+        let Some(LiveJob {
+            dir,
+            config,
+            hparams,
+            group,
+        }) = self.jobs.get(key)
+        else {
             return Ok(());
         };
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -263,6 +330,7 @@ impl LiveRuns {
             .with_context(|| format!("creating {}", path.display()))?;
         let mut writer = EventWriter::new(wall);
         let terms = begin_run(&mut writer, key, config, wall);
+        writer.hparams_start(hparams, group, wall, wall);
         let mut run = OpenRun {
             file,
             writer,
@@ -272,6 +340,13 @@ impl LiveRuns {
         flush(&mut run)?;
         self.open.insert(key.to_string(), run);
         Ok(())
+    }
+
+    /// The session's end, and the run's file closed.
+    fn end(&mut self, key: &str, success: bool, wall: f64) -> Result<()> {
+        let result = self.append(key, |run| run.writer.hparams_end(success, wall, wall));
+        self.open.remove(key);
+        result
     }
 
     fn append(&mut self, key: &str, write: impl FnOnce(&mut OpenRun)) -> Result<()> {

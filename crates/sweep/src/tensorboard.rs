@@ -2,7 +2,8 @@
 //! TFRecords — `u64` length, masked CRC-32C of the length, the bytes, masked CRC-32C of
 //! the bytes, all little-endian — each holding one `tensorflow.Event` protocol buffer:
 //! the first says `file_version: "brain.Event:2"`, the others carry a `Summary` of
-//! scalars (`simple_value`) or a text tensor (the text plugin). Only the fields
+//! scalars (`simple_value`), a text tensor (the text plugin) or the HParams plugin's
+//! session start and end (`plugin_data.proto` of TensorBoard's hparams plugin). Only the fields
 //! TensorBoard reads are encoded; the field numbers are those of TensorFlow's
 //! `event.proto`, `summary.proto` and `tensor.proto`.
 //!
@@ -81,6 +82,27 @@ impl Message {
     }
 }
 
+/// A hyperparameter's value for TensorBoard's HParams plugin.
+#[derive(Debug, Clone, PartialEq)]
+pub enum HParam {
+    Number(f64),
+    Text(String),
+    Bool(bool),
+}
+
+impl HParam {
+    /// A manifest value as a hyperparameter: numbers, booleans and strings as they are,
+    /// anything else as its JSON.
+    pub fn of(value: &serde_json::Value) -> HParam {
+        match value {
+            serde_json::Value::Number(n) => HParam::Number(n.as_f64().unwrap_or(f64::NAN)),
+            serde_json::Value::Bool(b) => HParam::Bool(*b),
+            serde_json::Value::String(s) => HParam::Text(s.clone()),
+            other => HParam::Text(other.to_string()),
+        }
+    }
+}
+
 /// Appends events to an in-memory event file.
 pub struct EventWriter {
     bytes: Vec<u8>,
@@ -141,6 +163,73 @@ impl EventWriter {
         v.bytes(9, &metadata.0); // Value.metadata
         v.bytes(8, &tensor.0); // Value.tensor
         self.event(wall_time, step, &v);
+    }
+
+    /// The HParams plugin's start of a session (a run): its hyperparameters and the
+    /// session group it belongs to (runs of one config, seeds apart, share a group, which
+    /// the plugin averages over). The plugin builds its table from these.
+    pub fn hparams_start(
+        &mut self,
+        hparams: &[(String, HParam)],
+        group: &str,
+        start_time: f64,
+        wall_time: f64,
+    ) {
+        let mut info = Message::default();
+        for (name, value) in hparams {
+            // google.protobuf.Value
+            let mut v = Message::default();
+            match value {
+                HParam::Number(x) => v.double(2, *x),
+                HParam::Text(text) => v.bytes(3, text.as_bytes()),
+                HParam::Bool(b) => v.int(4, i64::from(*b)),
+            }
+            let mut entry = Message::default();
+            entry.bytes(1, name.as_bytes());
+            entry.bytes(2, &v.0);
+            info.bytes(1, &entry.0); // SessionStartInfo.hparams, a map entry
+        }
+        info.bytes(4, group.as_bytes()); // SessionStartInfo.group_name
+        info.double(5, start_time); // SessionStartInfo.start_time_secs
+        let mut data = Message::default();
+        data.int(1, 0); // HParamsPluginData.version
+        data.bytes(3, &info.0); // HParamsPluginData.session_start_info
+        self.plugin_summary(
+            "_hparams_/session_start_info",
+            "hparams",
+            &data.0,
+            wall_time,
+        );
+    }
+
+    /// The HParams plugin's end of a session: finished, or failed.
+    pub fn hparams_end(&mut self, success: bool, end_time: f64, wall_time: f64) {
+        let mut info = Message::default();
+        info.int(1, if success { 1 } else { 2 }); // STATUS_SUCCESS, STATUS_FAILURE
+        info.double(2, end_time); // SessionEndInfo.end_time_secs
+        let mut data = Message::default();
+        data.int(1, 0);
+        data.bytes(4, &info.0); // HParamsPluginData.session_end_info
+        self.plugin_summary("_hparams_/session_end_info", "hparams", &data.0, wall_time);
+    }
+
+    /// A summary whose content is a plugin's (`content` in its metadata), with the null
+    /// tensor TensorBoard's own plugin summaries carry (a float 0).
+    fn plugin_summary(&mut self, tag: &str, plugin: &str, content: &[u8], wall_time: f64) {
+        let mut plugin_data = Message::default();
+        plugin_data.bytes(1, plugin.as_bytes()); // PluginData.plugin_name
+        plugin_data.bytes(2, content); // PluginData.content
+        let mut metadata = Message::default();
+        metadata.bytes(1, &plugin_data.0); // SummaryMetadata.plugin_data
+        let mut tensor = Message::default();
+        tensor.int(1, 1); // TensorProto.dtype = DT_FLOAT
+        tensor.bytes(2, &[]); // a scalar
+        tensor.float(5, 0.0); // TensorProto.float_val
+        let mut v = Message::default();
+        v.bytes(1, tag.as_bytes());
+        v.bytes(9, &metadata.0);
+        v.bytes(8, &tensor.0);
+        self.event(wall_time, 0, &v);
     }
 
     /// The file's bytes so far.
