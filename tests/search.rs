@@ -280,14 +280,25 @@ fn a_hyperband_search_in_env_steps_decides_the_same_with_one_or_two_workers() {
 #[test]
 fn two_shards_meeting_at_a_merged_store_decide_as_one_store() {
     let dir = scratch("search-shards");
-    let manifest = search_manifest(&dir);
+    shards_meet(&dir, &search_manifest(&dir), "halving", "Winner: trial", 4);
+}
+
+/// The same for PBT: a member copies a parent that the other shard ran, from the
+/// checkpoint the merges carried.
+#[test]
+fn two_pbt_shards_meeting_at_a_merged_store_decide_as_one_store() {
+    let dir = scratch("search-pbt-shards");
+    shards_meet(&dir, &pbt_manifest(&dir), "pbt", "Winner: member", 4);
+}
+
+fn shards_meet(dir: &Path, manifest: &Path, sweep: &str, winner: &str, most_rounds: usize) {
     let one = dir.join("one.sqlite");
-    run_search(&manifest, &one, "2");
+    run_search(manifest, &one, "2");
 
     let merged = dir.join("merged.sqlite");
     let shard_store = |m: usize| dir.join(format!("shard{m}.sqlite"));
     let shard_run = |m: usize| {
-        let mut command = run_command(&manifest, &shard_store(m), "1");
+        let mut command = run_command(manifest, &shard_store(m), "1");
         command.args([
             "--shard",
             &format!("{m}/2"),
@@ -299,7 +310,7 @@ fn two_shards_meeting_at_a_merged_store_decide_as_one_store() {
     let mut rounds = 0;
     loop {
         rounds += 1;
-        assert!(rounds <= 4, "four rungs take at most four rounds");
+        assert!(rounds <= most_rounds, "at most {most_rounds} rounds");
         for m in 0..2 {
             if rounds == 2 && m == 0 {
                 // Killed partway through its round, then the same command again.
@@ -326,12 +337,12 @@ fn two_shards_meeting_at_a_merged_store_decide_as_one_store() {
             shard_store(0).to_str().unwrap(),
             shard_store(1).to_str().unwrap(),
         ]);
-        if search_report(&merged).contains("Winner: trial") {
+        if search_report(&merged).contains(winner) {
             break;
         }
     }
     assert!(rounds > 1, "the search needed the shards to meet");
-    assert_eq!(rows(&one, "halving"), rows(&merged, "halving"));
+    assert_eq!(rows(&one, sweep), rows(&merged, sweep));
     assert_eq!(search_report(&one), search_report(&merged));
     // Merging a shard again changes nothing.
     farm_ok(&[
@@ -340,7 +351,7 @@ fn two_shards_meeting_at_a_merged_store_decide_as_one_store() {
         merged.to_str().unwrap(),
         shard_store(1).to_str().unwrap(),
     ]);
-    assert_eq!(rows(&one, "halving"), rows(&merged, "halving"));
+    assert_eq!(rows(&one, sweep), rows(&merged, sweep));
 }
 
 /// `farm slurm` for a search, on the one-node Slurm of `scripts/test.sh`: rounds chained
@@ -411,6 +422,35 @@ fn a_search_as_slurm_rounds_ends_as_one_store() {
     let (waited, stdout) = slurm("waited", "--wait");
     assert!(stdout.contains("finished after"), "{stdout}");
     assert_eq!(rows(&one, "halving"), rows(&waited, "halving"));
+
+    // PBT too: its members copy parents that another task ran.
+    let pbt = pbt_manifest(&dir);
+    let pbt_one = dir.join("pbt-one.sqlite");
+    run_search(&pbt, &pbt_one, "2");
+    let pbt_merged = dir.join("pbt-merged.sqlite");
+    let output = common::farm()
+        .current_dir(&dir)
+        .args([
+            "slurm",
+            pbt.to_str().unwrap(),
+            "--shards",
+            "2",
+            "--cpus-per-task",
+            "1",
+        ])
+        .args(["--shards-dir", dir.join("pbt-shards").to_str().unwrap()])
+        .args(["--script-dir", dir.join("pbt-slurm").to_str().unwrap()])
+        .args(["--into", pbt_merged.to_str().unwrap(), "--wait"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert_eq!(rows(&pbt_one, "pbt"), rows(&pbt_merged, "pbt"));
+    assert_eq!(search_report(&pbt_one), search_report(&pbt_merged));
 }
 
 /// PBT over PPO's step size, clip bound and epochs on Pendulum: 4 members, generations
@@ -527,12 +567,4 @@ fn a_pbt_search_decides_the_same_with_one_or_two_workers_and_after_kill_9() {
     let problems = farm::plot::png::text_problems(&svg, farm::plot::print_width("search")).unwrap();
     assert!(problems.is_empty(), "{problems:?}");
     assert!(svg.contains("log10 ppo.learning_rate"));
-
-    // PBT refuses shards: its members copy each other's checkpoints.
-    let output = run_command(&manifest, &dir.join("shard.sqlite"), "1")
-        .args(["--shard", "0/2"])
-        .output()
-        .unwrap();
-    assert_eq!(output.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&output.stderr).contains("checkpoints"));
 }

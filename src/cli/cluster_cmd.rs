@@ -79,6 +79,13 @@ fn merge_into(into: &Path, shards: &[PathBuf], only: &[String]) -> Result<MergeS
             .merge_from(&staging.path)
             .with_context(|| format!("nothing was merged into {}", into.display()))?
     };
+    let mut carried = 0;
+    for shard in shards {
+        carried += super::common::carry_checkpoints(shard, &target, into)?;
+    }
+    if carried > 0 {
+        tracing::info!(carried, "paused trials' checkpoints carried");
+    }
     eprintln!(
         "farm: merged {} store{} into {}: {} new jobs, {} completed here, {} already identical, {}{} unfinished there",
         shards.len(),
@@ -185,15 +192,6 @@ pub fn slurm(args: &SlurmArgs) -> Result<()> {
     let search = manifest
         .search_plan()
         .map_err(|e| UsageError(format!("{}: {e}", args.manifest.display())))?;
-    if search
-        .as_ref()
-        .is_some_and(|plan| matches!(plan.search.method, crate::farm::search::Method::Pbt(_)))
-    {
-        bail!(UsageError(format!(
-            "{} is a PBT search: its members start generations from each other's checkpoints, so it runs in one store, not as a job array; run it with `farm run` on one machine",
-            args.manifest.display()
-        )));
-    }
     if args.shards == 0 {
         bail!(UsageError("--shards must be at least 1".into()));
     }
@@ -411,8 +409,7 @@ fn submit_search(
             );
         }
         let merged = Store::open_read_only(&args.into)?;
-        let (decisions, _) = crate::farm::search::read_decisions(&merged, plan)?;
-        if decisions.finished(&plan.brackets) {
+        if crate::farm::pbt::search_finished(&merged, plan)? {
             println!(
                 "search {sweep} finished after {round} round(s) of job arrays; merged into {}",
                 args.into.display()

@@ -6,7 +6,7 @@ use crate::farm::manifest::{Job, Manifest};
 use crate::farm::store::{JobRow, Store, StoreError};
 use crate::report;
 use crate::report::stats::Bootstrap;
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use clap::Args;
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use std::path::{Path, PathBuf};
@@ -193,4 +193,39 @@ pub(crate) fn checkpoint_dir(db: &Path) -> PathBuf {
 /// keeps such files (any store in the directory may need one).
 pub(crate) fn shared_checkpoint_dir(db: &Path) -> PathBuf {
     db.with_file_name("checkpoints")
+}
+
+/// After merging the store at `source_db` into `target` (at `target_db`): each job the
+/// target now has paused where the source has it paused gets the source's checkpoint,
+/// unless the target holds one of the same point already. So a trial continues, and a
+/// PBT segment can copy a parent, in whichever store its shard meets the others in.
+/// How many were carried.
+pub(crate) fn carry_checkpoints(
+    source_db: &Path,
+    target: &Store,
+    target_db: &Path,
+) -> anyhow::Result<usize> {
+    use crate::farm::checkpoint;
+    let (from, into) = (checkpoint_dir(source_db), checkpoint_dir(target_db));
+    if std::fs::canonicalize(source_db).ok() == std::fs::canonicalize(target_db).ok() {
+        return Ok(0);
+    }
+    let theirs = Store::open_read_only(source_db)?.all_pauses()?;
+    let mut carried = 0;
+    for (key, point) in target.all_pauses()? {
+        if theirs.get(&key) != Some(&point) {
+            continue;
+        }
+        let Ok(Some(start)) = checkpoint::read(&from, &key) else {
+            continue;
+        };
+        let here = checkpoint::read(&into, &key).ok().flatten();
+        if here.is_some_and(|c| c.state.episodes() == start.state.episodes()) {
+            continue;
+        }
+        checkpoint::write(&into, &key, &start)
+            .with_context(|| format!("carrying job {key}'s checkpoint into {}", into.display()))?;
+        carried += 1;
+    }
+    Ok(carried)
 }

@@ -137,11 +137,6 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let pbt = search
         .as_ref()
         .is_some_and(|plan| matches!(plan.search.method, crate::farm::search::Method::Pbt(_)));
-    if pbt && args.shard.is_some() {
-        bail!(super::UsageError(
-            "a PBT search's members start generations from each other's checkpoints, which a shard's store does not have: run it in one store, without --shard (several `farm run` processes on one machine can share it)".into()
-        ));
-    }
     if search.is_some() {
         if args.checkpoint_every.0.is_none() {
             bail!(super::UsageError(
@@ -497,8 +492,10 @@ fn take_rungs_from(
     let stats = store
         .merge_sweeps_from(merged, &[sweep.to_string()])
         .with_context(|| format!("taking search {sweep}'s rungs from {}", merged.display()))?;
+    // With their checkpoints: a PBT segment starts from a parent another shard ran.
+    let carried = super::common::carry_checkpoints(merged, store, db)?;
     super::note!(
-        "farm: took search {sweep}'s progress from {}: {} trials done there, {} paused further along",
+        "farm: took search {sweep}'s progress from {}: {} trials done there, {} paused further along ({carried} checkpoints carried)",
         merged.display(),
         stats.completed,
         stats.advanced
