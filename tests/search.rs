@@ -554,6 +554,16 @@ fn a_pbt_search_decides_the_same_with_one_or_two_workers_and_after_kill_9() {
     assert_eq!(rows(&one, "pbt"), rows(&killed, "pbt"));
     assert_eq!(report, search_report(&killed));
 
+    // `farm verify` audits every segment (its key names its config and its start) and
+    // re-runs the plain jobs, not the segments that continue another member.
+    let verified =
+        String::from_utf8(farm_ok(&["verify", "--db", one.to_str().unwrap()]).stdout).unwrap();
+    assert!(verified.contains(": 0 inconsistencies"), "{verified}");
+    assert!(
+        verified.contains("a PBT segment that continues"),
+        "{verified}"
+    );
+
     // `farm plot` draws the members and their schedules, with readable text.
     let figures = dir.join("figures");
     farm_ok(&[

@@ -51,6 +51,16 @@ pub fn run(args: &VerifyArgs) -> Result<()> {
     let sweeps = chosen_sweeps(&store, &args.db, &args.sweep)?;
     let mut findings = 0usize;
 
+    // PBT segments that copied another member: where each starts (its key names it).
+    let mut continues: BTreeMap<String, (String, usize, usize)> = BTreeMap::new();
+    for sweep in &sweeps {
+        for row in store.lineage(sweep)? {
+            if let Some((_, parent)) = row.parent {
+                continues.insert(row.key, (parent, row.member, row.generation));
+            }
+        }
+    }
+
     // Every done job's rows, against each other.
     let mut audited = BTreeSet::new();
     let mut held_out_checked = BTreeSet::new();
@@ -59,7 +69,7 @@ pub fn run(args: &VerifyArgs) -> Result<()> {
             if !audited.insert(job.key.clone()) {
                 continue;
             }
-            for finding in audit_job(&store, job)? {
+            for finding in audit_job(&store, job, continues.get(&job.key))? {
                 println!(
                     "{sweep} job {} {}{}: {}",
                     job.key,
@@ -104,6 +114,16 @@ pub fn run(args: &VerifyArgs) -> Result<()> {
             .filter(|j| j.status == "done")
             .collect();
         for job in chosen(&jobs, args.sample) {
+            if let Some((parent, ..)) = continues.get(&job.key) {
+                // Its run starts from another member's state, not from its config: the
+                // lineage's first segment, a plain job, is re-run instead.
+                println!(
+                    "{sweep} {}: a PBT segment that continues {}, not re-run",
+                    &job.key[..12],
+                    &parent[..12]
+                );
+                continue;
+            }
             let revision = store.job_numerics(&job.key)?.unwrap_or(1);
             if revision != crate::NUMERICS_REVISION {
                 println!(
@@ -193,7 +213,11 @@ fn stored_config(store: &Store, key: &str) -> Result<String> {
         .with_context(|| format!("job {key} vanished from the store"))
 }
 
-fn audit_job(store: &Store, job: &JobRow) -> Result<Vec<audit::Finding>> {
+fn audit_job(
+    store: &Store,
+    job: &JobRow,
+    continues: Option<&(String, usize, usize)>,
+) -> Result<Vec<audit::Finding>> {
     let Some(summary) = &job.summary else {
         return Ok(vec![audit::Finding {
             table: "summaries",
@@ -214,6 +238,8 @@ fn audit_job(store: &Store, job: &JobRow) -> Result<Vec<audit::Finding>> {
         updates: &store.updates(&job.key)?,
         policy: policy.as_deref(),
         held_out: &store.held_out_episodes(&job.key)?,
+        continues: continues
+            .map(|(parent, member, generation)| (parent.as_str(), *member, *generation)),
     }))
 }
 

@@ -2,7 +2,7 @@
 //! `farm verify`'s first pass over every done job of a store.
 //!
 //! A done job's rows are written by one run of one config, so they agree: its key is the
-//! hash of its stored config, its episodes are numbered 0, 1, … up to where the budget
+//! hash of its stored config (a PBT segment's: of its config and where it starts), its episodes are numbered 0, 1, … up to where the budget
 //! stopped the run, its summary is [`Summary::of`] those episodes bit for bit, APPO made
 //! one update, evaluation and bandit pull per rollout, and its final policy decodes to
 //! the shapes its config gives. A row changed, added or deleted behind the farm's back
@@ -48,6 +48,9 @@ pub struct JobRows<'a> {
     pub policy: Option<&'a [u8]>,
     /// Its held-out evaluations, by layout seed then episode (most jobs have none).
     pub held_out: &'a [HeldOutEpisode],
+    /// For a PBT segment that copied another member: (the segment it continues, its
+    /// member, its generation), which its key names beside its config.
+    pub continues: Option<(&'a str, usize, usize)>,
 }
 
 /// Every inconsistency among `rows` (none for a job as the farm wrote it).
@@ -68,7 +71,15 @@ pub fn audit(rows: &JobRows<'_>) -> Vec<Finding> {
         }
     };
     // Through the struct, as the key was made: the JSON's f32 fields read back exactly.
-    let key = crate::manifest::job_key(&config);
+    let key = match rows.continues {
+        Some((parent, member, generation)) => crate::pbt::segment_key(
+            parent,
+            member,
+            generation,
+            &crate::manifest::job_key(&config),
+        ),
+        None => crate::manifest::job_key(&config),
+    };
     if key != rows.key {
         find(
             "jobs",

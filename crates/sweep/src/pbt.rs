@@ -211,7 +211,7 @@ impl Population {
 
 /// The key of a segment that continues `parent`'s at `start` with `config`'s values:
 /// never a plain job's key, since its rows are not those of a run of `config` alone.
-fn segment_key(parent_key: &str, member: usize, generation: usize, config_key: &str) -> String {
+pub fn segment_key(parent_key: &str, member: usize, generation: usize, config_key: &str) -> String {
     bytes_key(format!("pbt segment: member {member}, generation {generation}, continues {parent_key}, config {config_key}").as_bytes())
 }
 
