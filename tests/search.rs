@@ -554,6 +554,14 @@ fn a_pbt_search_decides_the_same_with_one_or_two_workers_and_after_kill_9() {
     assert_eq!(rows(&one, "pbt"), rows(&killed, "pbt"));
     assert_eq!(report, search_report(&killed));
 
+    // `farm status` counts the replaced segments as stopped, not as work left.
+    let status =
+        String::from_utf8(farm_ok(&["status", "--db", one.to_str().unwrap()]).stdout).unwrap();
+    assert!(
+        status.contains("7 jobs — 4 done, 0 running, 0 pending, 3 stopped early, 0 failed"),
+        "{status}"
+    );
+
     // `farm verify` audits every segment (its key names its config and its start) and
     // re-runs the plain jobs, not the segments that continue another member.
     let verified =

@@ -102,15 +102,27 @@ pub fn status(args: &StatusArgs) -> Result<()> {
     }
     for sweep in sweeps {
         let jobs = store.jobs(&sweep)?;
+        let search = super::search_view::view(&store, &sweep)?;
+        // A search's trials stopped early are pending in the store but will not run.
+        let stopped = search
+            .as_ref()
+            .map(|s| s.stopped_early())
+            .unwrap_or_default();
+        let waits = |j: &&JobRow| j.status == "pending" && !stopped.contains(&j.key);
         let count = |s: &str| jobs.iter().filter(|j| j.status == s).count();
+        let pending = jobs.iter().filter(waits).count();
         let steps: i64 = jobs.iter().map(|j| j.env_steps).sum();
         writeln!(
             out,
-            "{sweep}: {} jobs — {} done, {} running, {} pending, {} failed; {} env steps stored",
+            "{sweep}: {} jobs — {} done, {} running, {pending} pending, {}{} failed; {} env steps stored",
             jobs.len(),
             count("done"),
             count("running"),
-            count("pending"),
+            if search.is_some() {
+                format!("{} stopped early, ", count("pending") - pending)
+            } else {
+                String::new()
+            },
             count("failed"),
             steps
         )?;
@@ -133,7 +145,7 @@ pub fn status(args: &StatusArgs) -> Result<()> {
                 .map(|j| j.summary.as_ref().unwrap().wall_seconds)
                 .sum::<f64>()
                 / finished.len() as f64;
-            let left = count("pending") + count("running");
+            let left = pending + count("running");
             // Wall time at the rate jobs have lately been finishing (all workers, claims
             // and writes included), which is what a person waits for.
             let finish_times: Vec<f64> = finished.iter().filter_map(|j| j.finished_at).collect();
@@ -149,7 +161,7 @@ pub fn status(args: &StatusArgs) -> Result<()> {
             let estimate = crate::report::worker_time_left(
                 &timed,
                 jobs.iter()
-                    .filter(|j| j.status == "pending" || j.status == "running")
+                    .filter(|j| waits(j) || j.status == "running")
                     .map(|j| j.algorithm.as_str()),
             );
             let unestimated: Vec<String> = estimate
@@ -189,7 +201,7 @@ pub fn status(args: &StatusArgs) -> Result<()> {
                 "  throughput {rate:.0} env steps/s overall; {per_job:.1} s per job; {left} left {worker}, {wall}",
             )?;
         }
-        if let Some(search) = super::search_view::view(&store, &sweep)? {
+        if let Some(search) = &search {
             search.status_lines(&mut out)?;
         }
         let checkpoints = super::common::checkpoint_dir(&args.db);

@@ -377,6 +377,32 @@ impl SearchView {
         )
     }
 
+    /// The trials the search has stopped for good (PBT: the segments replaced by a
+    /// copy), by key: pending in the store, they will not run again.
+    pub fn stopped_early(&self) -> std::collections::BTreeSet<String> {
+        if let Some(population) = &self.population {
+            let current = population
+                .generations
+                .last()
+                .map(|g| g.segments.clone())
+                .unwrap_or_default();
+            return (0..population.segments.len())
+                .filter(|s| !current.contains(s))
+                .map(|s| population.segments[s].job.key.clone())
+                .collect();
+        }
+        self.trials()
+            .iter()
+            .zip(&self.plan.jobs)
+            .filter(|(t, _)| {
+                t["state"]
+                    .as_str()
+                    .is_some_and(|s| s.starts_with("stopped"))
+            })
+            .map(|(_, job)| job.key.clone())
+            .collect()
+    }
+
     /// `farm status`'s lines: one per rung (a PBT search: one per generation).
     pub fn status_lines(&self, out: &mut impl Write) -> std::io::Result<()> {
         if let Some(population) = &self.population {
@@ -394,7 +420,7 @@ impl SearchView {
             .count();
         writeln!(
             out,
-            "  search: {}; budgets in {}; {stopped} trial(s) stopped early, {waiting} paused until their rung is decided (pending above)",
+            "  search: {}; budgets in {}; {stopped} trial(s) stopped early, {waiting} paused until their rung is decided",
             self.method(),
             self.unit()
         )?;
