@@ -110,13 +110,22 @@ fixes_db=${FARM_PAPER_FAITHFUL_FIXES_DB:-results/paper_faithful_fixes.sqlite}
 # The tuned reading (issue 36): one search per learner on the tuning seed, then the
 # winners on seeds 0-9 beside the defaults (the first store's ten-seed jobs, merged).
 tuned_db=${FARM_TUNED_DB:-results/tuned.sqlite}
-for search in tuned_ppo_search tuned_appo_search tuned_sac_search; do
+for search in tuned_ppo_search tuned_appo_search; do
     "$farm" run "experiments/$search.json" --db "$tuned_db" "$@"
 done
 "$farm" merge --into "$tuned_db" --sweep paper_comparison_ten_seeds "$db"
 "$farm" run experiments/tuned_comparison.json --db "$tuned_db" "$@"
-# Successive halving and Hyperband against the full grid on Pendulum (docs/SEARCH.md).
+# SAC's search, in a store of its own (about ten times a PPO search).
+"$farm" run experiments/tuned_sac_search.json --db "${FARM_TUNED_SAC_DB:-results/tuned_sac.sqlite}" "$@"
+# PBT over epsilon, one population per seed, against APPO and PPO (issue 36).
+for seed in 0 1 2 3 4 5 6 7 8 9; do
+    "$farm" run "experiments/pbt_eps/pbt_eps_s$seed.json" --db "${FARM_PBT_EPS_DB:-results/pbt_eps.sqlite}" "$@"
+done
+scripts/pbt_eps_table.py --pbt "${FARM_PBT_EPS_DB:-results/pbt_eps.sqlite}" --paper "$db"
+# Successive halving and Hyperband against the full grid on Pendulum, and PBT against its
+# own first members run straight (docs/SEARCH.md).
 scripts/search_vs_grid.py --db "${FARM_SEARCH_DB:-results/search_pendulum.sqlite}"
+scripts/pbt_vs_straight.py --db "${FARM_SEARCH_PBT_DB:-results/search_pbt_pendulum.sqlite}"
 
 # Every figure and the HTML report, from the stores above.
 scripts/figures.sh
