@@ -66,6 +66,34 @@ fn search_report(db: &Path) -> String {
         .unwrap()
 }
 
+/// Runs `manifest` into `db`, SIGKILLed again and again, each time `step_ms` later, and
+/// resumed by the same command until a run gets to the end; it must take more than one
+/// kill.
+fn run_killed_until_done(manifest: &Path, db: &Path, step_ms: u64) {
+    let mut kills = 0;
+    for attempt in 1.. {
+        let mut child = run_command(manifest, db, "2")
+            .args(["--checkpoint-every", "50ms"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(step_ms * attempt));
+        match child.try_wait().unwrap() {
+            Some(status) => {
+                assert!(status.success());
+                break;
+            }
+            None => {
+                child.kill().unwrap();
+                child.wait().unwrap();
+                kills += 1;
+            }
+        }
+        assert!(attempt < 100, "the search never finished");
+    }
+    assert!(kills > 1, "the search finished after {kills} kill(s)");
+}
+
 fn run_search(manifest: &Path, db: &Path, jobs: &str) -> String {
     let output = run_command(manifest, db, jobs).output().unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr).to_string();
@@ -152,28 +180,7 @@ fn decisions_and_rows_do_not_depend_on_jobs_or_kill_9() {
     // Killed (SIGKILL) again and again, each time a little later, then resumed by the
     // same command, until a run gets to the end.
     let killed = dir.join("killed.sqlite");
-    let mut kills = 0;
-    for attempt in 1.. {
-        let mut child = run_command(&manifest, &killed, "2")
-            .args(["--checkpoint-every", "50ms"])
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        std::thread::sleep(Duration::from_millis(50 * attempt));
-        match child.try_wait().unwrap() {
-            Some(status) => {
-                assert!(status.success());
-                break;
-            }
-            None => {
-                child.kill().unwrap();
-                child.wait().unwrap();
-                kills += 1;
-            }
-        }
-        assert!(attempt < 100, "the search never finished");
-    }
-    assert!(kills > 1, "the search finished after {kills} kill(s)");
+    run_killed_until_done(&manifest, &killed, 50);
     assert_eq!(rows(&one, "halving"), rows(&killed, "halving"));
     assert_eq!(search_report(&one), search_report(&killed));
 }
@@ -364,7 +371,7 @@ fn a_search_as_slurm_rounds_ends_as_one_store() {
     let manifest = search_manifest(&dir);
     let one = dir.join("one.sqlite");
     run_search(&manifest, &one, "2");
-    let slurm = |name: &str, how: &str| {
+    let slurm_of = |manifest: &Path, name: &str, how: &str| {
         let merged = dir.join(format!("{name}.sqlite"));
         let output = common::farm()
             .current_dir(&dir)
@@ -393,6 +400,7 @@ fn a_search_as_slurm_rounds_ends_as_one_store() {
         );
         (merged, stdout)
     };
+    let slurm = |name: &str, how: &str| slurm_of(&manifest, name, how);
 
     let (chained, stdout) = slurm("chained", "--submit");
     // The last round's merge job: wait for it (an empty job after it).
@@ -427,28 +435,7 @@ fn a_search_as_slurm_rounds_ends_as_one_store() {
     let pbt = pbt_manifest(&dir);
     let pbt_one = dir.join("pbt-one.sqlite");
     run_search(&pbt, &pbt_one, "2");
-    let pbt_merged = dir.join("pbt-merged.sqlite");
-    let output = common::farm()
-        .current_dir(&dir)
-        .args([
-            "slurm",
-            pbt.to_str().unwrap(),
-            "--shards",
-            "2",
-            "--cpus-per-task",
-            "1",
-        ])
-        .args(["--shards-dir", dir.join("pbt-shards").to_str().unwrap()])
-        .args(["--script-dir", dir.join("pbt-slurm").to_str().unwrap()])
-        .args(["--into", pbt_merged.to_str().unwrap(), "--wait"])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(
-        output.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    let (pbt_merged, _) = slurm_of(&pbt, "pbt-merged", "--wait");
     assert_eq!(rows(&pbt_one, "pbt"), rows(&pbt_merged, "pbt"));
     assert_eq!(search_report(&pbt_one), search_report(&pbt_merged));
 }
@@ -529,28 +516,7 @@ fn a_pbt_search_decides_the_same_with_one_or_two_workers_and_after_kill_9() {
     }
 
     let killed = dir.join("killed.sqlite");
-    let mut kills = 0;
-    for attempt in 1.. {
-        let mut child = run_command(&manifest, &killed, "2")
-            .args(["--checkpoint-every", "50ms"])
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        std::thread::sleep(Duration::from_millis(40 * attempt));
-        match child.try_wait().unwrap() {
-            Some(status) => {
-                assert!(status.success());
-                break;
-            }
-            None => {
-                child.kill().unwrap();
-                child.wait().unwrap();
-                kills += 1;
-            }
-        }
-        assert!(attempt < 100, "the search never finished");
-    }
-    assert!(kills > 1, "the search finished after {kills} kill(s)");
+    run_killed_until_done(&manifest, &killed, 40);
     assert_eq!(rows(&one, "pbt"), rows(&killed, "pbt"));
     assert_eq!(report, search_report(&killed));
 

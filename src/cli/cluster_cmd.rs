@@ -409,7 +409,7 @@ fn submit_search(
             );
         }
         let merged = Store::open_read_only(&args.into)?;
-        if crate::farm::pbt::search_finished(&merged, plan)? {
+        if crate::farm::search::finished(&merged, plan)? {
             println!(
                 "search {sweep} finished after {round} round(s) of job arrays; merged into {}",
                 args.into.display()

@@ -256,14 +256,15 @@ pub fn run(args: &RunArgs) -> Result<()> {
     };
     let (stats, waiting) = match &search {
         None => (run_pool(&store)?, None),
-        Some(plan) if pbt => {
-            let dir = super::common::checkpoint_dir(&args.db);
-            let (stats, finished) =
-                run_pbt(&store, (&manifest, &text), plan, &dir, &stop, &mut run_pool)?;
-            (stats, (!finished).then_some(plan.rounds()))
-        }
         Some(plan) => {
-            let (stats, finished) = run_search(&store, &manifest.name, plan, &stop, &mut run_pool)?;
+            let dir = super::common::checkpoint_dir(&args.db);
+            let (stats, finished) = run_decided(&store, &stop, &mut run_pool, || {
+                if pbt {
+                    decide_pbt(&store, (&manifest, &text), plan, &dir)
+                } else {
+                    decide_rungs(&store, &manifest.name, plan)
+                }
+            })?;
             (stats, (!finished).then_some(plan.rounds()))
         }
     };
@@ -317,40 +318,22 @@ pub fn run(args: &RunArgs) -> Result<()> {
     Ok(())
 }
 
-/// Runs a search rung by rung: sets every trial's budget from the decisions the store's
-/// rows give, runs what may run, and decides again, until every bracket's last rung is
-/// decided, a stop is asked, or nothing is left that this process can run (trials
-/// running in another process, or in another shard). Says whether the search finished.
-fn run_search(
+/// Runs a search round by round: `decide` reads the stored rows, sets every trial's
+/// budget from its method's decisions and says whether the search is finished and
+/// whether anything may run; then the pool runs what may, and it decides again, until
+/// the search is finished, a stop is asked, or nothing is left that this process can
+/// run (trials running in another process, or in another shard). Says whether the
+/// search finished.
+fn run_decided(
     store: &Store,
-    sweep: &str,
-    plan: &crate::farm::manifest::SearchPlan,
     stop: &AtomicBool,
     run_pool: &mut dyn FnMut(&Store) -> Result<runner::RunStats, crate::farm::store::StoreError>,
+    mut decide: impl FnMut() -> Result<Decided>,
 ) -> Result<(runner::RunStats, bool)> {
-    use crate::farm::search;
     let mut total = runner::RunStats::default();
     loop {
-        let (decisions, progress) = search::read_decisions(store, plan)?;
-        let budgets: Vec<(String, u64)> = plan
-            .jobs
-            .iter()
-            .zip(&decisions.targets)
-            .map(|(job, &budget)| (job.key.clone(), budget))
-            .collect();
-        store.set_trial_budgets(sweep, plan.search.budget, &budgets)?;
-        for rung in decisions.rungs.iter().filter(|r| r.decided) {
-            tracing::info!(
-                bracket = rung.bracket,
-                rung = rung.index,
-                budget = rung.budget,
-                trials = rung.trials.len(),
-                promoted = rung.promoted,
-                "rung decided"
-            );
-        }
-        let finished = decisions.finished(&plan.brackets);
-        if finished || search::runnable(&decisions, &progress).is_empty() {
+        let Decided { finished, runnable } = decide()?;
+        if finished || !runnable {
             return Ok((total, finished));
         }
         let stats = run_pool(store)?;
@@ -361,46 +344,76 @@ fn run_search(
     }
 }
 
-/// Runs a PBT search generation by generation: decides what the stored rows allow, adds
-/// the segments made to the sweep, writes the lineage, copies each new segment's start
-/// from its parent's checkpoint, and only then lets any segment run on — so a parent's
-/// checkpoint is still its state at the generation's end when it is copied.
-fn run_pbt(
+/// What one decision step of a search found.
+struct Decided {
+    /// Every trial has run as far as the search lets it.
+    finished: bool,
+    /// Some trial may run now (false: the pool would find nothing).
+    runnable: bool,
+}
+
+/// Successive halving's and Hyperband's step: each trial's budget is the budget of the
+/// highest rung it entered.
+fn decide_rungs(
+    store: &Store,
+    sweep: &str,
+    plan: &crate::farm::manifest::SearchPlan,
+) -> Result<Decided> {
+    use crate::farm::search;
+    let (decisions, progress) = search::read_decisions(store, plan)?;
+    let budgets: Vec<(String, u64)> = plan
+        .jobs
+        .iter()
+        .zip(&decisions.targets)
+        .map(|(job, &budget)| (job.key.clone(), budget))
+        .collect();
+    store.set_trial_budgets(sweep, plan.search.budget, &budgets)?;
+    for rung in decisions.rungs.iter().filter(|r| r.decided) {
+        tracing::info!(
+            bracket = rung.bracket,
+            rung = rung.index,
+            budget = rung.budget,
+            trials = rung.trials.len(),
+            promoted = rung.promoted,
+            "rung decided"
+        );
+    }
+    Ok(Decided {
+        finished: decisions.finished(&plan.brackets),
+        runnable: !search::runnable(&decisions, &progress).is_empty(),
+    })
+}
+
+/// PBT's step: adds the segments made to the sweep, writes the lineage, copies each new
+/// segment's start from its parent's checkpoint, and only then raises any budget — so a
+/// parent's checkpoint is still its state at the generation's end when it is copied.
+fn decide_pbt(
     store: &Store,
     (manifest, text): (&crate::farm::manifest::Manifest, &str),
     plan: &crate::farm::manifest::SearchPlan,
     checkpoint_dir: &std::path::Path,
-    stop: &AtomicBool,
-    run_pool: &mut dyn FnMut(&Store) -> Result<runner::RunStats, crate::farm::store::StoreError>,
-) -> Result<(runner::RunStats, bool)> {
+) -> Result<Decided> {
     use crate::farm::pbt;
     let sweep = &manifest.name;
-    let mut total = runner::RunStats::default();
-    loop {
-        let population = pbt::read_population(store, plan)?;
-        store.register(manifest, text, &population.jobs())?;
-        store.set_lineage(sweep, &pbt::lineage(&population))?;
-        seed_segments(store, sweep, &population, checkpoint_dir)?;
-        let budgets: Vec<(String, u64)> = population
-            .segments
-            .iter()
-            .zip(population.targets())
-            .map(|(s, budget)| (s.job.key.clone(), budget))
-            .collect();
-        store.set_trial_budgets(sweep, plan.search.budget, &budgets)?;
-        for generation in population.generations.iter().filter(|g| g.decided) {
-            tracing::info!(end = generation.end, "generation decided");
-        }
-        let finished = population.finished(plan);
-        if finished {
-            return Ok((total, true));
-        }
-        let stats = run_pool(store)?;
-        total += stats;
-        if stop.load(Ordering::SeqCst) || stats.finished + stats.failed + stats.paused == 0 {
-            return Ok((total, false));
-        }
+    let population = pbt::read_population(store, plan)?;
+    store.register(manifest, text, &population.jobs())?;
+    store.set_lineage(sweep, &pbt::lineage(&population))?;
+    seed_segments(store, sweep, &population, checkpoint_dir)?;
+    let budgets: Vec<(String, u64)> = population
+        .segments
+        .iter()
+        .zip(population.targets())
+        .map(|(s, budget)| (s.job.key.clone(), budget))
+        .collect();
+    store.set_trial_budgets(sweep, plan.search.budget, &budgets)?;
+    for generation in population.generations.iter().filter(|g| g.decided) {
+        tracing::info!(end = generation.end, "generation decided");
     }
+    // Whether a segment may run is the pool's to find: a shard's own are some of them.
+    Ok(Decided {
+        finished: population.finished(plan),
+        runnable: true,
+    })
 }
 
 /// Gives each PBT segment that starts from another member (and has not started) its

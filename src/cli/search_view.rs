@@ -25,10 +25,21 @@ pub fn view(store: &Store, sweep: &str) -> Result<Option<SearchView>> {
     let Some(plan) = search::stored_plan(store, sweep)? else {
         return Ok(None);
     };
-    let (decisions, progress) = search::read_decisions(store, &plan)?;
-    let population = match plan.search.method {
-        Method::Pbt(_) => Some(crate::farm::pbt::read_population(store, &plan)?),
-        _ => None,
+    // A PBT search is read as generations; rungs would say nothing of it.
+    let (decisions, progress, population) = match plan.search.method {
+        Method::Pbt(_) => {
+            let trials = plan.trials.len();
+            let none = Decisions {
+                rungs: Vec::new(),
+                targets: vec![0; trials],
+            };
+            let population = crate::farm::pbt::read_population(store, &plan)?;
+            (none, vec![Progress::Pending; trials], Some(population))
+        }
+        _ => {
+            let (decisions, progress) = search::read_decisions(store, &plan)?;
+            (decisions, progress, None)
+        }
     };
     Ok(Some(SearchView {
         plan,

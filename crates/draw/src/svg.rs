@@ -130,6 +130,12 @@ impl Canvas {
         );
     }
 
+    /// A panel's title: label-sized, dark, left-aligned, its baseline a label's height
+    /// below the panel's `top`.
+    pub fn panel_label(&mut self, x: f64, top: f64, text: &str) {
+        self.text(x, top + LABEL, LABEL, "start", "#222", text);
+    }
+
     /// Text turned 90° counter-clockwise about (x, y), for a y-axis label.
     pub fn vertical_text(&mut self, x: f64, y: f64, size: f64, text: &str) {
         let _ = writeln!(

@@ -416,17 +416,6 @@ pub fn read_population(
     }
 }
 
-/// Whether search `plan` is finished in `store`: every bracket's last rung decided, or
-/// for PBT the last generation.
-pub fn search_finished(store: &crate::store::Store, plan: &SearchPlan) -> Result<bool, ReadError> {
-    Ok(match plan.search.method {
-        crate::search::Method::Pbt(_) => read_population(store, plan)?.finished(plan),
-        _ => crate::search::read_decisions(store, plan)?
-            .0
-            .finished(&plan.brackets),
-    })
-}
-
 /// Why a PBT search's decisions could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {

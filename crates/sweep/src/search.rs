@@ -710,6 +710,18 @@ pub fn read_decisions(
     Ok((decisions, progress))
 }
 
+/// Whether search `plan` is finished in `store`: every bracket's last rung decided, or
+/// for PBT the last generation.
+pub fn finished(
+    store: &crate::store::Store,
+    plan: &crate::manifest::SearchPlan,
+) -> Result<bool, crate::pbt::ReadError> {
+    Ok(match plan.search.method {
+        Method::Pbt(_) => crate::pbt::read_population(store, plan)?.finished(plan),
+        _ => read_decisions(store, plan)?.0.finished(&plan.brackets),
+    })
+}
+
 /// Episodes as a score reads them: `(units at its end, return, reached its goal)`.
 pub type ScoredEpisodes = Vec<(u64, f64, bool)>;
 

@@ -343,14 +343,7 @@ pub fn render_values(title: &str, runs: &[BanditRun]) -> String {
         let (column, row) = (g % COLUMNS, g / COLUMNS);
         let left = svg::CHART_LEFT + column as f64 * (panel_w + gap);
         let panel_top = top + row as f64 * row_h;
-        canvas.text(
-            left,
-            panel_top + svg::LABEL,
-            svg::LABEL,
-            "start",
-            "#222",
-            name,
-        );
+        canvas.panel_label(left, panel_top, name);
         let all = arms.iter().flat_map(|(_, v)| v.iter().copied());
         let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
             (lo.min(v), hi.max(v))

@@ -133,14 +133,7 @@ pub fn render(title: &str, learner: Learner, groups: &[DiagnosticsGroup]) -> Str
         let (column, row) = (i % COLUMNS, i / COLUMNS);
         let left = left0 + column as f64 * (panel_w + GAP);
         let top = top0 + row as f64 * row_h;
-        canvas.text(
-            left,
-            top + svg::LABEL,
-            svg::LABEL,
-            "start",
-            "#222",
-            panel_title,
-        );
+        canvas.panel_label(left, top, panel_title);
         let axes = Axes::new(
             (left, top + svg::LABEL + 12.0, panel_w, PANEL_H),
             (0.0, x_hi),

@@ -16,6 +16,7 @@ pub mod trajectories;
 // The SVG primitives and the site drawing, shared with the Python package.
 pub use farm_draw::{marks, svg, world};
 
+use crate::farm::search::BudgetUnit;
 use crate::farm::store::{JobRow, Store, StoreError};
 use crate::report::{Group, group, stats::Bootstrap};
 
@@ -328,7 +329,7 @@ fn search_figure(
     sweep: &str,
     smoothing: usize,
 ) -> Result<Option<Figure>, StoreError> {
-    use crate::farm::search::{self, BudgetUnit};
+    use crate::farm::search;
     let Some(plan) = search::stored_plan(store, sweep)? else {
         return Ok(None);
     };
@@ -345,17 +346,8 @@ fn search_figure(
         let episodes: Vec<(f64, f64)> = store
             .episodes(&keys[t])?
             .iter()
-            .filter(|e| match unit {
-                BudgetUnit::Episodes => e.index < budget,
-                BudgetUnit::EnvSteps => e.env_steps <= budget,
-            })
-            .map(|e| {
-                let x = match unit {
-                    BudgetUnit::Episodes => (e.index + 1) as f64,
-                    BudgetUnit::EnvSteps => e.env_steps as f64,
-                };
-                (x, e.episode_return)
-            })
+            .map(|e| (units_at_end(e, unit), e.episode_return))
+            .filter(|&(x, _)| x <= budget as f64)
             .collect();
         trials.push(self::search::TrialCurve {
             bracket: trial.bracket,
@@ -381,15 +373,28 @@ fn search_figure(
             promoted: r.promoted,
         })
         .collect();
-    let axis = match unit {
-        BudgetUnit::Episodes => "training episode",
-        BudgetUnit::EnvSteps => "training env steps",
-    };
     Ok(Some(Figure::new(
         "search",
         "Trials of the search, rung by rung".to_string(),
-        |title| self::search::render(title, axis, &trials, &rungs, smoothing),
+        |title| self::search::render(title, budget_axis(unit), &trials, &rungs, smoothing),
     )))
+}
+
+/// Where an episode ends on a search figure's x axis: its count, or the env steps at
+/// its end, as the search's budgets count.
+fn units_at_end(e: &crate::algo::EpisodeRecord, unit: BudgetUnit) -> f64 {
+    match unit {
+        BudgetUnit::Episodes => (e.index + 1) as f64,
+        BudgetUnit::EnvSteps => e.env_steps as f64,
+    }
+}
+
+/// A search figure's x axis label.
+fn budget_axis(unit: BudgetUnit) -> &'static str {
+    match unit {
+        BudgetUnit::Episodes => "training episode",
+        BudgetUnit::EnvSteps => "training env steps",
+    }
 }
 
 /// A PBT search's members along their lineages, and the searched numbers' schedules.
@@ -399,7 +404,7 @@ fn pbt_figure(
     smoothing: usize,
 ) -> Result<Option<Figure>, StoreError> {
     use crate::farm::pbt;
-    use crate::farm::search::{BudgetUnit, Dimension};
+    use crate::farm::search::Dimension;
     let population = match pbt::read_population(store, plan) {
         Ok(p) => p,
         Err(pbt::ReadError::Store(e)) => return Err(e),
@@ -418,13 +423,7 @@ fn pbt_figure(
         let episodes: Vec<(f64, f64)> = store
             .episodes(&population.segments[s].job.key)?
             .iter()
-            .map(|e| {
-                let x = match unit {
-                    BudgetUnit::Episodes => (e.index + 1) as f64,
-                    BudgetUnit::EnvSteps => e.env_steps as f64,
-                };
-                (x, e.episode_return)
-            })
+            .map(|e| (units_at_end(e, unit), e.episode_return))
             .filter(|&(x, _)| x <= *ends.last().expect("one generation"))
             .collect();
         let copies = population
@@ -471,14 +470,19 @@ fn pbt_figure(
                 .collect(),
         })
         .collect();
-    let axis = match unit {
-        BudgetUnit::Episodes => "training episode",
-        BudgetUnit::EnvSteps => "training env steps",
-    };
     Ok(Some(Figure::new(
         "search",
         "Members of the population-based training".to_string(),
-        |title| self::pbt::render(title, axis, &members, &ends, &schedules, smoothing),
+        |title| {
+            self::pbt::render(
+                title,
+                budget_axis(unit),
+                &members,
+                &ends,
+                &schedules,
+                smoothing,
+            )
+        },
     )))
 }
 

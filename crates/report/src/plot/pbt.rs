@@ -144,14 +144,7 @@ pub fn render(
         } else {
             schedule.path.clone()
         };
-        canvas.text(
-            left,
-            panel_top + svg::LABEL,
-            svg::LABEL,
-            "start",
-            "#222",
-            &label,
-        );
+        canvas.panel_label(left, panel_top, &label);
         axes.draw(&mut canvas, unit, "", true);
         for &m in &order {
             let steps = &schedule.values[m];

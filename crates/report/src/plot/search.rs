@@ -132,14 +132,7 @@ pub fn render(
     for bracket in 0..brackets {
         let panel_top = top + bracket as f64 * panel_h;
         if brackets > 1 {
-            canvas.text(
-                left,
-                panel_top + svg::LABEL,
-                svg::LABEL,
-                "start",
-                "#222",
-                &format!("bracket {bracket}"),
-            );
+            canvas.panel_label(left, panel_top, &format!("bracket {bracket}"));
         }
         let axes = Axes::new(
             (left, panel_top + svg::LABEL + 14.0, plot_width, PLOT_H),
