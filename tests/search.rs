@@ -552,3 +552,177 @@ fn a_pbt_search_decides_the_same_with_one_or_two_workers_and_after_kill_9() {
     assert!(problems.is_empty(), "{problems:?}");
     assert!(svg.contains("log10 ppo.learning_rate"));
 }
+
+/// A search over the synthetic learner's (x, y) (its optimum is at (0.3, −0.2)), with
+/// its curve's other fields in `base` and the method and goal given.
+fn synthetic_manifest(dir: &Path, name: &str, base: &str, method: &str, goal: &str) -> PathBuf {
+    let path = dir.join(format!("{name}.json"));
+    std::fs::write(
+        &path,
+        format!(
+            r#"{{"name": "{name}", "base": {{"algorithm": "synthetic", "env": {{"kind": "pendulum"}},
+                "seed": 9, "budget": {{"episodes": 270}}, "synthetic": {base}}},
+                "search": {{"space": {{"synthetic.x": {{"uniform": [-1.0, 1.0]}},
+                                      "synthetic.y": {{"uniform": [-1.0, 1.0]}}}},
+                           "method": {method},
+                           "metric": {{"score": "return", "last": 100, "goal": "{goal}"}},
+                           "seed": 4}}}}"#
+        ),
+    )
+    .unwrap();
+    path
+}
+
+/// Each job's synthetic plateau, from the values its search gave it.
+fn plateaus(store: &Store, sweep: &str) -> Vec<(String, f64)> {
+    store
+        .jobs(sweep)
+        .unwrap()
+        .into_iter()
+        .map(|job| {
+            let config = farm::algo::synthetic::SyntheticConfig {
+                x: job.axes["synthetic.x"].as_f64().unwrap(),
+                y: job.axes["synthetic.y"].as_f64().unwrap(),
+                ..Default::default()
+            };
+            (job.key, config.plateau())
+        })
+        .collect()
+}
+
+/// On a noiseless curve whose learning rate all trials share, every rung ranks the trials
+/// as their plateaus do. So successive halving must keep exactly the trial that the full
+/// grid of the same 27 trials ranks first, and that trial must be the one nearest the known
+/// optimum (farthest, when lower is better), at a ninth of the grid's episodes.
+#[test]
+fn on_a_known_objective_successive_halving_keeps_the_trial_the_full_grid_ranks_first() {
+    let dir = scratch("search-synthetic");
+    let base = r#"{"rate": 0.05, "noise": 0.0}"#;
+    for goal in ["max", "min"] {
+        let db = dir.join(format!("{goal}.sqlite"));
+        let halving = synthetic_manifest(
+            &dir,
+            "halving",
+            base,
+            r#"{"successive_halving": {"trials": 27, "eta": 3, "min_budget": 10}}"#,
+            goal,
+        );
+        let grid = synthetic_manifest(
+            &dir,
+            "grid",
+            base,
+            r#"{"successive_halving": {"trials": 27, "eta": 3, "min_budget": 270}}"#,
+            goal,
+        );
+        run_search(&halving, &db, "2");
+        let store = Store::open_read_only(&db).unwrap();
+        let mut trials = plateaus(&store, "halving");
+        assert_eq!(trials.len(), 27);
+        trials.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let known_best = match goal {
+            "max" => trials.last(),
+            _ => trials.first(),
+        }
+        .unwrap()
+        .0
+        .clone();
+
+        let finished: Vec<String> = store
+            .jobs("halving")
+            .unwrap()
+            .into_iter()
+            .filter(|j| j.status == "done")
+            .map(|j| j.key)
+            .collect();
+        assert_eq!(finished, std::slice::from_ref(&known_best), "goal {goal}");
+
+        // The grid continues the paused trials in the same store to the full budget.
+        run_search(&grid, &db, "2");
+
+        let mut grid_scores: Vec<(f64, String)> = store
+            .jobs("grid")
+            .unwrap()
+            .into_iter()
+            .map(|j| (j.summary.expect("every grid trial ran").last100_mean, j.key))
+            .collect();
+        assert_eq!(grid_scores.len(), 27);
+        grid_scores.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let grid_best = match goal {
+            "max" => grid_scores.last(),
+            _ => grid_scores.first(),
+        };
+        assert_eq!(grid_best.unwrap().1, known_best, "goal {goal}");
+
+        let report = String::from_utf8(
+            farm_ok(&[
+                "report",
+                "--search",
+                "--db",
+                db.to_str().unwrap(),
+                "--sweep",
+                "halving",
+            ])
+            .stdout,
+        )
+        .unwrap();
+        assert!(
+            report.contains("Winner: trial") && report.contains(&known_best[..12]),
+            "{report}"
+        );
+        assert!(
+            report.contains("810 episodes given to the trials")
+                && report.contains("against 7290 for the full grid of these 27 trials (11.1 %)"),
+            "{report}"
+        );
+    }
+}
+
+/// PBT on the synthetic learner, noiseless and fast to plateau, so a member's score is
+/// its plateau: copying the top and perturbing must move the population toward the known
+/// optimum, its best and its median both, and it must decide the same after `kill -9`.
+#[test]
+fn pbt_on_a_known_objective_moves_the_population_toward_the_optimum() {
+    let dir = scratch("search-synthetic-pbt");
+    let manifest = synthetic_manifest(
+        &dir,
+        "pbt",
+        r#"{"rate": 0.5, "noise": 0.0}"#,
+        r#"{"pbt": {"population": 8, "generation": 27}}"#,
+        "max",
+    );
+    let db = dir.join("pbt.sqlite");
+    run_search(&manifest, &db, "2");
+    let store = Store::open_read_only(&db).unwrap();
+    let plateau: std::collections::BTreeMap<String, f64> =
+        plateaus(&store, "pbt").into_iter().collect();
+    let lineage = store.lineage("pbt").unwrap();
+    let generation = |g: usize| {
+        let mut values: Vec<f64> = lineage
+            .iter()
+            .filter(|r| r.generation == g)
+            .map(|r| plateau[&r.key])
+            .collect();
+        assert_eq!(values.len(), 8);
+        values.sort_by(f64::total_cmp);
+        (values[7], (values[3] + values[4]) / 2.0)
+    };
+    let (first_best, first_median) = generation(0);
+    let (last_best, last_median) = generation(9);
+    assert!(last_best > first_best, "{first_best} → {last_best}");
+    assert!(last_median > first_median, "{first_median} → {last_median}");
+    assert!(
+        lineage.iter().filter(|r| r.parent.is_some()).count() == 2 * 9,
+        "the bottom quarter copies at each of nine boundaries"
+    );
+
+    let killed = dir.join("killed.sqlite");
+    run_killed_until_done(&manifest, &killed, 15);
+    assert_eq!(rows(&db, "pbt"), rows(&killed, "pbt"));
+    assert_eq!(
+        lineage,
+        Store::open_read_only(&killed)
+            .unwrap()
+            .lineage("pbt")
+            .unwrap()
+    );
+}

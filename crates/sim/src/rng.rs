@@ -30,6 +30,8 @@ pub enum Purpose {
     Bandit = 8,
     /// A search's trials: the values each trial's config takes (from the search seed).
     Search = 9,
+    /// The synthetic learner's per-episode noise and success draws.
+    Synthetic = 10,
 }
 
 /// The stream for `purpose` under `seed`.

@@ -106,7 +106,7 @@ pub fn audit(rows: &JobRows<'_>) -> Vec<Finding> {
     }
     let envs = match config.algorithm {
         Algorithm::Ppo | Algorithm::Appo => config.ppo.num_envs as u64,
-        Algorithm::Sac => 1,
+        Algorithm::Sac | Algorithm::Synthetic => 1,
     };
     let mut previous_steps = 0;
     for episode in episodes {
@@ -256,7 +256,7 @@ pub fn audit(rows: &JobRows<'_>) -> Vec<Finding> {
 
     // APPO: one update, evaluation and pull per rollout; the others none.
     let expected_updates = match config.algorithm {
-        Algorithm::Sac => None,
+        Algorithm::Sac | Algorithm::Synthetic => None,
         Algorithm::Ppo | Algorithm::Appo => Some(match config.ppo.rollout {
             Rollout::Steps(steps) => (summary.env_steps / envs).div_ceil(steps as u64),
             // An update per episode, and one for a step budget's unfinished last one.
@@ -417,6 +417,7 @@ pub fn audit(rows: &JobRows<'_>) -> Vec<Finding> {
                 let hidden = match config.algorithm {
                     Algorithm::Ppo | Algorithm::Appo => &config.ppo.hidden,
                     Algorithm::Sac => &config.sac.hidden,
+                    Algorithm::Synthetic => &[][..],
                 };
                 let sizes = policy.actor().sizes();
                 if let Err(e) = policy.check_fits(spec.observation_dim(), spec.action_dim()) {

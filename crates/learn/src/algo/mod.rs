@@ -21,6 +21,7 @@ pub mod gradient_check;
 pub mod policy;
 pub mod ppo;
 pub mod sac;
+pub mod synthetic;
 pub mod trajectory;
 
 pub use policy::Policy;
@@ -41,14 +42,21 @@ pub enum Algorithm {
     Appo,
     /// Soft actor-critic.
     Sac,
+    /// A fake learner with a known optimum, for testing searches ([`synthetic`]).
+    Synthetic,
 }
 
 /// The learner sections of a [`RunConfig`], each read by some algorithm.
-pub const LEARNER_SECTIONS: [&str; 3] = ["ppo", "appo", "sac"];
+pub const LEARNER_SECTIONS: [&str; 4] = ["ppo", "appo", "sac", "synthetic"];
 
 impl Algorithm {
     /// Every learner, in the order the command line lists them.
-    pub const ALL: [Algorithm; 3] = [Algorithm::Ppo, Algorithm::Appo, Algorithm::Sac];
+    pub const ALL: [Algorithm; 4] = [
+        Algorithm::Ppo,
+        Algorithm::Appo,
+        Algorithm::Sac,
+        Algorithm::Synthetic,
+    ];
 
     /// The learner sections of a [`RunConfig`] this algorithm reads (APPO is PPO with a
     /// bandit). The others never touch its run: they are not validated for it and stay
@@ -58,6 +66,7 @@ impl Algorithm {
             Algorithm::Ppo => &["ppo"],
             Algorithm::Appo => &["ppo", "appo"],
             Algorithm::Sac => &["sac"],
+            Algorithm::Synthetic => &["synthetic"],
         }
     }
 
@@ -67,6 +76,7 @@ impl Algorithm {
             Algorithm::Ppo => "ppo",
             Algorithm::Appo => "appo",
             Algorithm::Sac => "sac",
+            Algorithm::Synthetic => "synthetic",
         }
     }
 }
@@ -132,17 +142,21 @@ pub struct RunConfig {
     pub appo: appo::AppoConfig,
     /// SAC hyperparameters.
     pub sac: sac::SacConfig,
+    /// The synthetic learner's curve (absent from configs stored before it existed).
+    #[serde(default)]
+    pub synthetic: synthetic::SyntheticConfig,
 }
 
 /// [`RunConfig::defaults`] as JSON, converted once per (algorithm, env) and cloned after:
 /// a 100,000-job expansion resolved each job from a fresh conversion.
 fn defaults_value(algorithm: Algorithm, env: EnvKind) -> Value {
     use std::sync::OnceLock;
-    static CACHE: [[OnceLock<Value>; 2]; 3] = [const { [const { OnceLock::new() }; 2] }; 3];
+    static CACHE: [[OnceLock<Value>; 2]; 4] = [const { [const { OnceLock::new() }; 2] }; 4];
     let a = match algorithm {
         Algorithm::Ppo => 0,
         Algorithm::Appo => 1,
         Algorithm::Sac => 2,
+        Algorithm::Synthetic => 3,
     };
     let e = match env {
         EnvKind::Auv => 0,
@@ -213,6 +227,7 @@ pub fn memory_estimate(config: &RunConfig) -> u64 {
             // Two Q networks, each with a target copy (parameters only).
             replay + mlp(&actor, b) + 2 * mlp(&q, b) + 2 * params(&q) * F32
         }
+        Algorithm::Synthetic => mlp(&[d, a], 1),
     }
 }
 
@@ -242,6 +257,7 @@ impl RunConfig {
             ppo: ppo::PpoConfig::for_env(env),
             appo: appo::AppoConfig::default(),
             sac: sac::SacConfig::for_env(env),
+            synthetic: synthetic::SyntheticConfig::default(),
         }
     }
 
@@ -287,6 +303,7 @@ impl RunConfig {
                 "ppo" => self.ppo.validate(),
                 "appo" => self.appo.validate(),
                 "sac" => self.sac.validate(),
+                "synthetic" => self.synthetic.validate(),
                 other => unreachable!("no learner section `{other}`"),
             }
             .map_err(|e| e.within(section))?;
@@ -536,6 +553,8 @@ pub enum LearnerState {
     Appo(Box<appo::AppoState>),
     /// A SAC run.
     Sac(Box<sac::SacState>),
+    /// A synthetic run.
+    Synthetic(synthetic::SyntheticState),
 }
 
 impl LearnerState {
@@ -545,6 +564,7 @@ impl LearnerState {
             LearnerState::Ppo(s) => s.episodes,
             LearnerState::Appo(s) => s.ppo.episodes,
             LearnerState::Sac(s) => s.episodes,
+            LearnerState::Synthetic(s) => s.episodes,
         }
     }
 
@@ -554,6 +574,7 @@ impl LearnerState {
             LearnerState::Ppo(s) => s.env_steps,
             LearnerState::Appo(s) => s.ppo.env_steps,
             LearnerState::Sac(s) => s.env_steps,
+            LearnerState::Synthetic(s) => s.env_steps,
         }
     }
 
@@ -563,6 +584,7 @@ impl LearnerState {
             LearnerState::Ppo(s) => s.updates,
             LearnerState::Appo(s) => s.ppo.updates,
             LearnerState::Sac(s) => s.updates,
+            LearnerState::Synthetic(_) => 0,
         }
     }
 }
@@ -631,6 +653,7 @@ pub fn train_resumable(
                 LearnerState::Ppo(_) => "ppo",
                 LearnerState::Appo(_) => "appo",
                 LearnerState::Sac(_) => "sac",
+                LearnerState::Synthetic(_) => "synthetic",
             },
             config.algorithm.as_str()
         ))
@@ -647,6 +670,10 @@ pub fn train_resumable(
         (Algorithm::Sac, None) => sac::train(config, None, sink, checkpoints),
         (Algorithm::Sac, Some(LearnerState::Sac(s))) => {
             sac::train(config, Some(*s), sink, checkpoints)
+        }
+        (Algorithm::Synthetic, None) => synthetic::train(config, None, sink, checkpoints),
+        (Algorithm::Synthetic, Some(LearnerState::Synthetic(s))) => {
+            synthetic::train(config, Some(s), sink, checkpoints)
         }
         (_, Some(state)) => Err(mismatch(&state)),
     }?;
