@@ -276,6 +276,20 @@ pub fn run(args: &RunArgs) -> Result<()> {
         );
     }
     let after = store.counts(&manifest.name, args.shard)?;
+    // A search's trials stopped for good are pending in the store but will not run.
+    let stopped = match &search {
+        Some(_) => {
+            let stopped = super::search_view::view(&store, &manifest.name)?
+                .map(|view| view.stopped_early())
+                .unwrap_or_default();
+            store.pending_among(&manifest.name, args.shard, &stopped)?
+        }
+        None => 0,
+    };
+    let stopped_note = match &search {
+        Some(_) => format!(", {stopped} stopped early"),
+        None => String::new(),
+    };
     let wall = started.elapsed().as_secs_f64();
     // The store's share of the wall time says something only when jobs trained; a
     // re-run of a finished sweep printed "store 0.004 s = 88.95 %".
@@ -289,11 +303,11 @@ pub fn run(args: &RunArgs) -> Result<()> {
         String::new()
     };
     super::note!(
-        "farm: sweep {}: {} done, {} failed, {} pending, {} running elsewhere ({:.1} s{overhead})",
+        "farm: sweep {}: {} done, {} failed, {} pending{stopped_note}, {} running elsewhere ({:.1} s{overhead})",
         manifest.name,
         after.done,
         after.failed,
-        after.pending,
+        after.pending - stopped,
         after.running,
         wall,
     );

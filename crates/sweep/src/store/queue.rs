@@ -656,6 +656,34 @@ impl Store {
         Ok(counts)
     }
 
+    /// How many of `keys` are pending jobs of `sweep` (of `shard`'s only, if given): the
+    /// trials a search stopped for good stay pending in the store, and a count of what is
+    /// left to run leaves them out.
+    pub fn pending_among(
+        &self,
+        sweep: &str,
+        shard: Option<Shard>,
+        keys: &std::collections::BTreeSet<String>,
+    ) -> Result<u64, StoreError> {
+        if keys.is_empty() {
+            return Ok(0);
+        }
+        let rows = self.run(
+            sqlx::query_as::<_, (String, i64)>(
+                "SELECT j.key, s.position FROM jobs j JOIN sweep_jobs s ON s.key = j.key
+                     WHERE s.sweep = ? AND j.status = 'pending'",
+            )
+            .bind(sweep)
+            .fetch_all(&self.pool),
+        )?;
+        Ok(rows
+            .iter()
+            .filter(|(key, position)| {
+                keys.contains(key) && shard.is_none_or(|s| s.contains(key, *position as u64))
+            })
+            .count() as u64)
+    }
+
     /// Rewrites a running job's owner and heartbeat, to stage a dead or silent owner in
     /// tests of the recovery rules (`tests/store.rs`); compiled only with the `test-hooks`
     /// feature, which the root package's tests turn on.
