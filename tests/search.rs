@@ -351,6 +351,12 @@ fn shards_meet(dir: &Path, manifest: &Path, sweep: &str, winner: &str, most_roun
     assert!(rounds > 1, "the search needed the shards to meet");
     assert_eq!(rows(&one, sweep), rows(&merged, sweep));
     assert_eq!(search_report(&one), search_report(&merged));
+    let lineage = |db: &Path| Store::open_read_only(db).unwrap().lineage(sweep).unwrap();
+    assert_eq!(
+        lineage(&one),
+        lineage(&merged),
+        "the merges carry PBT's lineage"
+    );
     // Merging a shard again changes nothing.
     farm_ok(&[
         "merge",

@@ -86,6 +86,19 @@ fn merge_into(into: &Path, shards: &[PathBuf], only: &[String]) -> Result<MergeS
     if carried > 0 {
         tracing::info!(carried, "paused trials' checkpoints carried");
     }
+    // The searches' decisions the merged rows give: a trial's budget and PBT's lineage
+    // are written by whoever decides, and the last decision of a search sharded to the
+    // end is no shard's to make.
+    let merged: Vec<String> = if only.is_empty() {
+        target.sweeps()?
+    } else {
+        only.to_vec()
+    };
+    for sweep in &merged {
+        super::run_cmd::record_decisions(&target, sweep).with_context(|| {
+            format!("recording search {sweep}'s decisions in {}", into.display())
+        })?;
+    }
     eprintln!(
         "farm: merged {} store{} into {}: {} new jobs, {} completed here, {} already identical, {}{} unfinished there",
         shards.len(),

@@ -407,19 +407,10 @@ fn decide_pbt(
     plan: &crate::farm::manifest::SearchPlan,
     checkpoint_dir: &std::path::Path,
 ) -> Result<Decided> {
-    use crate::farm::pbt;
     let sweep = &manifest.name;
-    let population = pbt::read_population(store, plan)?;
-    store.register(manifest, text, &population.jobs())?;
-    store.set_lineage(sweep, &pbt::lineage(&population))?;
+    let population = record_population(store, (manifest, text), plan)?;
     seed_segments(store, sweep, &population, checkpoint_dir)?;
-    let budgets: Vec<(String, u64)> = population
-        .segments
-        .iter()
-        .zip(population.targets())
-        .map(|(s, budget)| (s.job.key.clone(), budget))
-        .collect();
-    store.set_trial_budgets(sweep, plan.search.budget, &budgets)?;
+    store.set_trial_budgets(sweep, plan.search.budget, &segment_budgets(&population))?;
     for generation in population.generations.iter().filter(|g| g.decided) {
         tracing::info!(end = generation.end, "generation decided");
     }
@@ -428,6 +419,52 @@ fn decide_pbt(
         finished: population.finished(plan),
         runnable: true,
     })
+}
+
+/// PBT's decisions as the stored rows give them, written down: the segments they made
+/// join the sweep, and the lineage is replaced.
+fn record_population(
+    store: &Store,
+    (manifest, text): (&crate::farm::manifest::Manifest, &str),
+    plan: &crate::farm::manifest::SearchPlan,
+) -> Result<crate::farm::pbt::Population> {
+    let population = crate::farm::pbt::read_population(store, plan)?;
+    store.register(manifest, text, &population.jobs())?;
+    store.set_lineage(&manifest.name, &crate::farm::pbt::lineage(&population))?;
+    Ok(population)
+}
+
+/// How far each PBT segment may run now.
+fn segment_budgets(population: &crate::farm::pbt::Population) -> Vec<(String, u64)> {
+    population
+        .segments
+        .iter()
+        .zip(population.targets())
+        .map(|(s, budget)| (s.job.key.clone(), budget))
+        .collect()
+}
+
+/// Writes down the decisions of search `sweep` that `store`'s rows give, running
+/// nothing: its trials' budgets, and PBT's segments and lineage. `farm merge` calls it,
+/// so a store the shards are merged into holds what one store that ran the whole search
+/// would, the last generation's scores included (no shard can decide those alone).
+pub(super) fn record_decisions(store: &Store, sweep: &str) -> Result<()> {
+    let Some(text) = store.manifest(sweep)? else {
+        return Ok(());
+    };
+    let Ok(manifest) = crate::farm::manifest::Manifest::parse(&text) else {
+        return Ok(());
+    };
+    let Some(plan) = manifest.search_plan()? else {
+        return Ok(());
+    };
+    if matches!(plan.search.method, crate::farm::search::Method::Pbt(_)) {
+        let population = record_population(store, (&manifest, &text), &plan)?;
+        store.set_trial_budgets(sweep, plan.search.budget, &segment_budgets(&population))?;
+    } else {
+        decide_rungs(store, sweep, &plan)?;
+    }
+    Ok(())
 }
 
 /// Gives each PBT segment that starts from another member (and has not started) its
