@@ -680,6 +680,26 @@ fn on_a_known_objective_successive_halving_keeps_the_trial_the_full_grid_ranks_f
                 && report.contains("against 7290 for the full grid of these 27 trials (11.1 %)"),
             "{report}"
         );
+        let json: serde_json::Value = serde_json::from_slice(
+            &farm_ok(&[
+                "report",
+                "--search",
+                "--db",
+                db.to_str().unwrap(),
+                "--sweep",
+                "halving",
+                "--format",
+                "json",
+            ])
+            .stdout,
+        )
+        .unwrap();
+        let search = &json[0];
+        assert_eq!(search["winner"]["key"], known_best.as_str());
+        assert_eq!(search["compute"]["given"], 810);
+        assert_eq!(search["compute"]["full_grid"], 7290);
+        assert_eq!(search["trials"].as_array().unwrap().len(), 27);
+        assert_eq!(search["rungs"].as_array().unwrap().len(), 4);
     }
 }
 
@@ -720,6 +740,25 @@ fn pbt_on_a_known_objective_moves_the_population_toward_the_optimum() {
         lineage.iter().filter(|r| r.parent.is_some()).count() == 2 * 9,
         "the bottom quarter copies at each of nine boundaries"
     );
+
+    let json: serde_json::Value = serde_json::from_slice(
+        &farm_ok(&[
+            "report",
+            "--search",
+            "--db",
+            db.to_str().unwrap(),
+            "--format",
+            "json",
+        ])
+        .stdout,
+    )
+    .unwrap();
+    let search = &json[0];
+    assert_eq!(search["lineage"].as_array().unwrap().len(), 8 * 10);
+    assert_eq!(search["generations"].as_array().unwrap().len(), 10);
+    let winner = &search["winner"];
+    assert_eq!(plateau[winner["segment"].as_str().unwrap()], last_best);
+    assert_eq!(winner["schedule"][0]["generation"], 0);
 
     let killed = dir.join("killed.sqlite");
     run_killed_until_done(&manifest, &killed, 15);

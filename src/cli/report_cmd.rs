@@ -63,7 +63,7 @@ pub struct ReportArgs {
     diagnostics: bool,
     /// For a search sweep: its rungs, every trial (its values, the budget it got, where it
     /// stopped, its score), the winner, and the compute spent against the full grid of
-    /// the same trials. Markdown or CSV only.
+    /// the same trials. JSON: an array, one object per search, with whole keys.
     #[arg(long)]
     search: bool,
     #[command(flatten)]
@@ -266,21 +266,24 @@ pub fn status(args: &StatusArgs) -> Result<()> {
 /// `farm report --search`: every chosen sweep that is a search, or an error naming the
 /// sweeps when none is.
 fn search_report(store: &crate::farm::store::Store, args: &ReportArgs) -> Result<()> {
-    if args.format == Format::Json {
-        anyhow::bail!(super::UsageError(
-            "--search writes Markdown or CSV: drop --format json".into()
-        ));
-    }
     let mut out = std::io::stdout().lock();
     let mut any = false;
+    let mut objects = Vec::new();
     for sweep in chosen_sweeps(store, &args.db, &args.sweep)? {
         if let Some(search) = super::search_view::view(store, &sweep)? {
-            if any {
-                writeln!(out)?;
+            if args.format == Format::Json {
+                objects.push(search.report_json(&sweep));
+            } else {
+                if any {
+                    writeln!(out)?;
+                }
+                search.report(&sweep, &mut out, args.format == Format::Md)?;
             }
-            search.report(&sweep, &mut out, args.format == Format::Md)?;
             any = true;
         }
+    }
+    if args.format == Format::Json && any {
+        writeln!(out, "{}", serde_json::to_string_pretty(&objects)?)?;
     }
     if !any {
         anyhow::bail!(super::UsageError(format!(

@@ -227,26 +227,17 @@ impl SearchView {
             Some(m) => {
                 let last = population.generations.last().expect("finished");
                 let segment = &population.segments[last.segments[m]];
-                // Its values from the start, then at each generation it copied another.
-                let schedule: Vec<String> = population
-                    .generations
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(g, generation)| {
-                        let segment = &population.segments[generation.segments[m]];
-                        let values: Vec<String> = segment
-                            .job
-                            .axes
-                            .iter()
-                            .map(|(k, v)| format!("{k} = {v}"))
-                            .collect();
-                        match segment.parent {
-                            _ if g == 0 => Some(format!("from the start {}", values.join(", "))),
-                            Some((p, _)) if segment.generation == g => Some(format!(
+                let schedule: Vec<String> = winner_schedule(population, m)
+                    .into_iter()
+                    .map(|(g, copied, values)| {
+                        let values: Vec<String> =
+                            values.iter().map(|(k, v)| format!("{k} = {v}")).collect();
+                        match copied {
+                            None => format!("from the start {}", values.join(", ")),
+                            Some(p) => format!(
                                 "from generation {g}, copying member {p}, {}",
                                 values.join(", ")
-                            )),
-                            _ => None,
+                            ),
                         }
                     })
                     .collect();
@@ -370,6 +361,110 @@ impl SearchView {
                 Value::Object(row)
             })
             .collect()
+    }
+
+    /// Trial `t`'s score at the last rung it entered.
+    fn last_score(&self, t: usize) -> Option<f64> {
+        self.decisions
+            .rungs
+            .iter()
+            .rev()
+            .find_map(|r| r.trials.iter().position(|&x| x == t).map(|i| r.scores[i]))
+            .flatten()
+    }
+
+    /// `farm report --search --format json`: what the text says, as one object, with
+    /// whole keys.
+    pub fn report_json(&self, sweep: &str) -> Value {
+        let metric = &self.plan.search.metric;
+        let mut out = Map::new();
+        out.insert("sweep".into(), sweep.into());
+        out.insert("method".into(), self.method().into());
+        out.insert(
+            "metric".into(),
+            serde_json::json!({
+                "score": match metric.score {
+                    search::Score::Return => "return",
+                    search::Score::Success => "success",
+                },
+                "last": metric.last,
+                "goal": match metric.goal {
+                    search::Goal::Max => "max",
+                    search::Goal::Min => "min",
+                },
+            }),
+        );
+        out.insert("budget_unit".into(), self.unit().into());
+        out.insert("full_budget".into(), self.plan.max_budget.into());
+        let whole_key = |mut row: Value, field: &str, key: &str| {
+            row[field] = key.into();
+            row
+        };
+        if let Some(population) = &self.population {
+            out.insert(
+                "generations".into(),
+                crate::report::tables::objects(&self.generations(population)).into(),
+            );
+            let lineage: Vec<Value> = self
+                .lineage(population)
+                .into_iter()
+                .zip(crate::farm::pbt::lineage(population))
+                .map(|(row, stored)| whole_key(row, "segment", &stored.key))
+                .collect();
+            out.insert("lineage".into(), lineage.into());
+            let winner = population.winner(&self.plan).map(|m| {
+                let last = population.generations.last().expect("finished");
+                let schedule: Vec<Value> = winner_schedule(population, m)
+                    .into_iter()
+                    .map(|(g, copied, values)| {
+                        serde_json::json!({"generation": g, "copied": copied, "values": values})
+                    })
+                    .collect();
+                serde_json::json!({
+                    "member": m,
+                    "segment": population.segments[last.segments[m]].job.key,
+                    "score": last.scores[m],
+                    "schedule": schedule,
+                })
+            });
+            out.insert("winner".into(), winner.into());
+            let runs = self.plan.trials.len() as u64;
+            out.insert(
+                "compute".into(),
+                serde_json::json!({"given": self.plan.max_budget * runs, "full_runs": runs}),
+            );
+        } else {
+            out.insert(
+                "rungs".into(),
+                crate::report::tables::objects(&self.rungs()).into(),
+            );
+            let trials: Vec<Value> = self
+                .trials()
+                .into_iter()
+                .zip(&self.plan.jobs)
+                .map(|(row, job)| whole_key(row, "key", &job.key))
+                .collect();
+            out.insert("trials".into(), trials.into());
+            let winner = self.winner().map(|t| {
+                serde_json::json!({
+                    "trial": t,
+                    "key": self.plan.jobs[t].key,
+                    "values": self.plan.trials[t].values,
+                    "score": self.last_score(t),
+                })
+            });
+            out.insert("winner".into(), winner.into());
+            let (spent, full) = self.compute();
+            out.insert(
+                "compute".into(),
+                serde_json::json!({
+                    "given": spent,
+                    "full_grid": full,
+                    "fraction": spent as f64 / full.max(1) as f64,
+                }),
+            );
+        }
+        Value::Object(out)
     }
 
     pub fn winner(&self) -> Option<usize> {
@@ -511,13 +606,7 @@ impl SearchView {
                     .iter()
                     .map(|(k, v)| format!("{k} = {v}"))
                     .collect();
-                let score = self
-                    .decisions
-                    .rungs
-                    .iter()
-                    .rev()
-                    .find_map(|r| r.trials.iter().position(|&x| x == t).map(|i| r.scores[i]))
-                    .flatten();
+                let score = self.last_score(t);
                 writeln!(
                     out,
                     "Winner: trial {t} ({}), {}; score {} at the full budget.",
@@ -538,4 +627,26 @@ impl SearchView {
         )?;
         Ok(())
     }
+}
+
+/// Member `m`'s values from the start, then at each generation it copied another member:
+/// (generation, the member copied, the values it went on with).
+fn winner_schedule(
+    population: &Population,
+    m: usize,
+) -> Vec<(usize, Option<usize>, Map<String, Value>)> {
+    population
+        .generations
+        .iter()
+        .enumerate()
+        .filter_map(|(g, generation)| {
+            let segment = &population.segments[generation.segments[m]];
+            let values: Map<String, Value> = segment.job.axes.clone().into_iter().collect();
+            match segment.parent {
+                _ if g == 0 => Some((g, None, values)),
+                Some((p, _)) if segment.generation == g => Some((g, Some(p), values)),
+                _ => None,
+            }
+        })
+        .collect()
 }
