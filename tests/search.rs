@@ -771,3 +771,71 @@ fn pbt_on_a_known_objective_moves_the_population_toward_the_optimum() {
             .unwrap()
     );
 }
+
+/// A PBT winner's weights trained under a schedule of values, which `farm report
+/// --search --format json` gives as a run config (`replay`). Run as one job on the
+/// search's seed, with the config's `schedule` changing the values where the copies
+/// happened, it must store exactly the winner's rows and final policy.
+#[test]
+fn a_pbt_winners_schedule_run_as_one_job_stores_the_winners_rows() {
+    let dir = scratch("search-pbt-replay");
+    // Search seed 4: the winner's weights pass through two copies.
+    let manifest = pbt_manifest(&dir);
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    std::fs::write(&manifest, text.replace(r#""seed": 5"#, r#""seed": 4"#)).unwrap();
+    let db = dir.join("pbt.sqlite");
+    run_search(&manifest, &db, "2");
+    let json: serde_json::Value = serde_json::from_slice(
+        &farm_ok(&[
+            "report",
+            "--search",
+            "--db",
+            db.to_str().unwrap(),
+            "--format",
+            "json",
+        ])
+        .stdout,
+    )
+    .unwrap();
+    let winner = &json[0]["winner"];
+    let replay = &winner["replay"];
+    assert_eq!(
+        replay["schedule"].as_array().unwrap().len(),
+        2,
+        "the winner's weights passed through two copies: {winner}"
+    );
+    let mut set = replay["set"].clone();
+    set["schedule"] = replay["schedule"].clone();
+    let base: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();
+    let replay_manifest = dir.join("replay.json");
+    std::fs::write(
+        &replay_manifest,
+        serde_json::json!({"name": "replay", "base": base["base"],
+                           "variants": [{"name": "winner", "set": set}]})
+        .to_string(),
+    )
+    .unwrap();
+    let replayed = dir.join("replay.sqlite");
+    run_search(&replay_manifest, &replayed, "1");
+    let (pbt, one) = (
+        Store::open_read_only(&db).unwrap(),
+        Store::open_read_only(&replayed).unwrap(),
+    );
+    let job = one
+        .jobs("replay")
+        .unwrap()
+        .into_iter()
+        .find(|j| j.variant.as_deref() == Some("winner"))
+        .unwrap();
+    let segment = winner["segment"].as_str().unwrap();
+    assert_eq!(
+        pbt.episodes(segment).unwrap(),
+        one.episodes(&job.key).unwrap()
+    );
+    assert_eq!(
+        pbt.updates(segment).unwrap(),
+        one.updates(&job.key).unwrap()
+    );
+    assert_eq!(pbt.policy(segment).unwrap(), one.policy(&job.key).unwrap());
+}

@@ -227,15 +227,15 @@ impl SearchView {
             Some(m) => {
                 let last = population.generations.last().expect("finished");
                 let segment = &population.segments[last.segments[m]];
-                let schedule: Vec<String> = winner_schedule(population, m)
+                let schedule: Vec<String> = weights_history(population, last.segments[m])
                     .into_iter()
-                    .map(|(g, copied, values)| {
+                    .map(|(g, member, values)| {
                         let values: Vec<String> =
                             values.iter().map(|(k, v)| format!("{k} = {v}")).collect();
-                        match copied {
-                            None => format!("from the start {}", values.join(", ")),
-                            Some(p) => format!(
-                                "from generation {g}, copying member {p}, {}",
+                        match g {
+                            0 => format!("from the start (member {member}) {}", values.join(", ")),
+                            _ => format!(
+                                "from generation {g} (member {member}) {}",
                                 values.join(", ")
                             ),
                         }
@@ -243,7 +243,7 @@ impl SearchView {
                     .collect();
                 writeln!(
                     out,
-                    "Winner: member {m} (segment {}), score {} at the full budget; its values: {}.",
+                    "Winner: member {m} (segment {}), score {} at the full budget; its weights trained under: {} (`--format json` gives this schedule as a run config, `replay`).",
                     &segment.job.key[..12],
                     last.scores[m].map_or("none".into(), |s| format!("{s:.4}")),
                     schedule.join("; ")
@@ -414,17 +414,18 @@ impl SearchView {
             out.insert("lineage".into(), lineage.into());
             let winner = population.winner(&self.plan).map(|m| {
                 let last = population.generations.last().expect("finished");
-                let schedule: Vec<Value> = winner_schedule(population, m)
+                let history: Vec<Value> = weights_history(population, last.segments[m])
                     .into_iter()
-                    .map(|(g, copied, values)| {
-                        serde_json::json!({"generation": g, "copied": copied, "values": values})
+                    .map(|(g, member, values)| {
+                        serde_json::json!({"generation": g, "member": member, "values": values})
                     })
                     .collect();
                 serde_json::json!({
                     "member": m,
                     "segment": population.segments[last.segments[m]].job.key,
                     "score": last.scores[m],
-                    "schedule": schedule,
+                    "history": history,
+                    "replay": population.replay(&self.plan, last.segments[m]),
                 })
             });
             out.insert("winner".into(), winner.into());
@@ -629,24 +630,23 @@ impl SearchView {
     }
 }
 
-/// Member `m`'s values from the start, then at each generation it copied another member:
-/// (generation, the member copied, the values it went on with).
-fn winner_schedule(
+/// The values `segment`'s weights trained under, in turn: (the generation each ancestor
+/// starts in, its member, its searched values). A copy goes on from another member's
+/// weights, so this follows the copies back, not the member's own earlier values.
+fn weights_history(
     population: &Population,
-    m: usize,
-) -> Vec<(usize, Option<usize>, Map<String, Value>)> {
+    segment: usize,
+) -> Vec<(usize, usize, Map<String, Value>)> {
     population
-        .generations
-        .iter()
-        .enumerate()
-        .filter_map(|(g, generation)| {
-            let segment = &population.segments[generation.segments[m]];
-            let values: Map<String, Value> = segment.job.axes.clone().into_iter().collect();
-            match segment.parent {
-                _ if g == 0 => Some((g, None, values)),
-                Some((p, _)) if segment.generation == g => Some((g, Some(p), values)),
-                _ => None,
-            }
+        .ancestry(segment)
+        .into_iter()
+        .map(|s| {
+            let segment = &population.segments[s];
+            (
+                segment.generation,
+                segment.member,
+                segment.job.axes.clone().into_iter().collect(),
+            )
         })
         .collect()
 }

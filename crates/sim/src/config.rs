@@ -205,6 +205,24 @@ fn check_unique_keys(text: &str) -> Result<(), ConfigError> {
     }
 }
 
+/// Sets the dotted `path` (e.g. `appo.bandit.lambda`) in `config`, creating objects.
+pub fn set_path(config: &mut serde_json::Value, path: &str, value: serde_json::Value) {
+    let empty = || serde_json::Value::Object(Default::default());
+    let mut node = config;
+    let mut parts = path.split('.').peekable();
+    while let Some(part) = parts.next() {
+        if !node.is_object() {
+            *node = empty();
+        }
+        let map = node.as_object_mut().expect("made an object");
+        if parts.peek().is_none() {
+            map.insert(part.to_string(), value);
+            return;
+        }
+        node = map.entry(part.to_string()).or_insert_with(empty);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

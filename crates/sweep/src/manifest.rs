@@ -417,22 +417,7 @@ fn cartesian(grid: &BTreeMap<String, Axis>) -> Vec<BTreeMap<String, Value>> {
     combinations
 }
 
-/// Sets the dotted `path` (e.g. `appo.bandit.lambda`) in `config`, creating objects.
-pub fn set_path(config: &mut Value, path: &str, value: Value) {
-    let mut node = config;
-    let mut parts = path.split('.').peekable();
-    while let Some(part) = parts.next() {
-        if !node.is_object() {
-            *node = empty_object();
-        }
-        let map = node.as_object_mut().expect("made an object");
-        if parts.peek().is_none() {
-            map.insert(part.to_string(), value);
-            return;
-        }
-        node = map.entry(part.to_string()).or_insert_with(empty_object);
-    }
-}
+pub use crate::config::set_path;
 
 /// The job key: FNV-1a-128 over the canonical JSON of the resolved config — every object's
 /// keys sorted, at every depth — so it depends on the config alone, never on how it was

@@ -25,7 +25,9 @@
 
 use crate::config::ConfigError;
 use crate::manifest::{Job, SearchPlan, bytes_key, job_key};
-use crate::search::{Bracket, Dimension, Progress, Search, best_first, readable, rung_score};
+use crate::search::{
+    Bracket, BudgetUnit, Dimension, Progress, Search, best_first, readable, rung_score,
+};
 use farm_sim::rng::{self, Purpose};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -206,6 +208,46 @@ impl Population {
         self.finished(plan)
             .then(|| self.generations.last()?.order.first().copied())
             .flatten()
+    }
+
+    /// The segments `segment`'s weights come from, first to last: a copy goes on from
+    /// its parent's weights, so the values they trained under are these segments' in
+    /// turn, each from the generation it starts in.
+    pub fn ancestry(&self, segment: usize) -> Vec<usize> {
+        let mut chain = vec![segment];
+        while let Some((_, parent)) = self.segments[*chain.last().expect("one")].parent {
+            chain.push(parent);
+        }
+        chain.reverse();
+        chain
+    }
+
+    /// What trains `segment`'s weights again in one run: its first ancestor's searched
+    /// values (`set`, dotted paths) and a `schedule` change to each later ancestor's
+    /// values where that ancestor starts. On the search's seed the run stores that
+    /// segment's rows; on other seeds it tries the schedule PBT grew.
+    pub fn replay(&self, plan: &SearchPlan, segment: usize) -> Value {
+        let chain = self.ancestry(segment);
+        let values = |s: usize| -> serde_json::Map<String, Value> {
+            self.segments[s]
+                .job
+                .axes
+                .iter()
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect()
+        };
+        let unit = match plan.search.budget {
+            BudgetUnit::Episodes => "episodes",
+            BudgetUnit::EnvSteps => "env_steps",
+        };
+        let schedule: Vec<Value> = chain[1..]
+            .iter()
+            .map(|&s| {
+                let start = plan.brackets[0].budgets[self.segments[s].generation - 1];
+                serde_json::json!({unit: start, "set": values(s)})
+            })
+            .collect();
+        serde_json::json!({"set": values(chain[0]), "schedule": schedule})
     }
 }
 

@@ -30,6 +30,7 @@ use crate::config::{ConfigError, from_value};
 use crate::env::{EnvConfig, EnvKind, Outcome};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+use std::cell::Cell;
 use std::ops::ControlFlow;
 
 /// Which learner to run.
@@ -145,6 +146,38 @@ pub struct RunConfig {
     /// The synthetic learner's curve (absent from configs stored before it existed).
     #[serde(default)]
     pub synthetic: synthetic::SyntheticConfig,
+    /// Changes of learner settings during the run, in order (empty: none; then it is
+    /// left out of the config's JSON, so a job key without one never changed).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub schedule: Vec<ScheduleStep>,
+}
+
+/// A change of settings during a run: from the first point the run can continue from
+/// once `episodes` episodes (or `env_steps` training steps) are done, it goes on under
+/// its settings with `set` applied, as a PBT member goes on from a checkpoint under new
+/// values. Exactly one of `episodes` and `env_steps` is given.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleStep {
+    /// Episodes finished before the change.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub episodes: Option<u64>,
+    /// Training env steps taken before the change.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env_steps: Option<u64>,
+    /// Dotted paths into the learner sections (`ppo.clip_coef`, …) and their new values.
+    pub set: serde_json::Map<String, Value>,
+}
+
+impl ScheduleStep {
+    /// Whether a run with this much done is at or past the change.
+    fn reached(&self, (episodes, env_steps): (u64, u64)) -> bool {
+        match (self.episodes, self.env_steps) {
+            (Some(e), _) => episodes >= e,
+            (None, Some(s)) => env_steps >= s,
+            (None, None) => false,
+        }
+    }
 }
 
 /// [`RunConfig::defaults`] as JSON, converted once per (algorithm, env) and cloned after:
@@ -258,6 +291,7 @@ impl RunConfig {
             appo: appo::AppoConfig::default(),
             sac: sac::SacConfig::for_env(env),
             synthetic: synthetic::SyntheticConfig::default(),
+            schedule: Vec::new(),
         }
     }
 
@@ -296,6 +330,90 @@ impl RunConfig {
 
     /// Rejects out-of-range values, naming the field.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        if !self.schedule.is_empty() {
+            // Every phase resolves and validates on its own; this checks the first.
+            self.phases()?;
+        }
+        self.validate_settings()
+    }
+
+    /// The run as a sequence of phases: the settings without a schedule, then those
+    /// after each change of `schedule`, each with the change that starts it (`None` for
+    /// the first). Refuses a change outside the learner sections, out of order, past the
+    /// budget, or to settings that do not validate.
+    pub fn phases(&self) -> Result<Vec<(Option<&ScheduleStep>, RunConfig)>, ConfigError> {
+        let mut first = self.clone();
+        first.schedule.clear();
+        let mut phases = vec![(None, first)];
+        let mut previous: Option<&ScheduleStep> = None;
+        for (i, step) in self.schedule.iter().enumerate() {
+            let point = match (step.episodes, step.env_steps) {
+                (Some(e), None) => ("episodes", e),
+                (None, Some(s)) => ("env_steps", s),
+                _ => {
+                    return Err(ConfigError::new(
+                        format!("schedule[{i}]"),
+                        "give exactly one of `episodes` and `env_steps`",
+                    ));
+                }
+            };
+            if point.1 == 0 {
+                return Err(ConfigError::new(
+                    format!("schedule[{i}].{}", point.0),
+                    "must be positive (settings from the start belong in the config itself)",
+                ));
+            }
+            if let Some(before) = previous {
+                let unit = if before.episodes.is_some() {
+                    "episodes"
+                } else {
+                    "env_steps"
+                };
+                let last = before.episodes.or(before.env_steps).unwrap_or(0);
+                if unit != point.0 || point.1 <= last {
+                    return Err(ConfigError::new(
+                        format!("schedule[{i}].{}", point.0),
+                        format!("changes must come in one unit and in order: after {unit} {last}"),
+                    ));
+                }
+            }
+            let budget = match point.0 {
+                "episodes" => self.budget.episodes,
+                _ => self.budget.env_steps,
+            };
+            if budget.is_some_and(|b| point.1 >= b) {
+                return Err(ConfigError::new(
+                    format!("schedule[{i}].{}", point.0),
+                    format!("{} is not before the budget's end", point.1),
+                ));
+            }
+            let mut value = serde_json::to_value(&phases.last().expect("one phase").1)
+                .expect("configs serialise");
+            for (path, new) in &step.set {
+                let section = path.split('.').next().unwrap_or_default();
+                if !LEARNER_SECTIONS.contains(&section) || !path.contains('.') {
+                    return Err(ConfigError::new(
+                        format!("schedule[{i}].set.{path}"),
+                        format!(
+                            "a schedule changes learner settings only ({} sections); the algorithm, env, seed and budget stay",
+                            LEARNER_SECTIONS.join(", ")
+                        ),
+                    ));
+                }
+                crate::config::set_path(&mut value, path, new.clone());
+            }
+            let phase: RunConfig =
+                from_value(value).map_err(|e| e.within(&format!("schedule[{i}].set")))?;
+            phase
+                .validate_settings()
+                .map_err(|e| e.within(&format!("schedule[{i}].set")))?;
+            phases.push((Some(step), phase));
+            previous = Some(step);
+        }
+        Ok(phases)
+    }
+
+    fn validate_settings(&self) -> Result<(), ConfigError> {
         self.env.validate().map_err(|e| e.within("env"))?;
         self.budget.validate().map_err(|e| e.within("budget"))?;
         for &section in self.algorithm.sections() {
@@ -646,6 +764,90 @@ pub fn train_resumable(
 ) -> Result<TrainOutcome, TrainError> {
     config.validate()?;
     let _flush = crate::nn::FlushSubnormals::new();
+    let phases = config.phases()?;
+    let progress = Cell::new(
+        resume
+            .as_ref()
+            .map_or((0, 0), |s| (s.episodes(), s.env_steps())),
+    );
+    // A state at or past a change is the next phase's: the one before stops there.
+    let mut phase = phases
+        .iter()
+        .rposition(|(start, _)| start.is_none_or(|s| s.reached(progress.get())))
+        .expect("the first phase starts at once");
+    let mut state = resume;
+    let outcome = loop {
+        let Some((Some(next), _)) = phases.get(phase + 1) else {
+            break train_phase(&phases[phase].1, state.take(), sink, checkpoints)?;
+        };
+        let mut counting = |event: TrainEvent| {
+            if let TrainEvent::EpisodeFinished(e) = &event {
+                progress.set((e.index + 1, e.env_steps));
+            }
+            sink(event)
+        };
+        let mut boundary = PhaseEnd {
+            inner: checkpoints,
+            next,
+            progress: &progress,
+            inner_due: false,
+            taken: None,
+        };
+        let outcome = train_phase(&phases[phase].1, state.take(), &mut counting, &mut boundary)?;
+        match boundary.taken {
+            Some(taken) => {
+                state = Some(taken);
+                phase += 1;
+            }
+            None => break outcome,
+        }
+    };
+    if !outcome.stopped {
+        for path in trajectory::record(config, &outcome.policy)? {
+            // The run is over: a sink asking to stop now has nothing left to stop.
+            let _ = sink(TrainEvent::Trajectory(path));
+        }
+    }
+    Ok(outcome)
+}
+
+/// Ends a phase of a scheduled run at the first point it can continue from once the next
+/// change is due, handing its state over; the run's own checkpoints are offered every
+/// point as before, and one that stops the run there stops it for good.
+struct PhaseEnd<'a> {
+    inner: &'a mut dyn Checkpoints,
+    next: &'a ScheduleStep,
+    progress: &'a Cell<(u64, u64)>,
+    inner_due: bool,
+    taken: Option<LearnerState>,
+}
+
+impl Checkpoints for PhaseEnd<'_> {
+    fn due(&mut self) -> bool {
+        self.inner_due = self.inner.due();
+        self.inner_due || self.next.reached(self.progress.get())
+    }
+
+    fn save(&mut self, state: LearnerState) -> ControlFlow<()> {
+        if !self.next.reached(self.progress.get()) {
+            return self.inner.save(state);
+        }
+        if self.inner_due && self.inner.save(state.clone()).is_break() {
+            return ControlFlow::Break(());
+        }
+        self.taken = Some(state);
+        ControlFlow::Break(())
+    }
+}
+
+/// One phase of a run: its learner from `resume` (or afresh) to the budget, or until the
+/// sink or `checkpoints` stop it.
+fn train_phase(
+    config: &RunConfig,
+    resume: Option<LearnerState>,
+    sink: &mut EventSink<'_>,
+    checkpoints: &mut dyn Checkpoints,
+) -> Result<TrainOutcome, TrainError> {
     let mismatch = |state: &LearnerState| {
         TrainError::Resume(format!(
             "it holds a {} run, the config is {}",
@@ -658,7 +860,7 @@ pub fn train_resumable(
             config.algorithm.as_str()
         ))
     };
-    let outcome = match (config.algorithm, resume) {
+    match (config.algorithm, resume) {
         (Algorithm::Ppo, None) => ppo::train(config, None, sink, checkpoints),
         (Algorithm::Ppo, Some(LearnerState::Ppo(s))) => {
             ppo::train(config, Some(*s), sink, checkpoints)
@@ -676,12 +878,5 @@ pub fn train_resumable(
             synthetic::train(config, Some(s), sink, checkpoints)
         }
         (_, Some(state)) => Err(mismatch(&state)),
-    }?;
-    if !outcome.stopped {
-        for path in trajectory::record(config, &outcome.policy)? {
-            // The run is over: a sink asking to stop now has nothing left to stop.
-            let _ = sink(TrainEvent::Trajectory(path));
-        }
     }
-    Ok(outcome)
 }

@@ -276,6 +276,79 @@ mod tests {
     }
 
     #[test]
+    fn a_schedule_switches_the_curve_at_the_first_episode_boundary_past_its_point() {
+        let first = run(serde_json::json!({"budget": {"episodes": 60}, "seed": 3}));
+        let second = run(serde_json::json!({"budget": {"episodes": 60}, "seed": 3,
+            "synthetic": {"x": 0.3, "rate": 0.2}}));
+        let scheduled = run(serde_json::json!({"budget": {"episodes": 60}, "seed": 3,
+            "schedule": [{"episodes": 25, "set": {"synthetic.x": 0.3, "synthetic.rate": 0.2}}]}));
+        let (a, b, both) = (returns(&first), returns(&second), returns(&scheduled));
+        assert_eq!(both[..25], a[..25]);
+        assert_eq!(both[25..], b[25..]);
+        assert_ne!(a[25..], b[25..]);
+        // Stopped at any point and resumed, it runs on under the right phase.
+        struct At(u64, Option<LearnerState>);
+        impl Checkpoints for At {
+            fn due(&mut self) -> bool {
+                self.0 == 0 || {
+                    self.0 -= 1;
+                    false
+                }
+            }
+            fn save(&mut self, state: LearnerState) -> ControlFlow<()> {
+                self.1 = Some(state);
+                ControlFlow::Break(())
+            }
+        }
+        for at in [10, 25, 26, 40] {
+            let mut seen = Vec::new();
+            let mut collect = |e| {
+                if let TrainEvent::EpisodeFinished(e) = e {
+                    seen.push(e.episode_return);
+                }
+                ControlFlow::Continue(())
+            };
+            let mut saved = At(at, None);
+            train_resumable(&scheduled, None, &mut collect, &mut saved).unwrap();
+            let state = saved.1.expect("a checkpoint");
+            train_resumable(&scheduled, Some(state), &mut collect, &mut NoCheckpoints).unwrap();
+            assert_eq!(seen, both, "stopped after {at} episodes");
+        }
+    }
+
+    #[test]
+    fn a_schedule_out_of_order_past_the_budget_or_outside_the_learner_is_refused() {
+        for (schedule, says) in [
+            (
+                serde_json::json!([{"episodes": 30, "set": {"synthetic.x": 1.0}},
+                                {"episodes": 20, "set": {"synthetic.x": 0.0}}]),
+                "in order",
+            ),
+            (
+                serde_json::json!([{"episodes": 100, "set": {"synthetic.x": 1.0}}]),
+                "budget",
+            ),
+            (
+                serde_json::json!([{"episodes": 10, "set": {"seed": 4}}]),
+                "learner settings only",
+            ),
+            (
+                serde_json::json!([{"episodes": 10, "env_steps": 5, "set": {}}]),
+                "exactly one",
+            ),
+            (
+                serde_json::json!([{"episodes": 10, "set": {"synthetic.rate": 2.0}}]),
+                "schedule[0].set.synthetic.rate",
+            ),
+        ] {
+            let value = serde_json::json!({"algorithm": "synthetic", "env": {"kind": "pendulum"},
+                "budget": {"episodes": 50}, "schedule": schedule});
+            let error = RunConfig::resolve(&value).unwrap_err().to_string();
+            assert!(error.contains(says), "{error}");
+        }
+    }
+
+    #[test]
     fn bad_values_are_refused_by_name() {
         let value = serde_json::json!({"algorithm": "synthetic", "synthetic": {"rate": 0.0}});
         let error = RunConfig::resolve(&value).unwrap_err().to_string();
