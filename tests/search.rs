@@ -94,6 +94,14 @@ fn run_killed_until_done(manifest: &Path, db: &Path, step_ms: u64) {
     assert!(kills > 1, "the search finished after {kills} kill(s)");
 }
 
+/// `farm report --search --format json` of `db`, with `more` arguments.
+fn search_json(db: &Path, more: &[&str]) -> serde_json::Value {
+    let mut args = vec!["report", "--search", "--db", db.to_str().unwrap()];
+    args.extend(more);
+    args.extend(["--format", "json"]);
+    serde_json::from_slice(&farm_ok(&args).stdout).unwrap()
+}
+
 fn run_search(manifest: &Path, db: &Path, jobs: &str) -> String {
     let output = run_command(manifest, db, jobs).output().unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr).to_string();
@@ -680,20 +688,7 @@ fn on_a_known_objective_successive_halving_keeps_the_trial_the_full_grid_ranks_f
                 && report.contains("against 7290 for the full grid of these 27 trials (11.1 %)"),
             "{report}"
         );
-        let json: serde_json::Value = serde_json::from_slice(
-            &farm_ok(&[
-                "report",
-                "--search",
-                "--db",
-                db.to_str().unwrap(),
-                "--sweep",
-                "halving",
-                "--format",
-                "json",
-            ])
-            .stdout,
-        )
-        .unwrap();
+        let json = search_json(&db, &["--sweep", "halving"]);
         let search = &json[0];
         assert_eq!(search["winner"]["key"], known_best.as_str());
         assert_eq!(search["compute"]["given"], 810);
@@ -741,24 +736,14 @@ fn pbt_on_a_known_objective_moves_the_population_toward_the_optimum() {
         "the bottom quarter copies at each of nine boundaries"
     );
 
-    let json: serde_json::Value = serde_json::from_slice(
-        &farm_ok(&[
-            "report",
-            "--search",
-            "--db",
-            db.to_str().unwrap(),
-            "--format",
-            "json",
-        ])
-        .stdout,
-    )
-    .unwrap();
+    let json = search_json(&db, &[]);
     let search = &json[0];
     assert_eq!(search["lineage"].as_array().unwrap().len(), 8 * 10);
     assert_eq!(search["generations"].as_array().unwrap().len(), 10);
     let winner = &search["winner"];
     assert_eq!(plateau[winner["segment"].as_str().unwrap()], last_best);
-    assert_eq!(winner["schedule"][0]["generation"], 0);
+    assert_eq!(winner["history"][0]["generation"], 0);
+    assert!(winner["replay"]["schedule"].is_array());
 
     let killed = dir.join("killed.sqlite");
     run_killed_until_done(&manifest, &killed, 15);
@@ -785,18 +770,7 @@ fn a_pbt_winners_schedule_run_as_one_job_stores_the_winners_rows() {
     std::fs::write(&manifest, text.replace(r#""seed": 5"#, r#""seed": 4"#)).unwrap();
     let db = dir.join("pbt.sqlite");
     run_search(&manifest, &db, "2");
-    let json: serde_json::Value = serde_json::from_slice(
-        &farm_ok(&[
-            "report",
-            "--search",
-            "--db",
-            db.to_str().unwrap(),
-            "--format",
-            "json",
-        ])
-        .stdout,
-    )
-    .unwrap();
+    let json = search_json(&db, &[]);
     let winner = &json[0]["winner"];
     let replay = &winner["replay"];
     assert_eq!(

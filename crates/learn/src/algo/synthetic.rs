@@ -206,6 +206,22 @@ mod tests {
         out
     }
 
+    /// Takes the state offered after `.0` points and stops the run there.
+    struct At(u64, Option<LearnerState>);
+
+    impl Checkpoints for At {
+        fn due(&mut self) -> bool {
+            self.0 == 0 || {
+                self.0 -= 1;
+                false
+            }
+        }
+        fn save(&mut self, state: LearnerState) -> ControlFlow<()> {
+            self.1 = Some(state);
+            ControlFlow::Break(())
+        }
+    }
+
     #[test]
     fn the_noiseless_curve_rises_to_the_plateau_and_peaks_at_the_optimum() {
         let best = run(
@@ -228,19 +244,6 @@ mod tests {
     fn a_run_stopped_at_any_checkpoint_continues_to_the_same_episodes() {
         let config = run(serde_json::json!({"budget": {"episodes": 50}, "seed": 7}));
         let straight = returns(&config);
-        struct At(u64, Option<LearnerState>);
-        impl Checkpoints for At {
-            fn due(&mut self) -> bool {
-                self.0 == 0 || {
-                    self.0 -= 1;
-                    false
-                }
-            }
-            fn save(&mut self, state: LearnerState) -> ControlFlow<()> {
-                self.1 = Some(state);
-                ControlFlow::Break(())
-            }
-        }
         for at in [0, 1, 23, 49] {
             let mut first = Vec::new();
             let mut saved = At(at, None);
@@ -287,19 +290,6 @@ mod tests {
         assert_eq!(both[25..], b[25..]);
         assert_ne!(a[25..], b[25..]);
         // Stopped at any point and resumed, it runs on under the right phase.
-        struct At(u64, Option<LearnerState>);
-        impl Checkpoints for At {
-            fn due(&mut self) -> bool {
-                self.0 == 0 || {
-                    self.0 -= 1;
-                    false
-                }
-            }
-            fn save(&mut self, state: LearnerState) -> ControlFlow<()> {
-                self.1 = Some(state);
-                ControlFlow::Break(())
-            }
-        }
         for at in [10, 25, 26, 40] {
             let mut seen = Vec::new();
             let mut collect = |e| {
