@@ -121,11 +121,22 @@ done
 for seed in 0 1 2 3 4 5 6 7 8 9; do
     "$farm" run "experiments/pbt_eps/pbt_eps_s$seed.json" --db "${FARM_PBT_EPS_DB:-results/pbt_eps.sqlite}" "$@"
 done
-scripts/pbt_eps_table.py --pbt "${FARM_PBT_EPS_DB:-results/pbt_eps.sqlite}" --paper "$db"
+# Its controls: the same 8 first members run straight (equal compute), and each winner's
+# epsilon schedule replayed on seed + 10 (the manifests come from
+# scripts/pbt_eps_replay_manifests.py, which reads the PBT store).
+for seed in 0 1 2 3 4 5 6 7 8 9; do
+    "$farm" run "experiments/pbt_eps/pbt_eps_straight_s$seed.json" --db "${FARM_PBT_EPS_STRAIGHT_DB:-results/pbt_eps_straight.sqlite}" "$@"
+    "$farm" run "experiments/pbt_eps/pbt_eps_replay_s$seed.json" --db "${FARM_PBT_EPS_REPLAY_DB:-results/pbt_eps_replay.sqlite}" "$@"
+done
+scripts/pbt_eps_table.py --pbt "${FARM_PBT_EPS_DB:-results/pbt_eps.sqlite}" --paper "$db" \
+    --straight "${FARM_PBT_EPS_STRAIGHT_DB:-results/pbt_eps_straight.sqlite}" \
+    --replay "${FARM_PBT_EPS_REPLAY_DB:-results/pbt_eps_replay.sqlite}" --twenty "$twenty_db"
 # Successive halving and Hyperband against the full grid on Pendulum, and PBT against its
 # own first members run straight (docs/SEARCH.md).
 scripts/search_vs_grid.py --db "${FARM_SEARCH_DB:-results/search_pendulum.sqlite}"
 scripts/pbt_vs_straight.py --db "${FARM_SEARCH_PBT_DB:-results/search_pbt_pendulum.sqlite}"
+# The same comparison on the synthetic learner, whose optimum is known (seconds).
+scripts/search_vs_grid.py --family synthetic --db "${FARM_SEARCH_SYNTHETIC_DB:-results/search_synthetic.sqlite}"
 
 # Every figure and the HTML report, from the stores above.
 scripts/figures.sh
