@@ -225,8 +225,12 @@ impl Population {
     /// What trains `segment`'s weights again in one run: its first ancestor's searched
     /// values (`set`, dotted paths) and a `schedule` change to each later ancestor's
     /// values where that ancestor starts. On the search's seed the run stores that
-    /// segment's rows; on other seeds it tries the schedule PBT grew.
-    pub fn replay(&self, plan: &SearchPlan, segment: usize) -> Value {
+    /// segment's rows; on other seeds it tries the schedule PBT grew. `None` for a
+    /// search in env steps, since a schedule's points are episodes.
+    pub fn replay(&self, plan: &SearchPlan, segment: usize) -> Option<Value> {
+        if plan.search.budget != BudgetUnit::Episodes {
+            return None;
+        }
         let chain = self.ancestry(segment);
         let values = |s: usize| -> serde_json::Map<String, Value> {
             self.segments[s]
@@ -236,18 +240,14 @@ impl Population {
                 .map(|(k, v)| (k.clone(), v.clone()))
                 .collect()
         };
-        let unit = match plan.search.budget {
-            BudgetUnit::Episodes => "episodes",
-            BudgetUnit::EnvSteps => "env_steps",
-        };
         let schedule: Vec<Value> = chain[1..]
             .iter()
             .map(|&s| {
                 let start = plan.brackets[0].budgets[self.segments[s].generation - 1];
-                serde_json::json!({unit: start, "set": values(s)})
+                serde_json::json!({"episodes": start, "set": values(s)})
             })
             .collect();
-        serde_json::json!({"set": values(chain[0]), "schedule": schedule})
+        Some(serde_json::json!({"set": values(chain[0]), "schedule": schedule}))
     }
 }
 

@@ -153,30 +153,23 @@ pub struct RunConfig {
 }
 
 /// A change of settings during a run: from the first point the run can continue from
-/// once `episodes` episodes (or `env_steps` training steps) are done, it goes on under
-/// its settings with `set` applied, as a PBT member goes on from a checkpoint under new
-/// values. Exactly one of `episodes` and `env_steps` is given.
+/// once `episodes` episodes are done, it goes on under its settings with `set` applied,
+/// as a PBT member goes on from a checkpoint under new values. Points are counted in
+/// episodes only: a resumed run knows how many episodes it finished, not at which env
+/// step its last one ended, which a point in env steps would need.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScheduleStep {
     /// Episodes finished before the change.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub episodes: Option<u64>,
-    /// Training env steps taken before the change.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub env_steps: Option<u64>,
+    pub episodes: u64,
     /// Dotted paths into the learner sections (`ppo.clip_coef`, …) and their new values.
     pub set: serde_json::Map<String, Value>,
 }
 
 impl ScheduleStep {
-    /// Whether a run with this much done is at or past the change.
-    fn reached(&self, (episodes, env_steps): (u64, u64)) -> bool {
-        match (self.episodes, self.env_steps) {
-            (Some(e), _) => episodes >= e,
-            (None, Some(s)) => env_steps >= s,
-            (None, None) => false,
-        }
+    /// Whether a run that finished `episodes` episodes is at or past the change.
+    fn reached(&self, episodes: u64) -> bool {
+        episodes >= self.episodes
     }
 }
 
@@ -347,44 +340,26 @@ impl RunConfig {
         let mut phases = vec![(None, first)];
         let mut previous: Option<&ScheduleStep> = None;
         for (i, step) in self.schedule.iter().enumerate() {
-            let point = match (step.episodes, step.env_steps) {
-                (Some(e), None) => ("episodes", e),
-                (None, Some(s)) => ("env_steps", s),
-                _ => {
-                    return Err(ConfigError::new(
-                        format!("schedule[{i}]"),
-                        "give exactly one of `episodes` and `env_steps`",
-                    ));
-                }
-            };
-            if point.1 == 0 {
+            let at = format!("schedule[{i}].episodes");
+            if step.episodes == 0 {
                 return Err(ConfigError::new(
-                    format!("schedule[{i}].{}", point.0),
+                    at,
                     "must be positive (settings from the start belong in the config itself)",
                 ));
             }
-            if let Some(before) = previous {
-                let unit = if before.episodes.is_some() {
-                    "episodes"
-                } else {
-                    "env_steps"
-                };
-                let last = before.episodes.or(before.env_steps).unwrap_or(0);
-                if unit != point.0 || point.1 <= last {
-                    return Err(ConfigError::new(
-                        format!("schedule[{i}].{}", point.0),
-                        format!("changes must come in one unit and in order: after {unit} {last}"),
-                    ));
-                }
-            }
-            let budget = match point.0 {
-                "episodes" => self.budget.episodes,
-                _ => self.budget.env_steps,
-            };
-            if budget.is_some_and(|b| point.1 >= b) {
+            if let Some(before) = previous.filter(|b| step.episodes <= b.episodes) {
                 return Err(ConfigError::new(
-                    format!("schedule[{i}].{}", point.0),
-                    format!("{} is not before the budget's end", point.1),
+                    at,
+                    format!(
+                        "changes must come in order: after episode {}",
+                        before.episodes
+                    ),
+                ));
+            }
+            if self.budget.episodes.is_some_and(|b| step.episodes >= b) {
+                return Err(ConfigError::new(
+                    at,
+                    format!("{} is not before the budget's end", step.episodes),
                 ));
             }
             let mut value = serde_json::to_value(&phases.last().expect("one phase").1)
@@ -765,11 +740,7 @@ pub fn train_resumable(
     config.validate()?;
     let _flush = crate::nn::FlushSubnormals::new();
     let phases = config.phases()?;
-    let progress = Cell::new(
-        resume
-            .as_ref()
-            .map_or((0, 0), |s| (s.episodes(), s.env_steps())),
-    );
+    let progress = Cell::new(resume.as_ref().map_or(0, |s| s.episodes()));
     // A state at or past a change is the next phase's: the one before stops there.
     let mut phase = phases
         .iter()
@@ -782,7 +753,7 @@ pub fn train_resumable(
         };
         let mut counting = |event: TrainEvent| {
             if let TrainEvent::EpisodeFinished(e) = &event {
-                progress.set((e.index + 1, e.env_steps));
+                progress.set(e.index + 1);
             }
             sink(event)
         };
@@ -817,7 +788,7 @@ pub fn train_resumable(
 struct PhaseEnd<'a> {
     inner: &'a mut dyn Checkpoints,
     next: &'a ScheduleStep,
-    progress: &'a Cell<(u64, u64)>,
+    progress: &'a Cell<u64>,
     inner_due: bool,
     taken: Option<LearnerState>,
 }

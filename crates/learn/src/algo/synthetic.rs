@@ -323,8 +323,8 @@ mod tests {
                 "learner settings only",
             ),
             (
-                serde_json::json!([{"episodes": 10, "env_steps": 5, "set": {}}]),
-                "exactly one",
+                serde_json::json!([{"env_steps": 2000, "set": {}}]),
+                "env_steps",
             ),
             (
                 serde_json::json!([{"episodes": 10, "set": {"synthetic.rate": 2.0}}]),
