@@ -35,6 +35,8 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
 /// staging store beside the target, where a conflict between two of them is found before
 /// the target is touched; the target then takes everything in one transaction.
 fn merge_into(into: &Path, shards: &[PathBuf], only: &[String]) -> Result<MergeStats> {
+    // The sweeps the merge takes, whose searches' decisions are written anew after it.
+    let mut taken = std::collections::BTreeSet::new();
     for shard in shards {
         if !shard.exists() {
             bail!(UsageError(format!("no store at {}", shard.display())));
@@ -48,6 +50,12 @@ fn merge_into(into: &Path, shards: &[PathBuf], only: &[String]) -> Result<MergeS
         // Refuses a file that is not a farm store before anything is written anywhere.
         let store = super::common::open_existing(shard)?;
         let present = store.sweeps()?;
+        taken.extend(
+            present
+                .iter()
+                .filter(|name| only.is_empty() || only.contains(name))
+                .cloned(),
+        );
         if let Some(missing) = only.iter().find(|name| !present.contains(name)) {
             bail!(UsageError(format!(
                 "{} has no sweep `{missing}` (it has: {})",
@@ -89,12 +97,7 @@ fn merge_into(into: &Path, shards: &[PathBuf], only: &[String]) -> Result<MergeS
     // The searches' decisions the merged rows give: a trial's budget and PBT's lineage
     // are written by whoever decides, and the last decision of a search sharded to the
     // end is no shard's to make.
-    let merged: Vec<String> = if only.is_empty() {
-        target.sweeps()?
-    } else {
-        only.to_vec()
-    };
-    for sweep in &merged {
+    for sweep in &taken {
         super::run_cmd::record_decisions(&target, sweep).with_context(|| {
             format!("recording search {sweep}'s decisions in {}", into.display())
         })?;

@@ -277,18 +277,15 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     let after = store.counts(&manifest.name, args.shard)?;
     // A search's trials stopped for good are pending in the store but will not run.
-    let stopped = match &search {
+    let (stopped, stopped_note) = match &search {
         Some(_) => {
-            let stopped = super::search_view::view(&store, &manifest.name)?
+            let keys = super::search_view::view(&store, &manifest.name)?
                 .map(|view| view.stopped_early())
                 .unwrap_or_default();
-            store.pending_among(&manifest.name, args.shard, &stopped)?
+            let stopped = store.pending_among(&manifest.name, args.shard, &keys)?;
+            (stopped, format!(", {stopped} stopped early"))
         }
-        None => 0,
-    };
-    let stopped_note = match &search {
-        Some(_) => format!(", {stopped} stopped early"),
-        None => String::new(),
+        None => (0, String::new()),
     };
     let wall = started.elapsed().as_secs_f64();
     // The store's share of the wall time says something only when jobs trained; a

@@ -338,7 +338,6 @@ impl RunConfig {
         let mut first = self.clone();
         first.schedule.clear();
         let mut phases = vec![(None, first)];
-        let mut previous: Option<&ScheduleStep> = None;
         for (i, step) in self.schedule.iter().enumerate() {
             let at = format!("schedule[{i}].episodes");
             if step.episodes == 0 {
@@ -347,7 +346,8 @@ impl RunConfig {
                     "must be positive (settings from the start belong in the config itself)",
                 ));
             }
-            if let Some(before) = previous.filter(|b| step.episodes <= b.episodes) {
+            let before = i.checked_sub(1).map(|j| &self.schedule[j]);
+            if let Some(before) = before.filter(|b| step.episodes <= b.episodes) {
                 return Err(ConfigError::new(
                     at,
                     format!(
@@ -383,7 +383,6 @@ impl RunConfig {
                 .validate_settings()
                 .map_err(|e| e.within(&format!("schedule[{i}].set")))?;
             phases.push((Some(step), phase));
-            previous = Some(step);
         }
         Ok(phases)
     }
@@ -737,9 +736,10 @@ pub fn train_resumable(
     sink: &mut EventSink<'_>,
     checkpoints: &mut dyn Checkpoints,
 ) -> Result<TrainOutcome, TrainError> {
-    config.validate()?;
-    let _flush = crate::nn::FlushSubnormals::new();
+    // `phases` validates every phase after the first; the first is the config's own.
+    config.validate_settings()?;
     let phases = config.phases()?;
+    let _flush = crate::nn::FlushSubnormals::new();
     let progress = Cell::new(resume.as_ref().map_or(0, |s| s.episodes()));
     // A state at or past a change is the next phase's: the one before stops there.
     let mut phase = phases

@@ -222,6 +222,25 @@ mod tests {
         }
     }
 
+    /// The returns of `config` run until the state offered after `at` points is taken,
+    /// then resumed from that state to the end; the episodes that state had, and whether
+    /// the first run said it was stopped.
+    fn stopped_and_resumed(config: &RunConfig, at: u64) -> (Vec<f64>, u64, bool) {
+        let mut seen = Vec::new();
+        let mut collect = |e| {
+            if let TrainEvent::EpisodeFinished(e) = e {
+                seen.push(e.episode_return);
+            }
+            ControlFlow::Continue(())
+        };
+        let mut saved = At(at, None);
+        let outcome = train_resumable(config, None, &mut collect, &mut saved).unwrap();
+        let state = saved.1.expect("a checkpoint was taken");
+        let episodes = state.episodes();
+        train_resumable(config, Some(state), &mut collect, &mut NoCheckpoints).unwrap();
+        (seen, episodes, outcome.stopped)
+    }
+
     #[test]
     fn the_noiseless_curve_rises_to_the_plateau_and_peaks_at_the_optimum() {
         let best = run(
@@ -245,36 +264,10 @@ mod tests {
         let config = run(serde_json::json!({"budget": {"episodes": 50}, "seed": 7}));
         let straight = returns(&config);
         for at in [0, 1, 23, 49] {
-            let mut first = Vec::new();
-            let mut saved = At(at, None);
-            let outcome = train_resumable(
-                &config,
-                None,
-                &mut |e| {
-                    if let TrainEvent::EpisodeFinished(e) = e {
-                        first.push(e.episode_return);
-                    }
-                    ControlFlow::Continue(())
-                },
-                &mut saved,
-            )
-            .unwrap();
-            assert!(outcome.stopped);
-            let state = saved.1.expect("a checkpoint was taken");
-            assert_eq!(state.episodes(), at);
-            train_resumable(
-                &config,
-                Some(state),
-                &mut |e| {
-                    if let TrainEvent::EpisodeFinished(e) = e {
-                        first.push(e.episode_return);
-                    }
-                    ControlFlow::Continue(())
-                },
-                &mut NoCheckpoints,
-            )
-            .unwrap();
-            assert_eq!(first, straight, "stopped after {at} episodes");
+            let (returns, episodes, stopped) = stopped_and_resumed(&config, at);
+            assert!(stopped);
+            assert_eq!(episodes, at);
+            assert_eq!(returns, straight, "stopped after {at} episodes");
         }
     }
 
@@ -291,18 +284,8 @@ mod tests {
         assert_ne!(a[25..], b[25..]);
         // Stopped at any point and resumed, it runs on under the right phase.
         for at in [10, 25, 26, 40] {
-            let mut seen = Vec::new();
-            let mut collect = |e| {
-                if let TrainEvent::EpisodeFinished(e) = e {
-                    seen.push(e.episode_return);
-                }
-                ControlFlow::Continue(())
-            };
-            let mut saved = At(at, None);
-            train_resumable(&scheduled, None, &mut collect, &mut saved).unwrap();
-            let state = saved.1.expect("a checkpoint");
-            train_resumable(&scheduled, Some(state), &mut collect, &mut NoCheckpoints).unwrap();
-            assert_eq!(seen, both, "stopped after {at} episodes");
+            let (returns, ..) = stopped_and_resumed(&scheduled, at);
+            assert_eq!(returns, both, "stopped after {at} episodes");
         }
     }
 
