@@ -541,3 +541,52 @@ fn merge_of_one_sweep_takes_that_sweep_and_its_jobs_alone() {
     assert!(stderr.contains("has no sweep `nope` (it has: "), "{stderr}");
     assert_eq!(into.sweeps().unwrap(), vec!["kept".to_string()]);
 }
+
+/// `farm merge` only reads its inputs. A store of an older schema (the committed
+/// Pendulum store is schema 6) is merged through a migrated copy that is then removed,
+/// so the input keeps every byte, as a current one does; the target gets every sweep
+/// and every job's episodes.
+#[test]
+fn merging_leaves_every_input_byte_for_byte_as_it_was() {
+    let dir = scratch("merge-reads-only");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for name in ["pendulum.sqlite", "search_synthetic.sqlite"] {
+        let source = dir.join(name);
+        std::fs::copy(root.join("results").join(name), &source).unwrap();
+        let before = std::fs::read(&source).unwrap();
+        let reader = Store::open_read_only(&source).unwrap();
+        let target = dir.join(format!("into-{name}"));
+        farm_ok(&[
+            "merge",
+            "--into",
+            target.to_str().unwrap(),
+            source.to_str().unwrap(),
+        ]);
+        assert!(
+            std::fs::read(&source).unwrap() == before,
+            "merging from {name} rewrote it"
+        );
+        let into = Store::open_read_only(&target).unwrap();
+        let sweeps = reader.sweeps().unwrap();
+        assert!(!sweeps.is_empty());
+        assert_eq!(into.sweeps().unwrap(), sweeps, "{name}");
+        for sweep in &sweeps {
+            let jobs = reader.jobs(sweep).unwrap();
+            assert_eq!(into.jobs(sweep).unwrap().len(), jobs.len());
+            for job in jobs.iter().step_by(7) {
+                assert_eq!(
+                    into.episodes(&job.key).unwrap(),
+                    reader.episodes(&job.key).unwrap(),
+                    "{name}: {sweep} {}",
+                    job.key
+                );
+            }
+        }
+        let left: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|f| f.contains("merge-source"))
+            .collect();
+        assert!(left.is_empty(), "the migrated copy stayed: {left:?}");
+    }
+}

@@ -359,8 +359,25 @@ impl Store {
                 message: "no such store".into(),
             });
         }
-        // Opening migrates the source to this version's schema, so the tables line up.
-        drop(Store::open(source)?);
+        // The source is only read. One of an older schema is copied and the copy migrated,
+        // so that the tables line up without rewriting the source: a committed, finished
+        // store merged into another stays byte for byte what git has.
+        let reader = Store::open_read_only(source)?;
+        let migrated_copy = if reader.schema < super::latest_schema() {
+            let copy = ScratchCopy::beside(&self.path);
+            let target = copy.path.to_string_lossy().into_owned();
+            reader.run(
+                sqlx::query("VACUUM INTO ?")
+                    .bind(target)
+                    .execute(&reader.pool),
+            )?;
+            drop(Store::open(&copy.path)?);
+            Some(copy)
+        } else {
+            None
+        };
+        drop(reader);
+        let attached = migrated_copy.as_ref().map_or(source, |c| c.path.as_path());
         let conflict = |message: String| StoreError::Other {
             path: self.path.clone(),
             message,
@@ -368,7 +385,7 @@ impl Store {
         let result = self.runtime.block_on(async {
             let mut conn = self.pool.acquire().await?;
             sqlx::query("ATTACH DATABASE ? AS source")
-                .bind(source.to_string_lossy().as_ref())
+                .bind(attached.to_string_lossy().as_ref())
                 .execute(&mut *conn)
                 .await?;
             let merged = merge_attached(&mut conn, only).await;
@@ -384,5 +401,43 @@ impl Store {
             }
             Ok(Err(e)) | Err(e) => Err(self.sql(e)),
         }
+    }
+}
+
+/// A migrated copy of a merge's source, removed (with its lock, WAL and shared-memory
+/// files) when the merge is over, however it ends.
+struct ScratchCopy {
+    path: std::path::PathBuf,
+}
+
+impl ScratchCopy {
+    /// A fresh name beside `target`, whose directory is known to be writable and to have
+    /// room for a store.
+    fn beside(target: &Path) -> ScratchCopy {
+        let name = format!(
+            ".{}.merge-source-{}.sqlite",
+            target.file_name().unwrap_or_default().to_string_lossy(),
+            std::process::id()
+        );
+        let copy = ScratchCopy {
+            path: target.with_file_name(name),
+        };
+        // One left by a killed process of the same id would make VACUUM INTO refuse.
+        copy.remove();
+        copy
+    }
+
+    fn remove(&self) {
+        for suffix in ["", ".lock", "-wal", "-shm"] {
+            let mut file = self.path.clone().into_os_string();
+            file.push(suffix);
+            let _ = std::fs::remove_file(file);
+        }
+    }
+}
+
+impl Drop for ScratchCopy {
+    fn drop(&mut self) {
+        self.remove();
     }
 }
