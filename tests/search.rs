@@ -7,7 +7,7 @@ mod common;
 use common::{farm_ok, run_command, scratch};
 use farm::farm::store::Store;
 use std::path::{Path, PathBuf};
-use std::process::Stdio;
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 /// Successive halving over the learner and PPO's step size on Pendulum: 8 trials, rungs
@@ -71,16 +71,21 @@ fn search_report(db: &Path) -> String {
 /// kill.
 fn run_killed_until_done(manifest: &Path, db: &Path, step_ms: u64) {
     let mut kills = 0;
+    let log = db.with_extension("stderr");
     for attempt in 1.. {
         let mut child = run_command(manifest, db, "2")
             .args(["--checkpoint-every", "50ms"])
-            .stderr(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
             .spawn()
             .unwrap();
         std::thread::sleep(Duration::from_millis(step_ms * attempt));
         match child.try_wait().unwrap() {
             Some(status) => {
-                assert!(status.success());
+                assert!(
+                    status.success(),
+                    "run {attempt}, after {kills} kill(s): {status}\n{}",
+                    std::fs::read_to_string(&log).unwrap()
+                );
                 break;
             }
             None => {
@@ -534,11 +539,16 @@ fn a_pbt_search_decides_the_same_with_one_or_two_workers_and_after_kill_9() {
     assert_eq!(rows(&one, "pbt"), rows(&killed, "pbt"));
     assert_eq!(report, search_report(&killed));
 
-    // `farm status` counts the replaced segments as stopped, not as work left.
+    // `farm status` counts the replaced segments as such, not as work left, and the
+    // members' runs, not the segments', as the compute.
     let status =
         String::from_utf8(farm_ok(&["status", "--db", one.to_str().unwrap()]).stdout).unwrap();
     assert!(
-        status.contains("7 jobs — 4 done, 0 running, 0 pending, 3 stopped early, 0 failed"),
+        status.contains("7 jobs — 4 done, 0 running, 0 pending, 3 replaced by a copy, 0 failed"),
+        "{status}"
+    );
+    assert!(
+        status.contains("of the 256 episodes the search gives its trials have run (100 %)"),
         "{status}"
     );
 
@@ -649,6 +659,35 @@ fn on_a_known_objective_successive_halving_keeps_the_trial_the_full_grid_ranks_f
             .map(|j| j.key)
             .collect();
         assert_eq!(finished, std::slice::from_ref(&known_best), "goal {goal}");
+
+        // `farm status` says how far the search has run of what it gives: all of it here,
+        // and on a shard run alone up to the first rung, that shard's trials' first rung.
+        let status = |db: &Path| {
+            String::from_utf8(farm_ok(&["status", "--db", db.to_str().unwrap()]).stdout).unwrap()
+        };
+        let done = status(&db);
+        assert!(
+            done.contains(
+                "810 of the 810 episodes the search gives its trials have run (100 %); it gives 11 % of the 7290"
+            ),
+            "{done}"
+        );
+        let shard = dir.join(format!("{goal}-shard.sqlite"));
+        farm_ok(&[
+            "run",
+            halving.to_str().unwrap(),
+            "--db",
+            shard.to_str().unwrap(),
+            "--shard",
+            "count:0/2",
+            "--quiet",
+        ]);
+        let first_rung = status(&shard);
+        assert!(
+            first_rung
+                .contains("140 of the 810 episodes the search gives its trials have run (17 %)"),
+            "14 of the 27 trials at the first rung of 10 episodes: {first_rung}"
+        );
 
         // The grid continues the paused trials in the same store to the full budget.
         run_search(&grid, &db, "2");
@@ -812,4 +851,92 @@ fn a_pbt_winners_schedule_run_as_one_job_stores_the_winners_rows() {
         one.updates(&job.key).unwrap()
     );
     assert_eq!(pbt.policy(segment).unwrap(), one.policy(&job.key).unwrap());
+}
+
+/// While the trials promoted from a rung run, the rung is still decided for a reader:
+/// a running trial has reached as far as its stored rows go. Here the winner of a
+/// finished search is set back to running, as a claim leaves it (its pause row gone,
+/// its rows stored again from its checkpoint); `farm status` and `farm report
+/// --search` read its rung as decided and the trial as running, not as "to run".
+#[test]
+fn a_rung_stays_decided_while_its_promoted_trials_run() {
+    let dir = scratch("search-running");
+    let manifest = synthetic_manifest(
+        &dir,
+        "halving",
+        r#"{"rate": 0.05, "noise": 0.0}"#,
+        r#"{"successive_halving": {"trials": 27, "eta": 3, "min_budget": 10}}"#,
+        "max",
+    );
+    let db = dir.join("halving.sqlite");
+    run_search(&manifest, &db, "2");
+    let store = Store::open_read_only(&db).unwrap();
+    let winner = store
+        .jobs("halving")
+        .unwrap()
+        .into_iter()
+        .find(|j| j.status == "done")
+        .unwrap()
+        .key;
+    drop(store);
+    let claimed = Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3, sys; c = sqlite3.connect(sys.argv[1]); \
+             c.execute(\"UPDATE jobs SET status = 'running', owner = 'elsewhere', heartbeat = 0 WHERE key = ?\", (sys.argv[2],)); \
+             c.execute('DELETE FROM summaries WHERE job = ?', (sys.argv[2],)); \
+             c.execute('DELETE FROM pauses WHERE job = ?', (sys.argv[2],)); c.commit()",
+            db.to_str().unwrap(),
+            &winner,
+        ])
+        .status()
+        .unwrap();
+    assert!(claimed.success(), "python3's sqlite3 failed");
+    let status =
+        String::from_utf8(farm_ok(&["status", "--db", db.to_str().unwrap()]).stdout).unwrap();
+    for rung in [
+        "rung 0 (budget 10): 27 trial(s), 27 reached it; decided, 9 promoted",
+        "rung 1 (budget 30): 9 trial(s), 9 reached it; decided, 3 promoted",
+        "rung 2 (budget 90): 3 trial(s), 3 reached it; decided, 1 promoted",
+    ] {
+        assert!(status.contains(rung), "{rung}: {status}");
+    }
+    let json = search_json(&db, &[]);
+    let trial = json[0]["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["key"] == winner.as_str())
+        .unwrap();
+    assert_eq!(trial["state"], "winner", "its rows reach the full budget");
+    let unfinished = dir.join("unfinished.sqlite");
+    std::fs::copy(&db, &unfinished).unwrap();
+    // Only the first 50 of its 270 episodes stored: rung 2 (90) is open again.
+    let cut = Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3, sys; c = sqlite3.connect(sys.argv[1]); \
+             c.execute('DELETE FROM episodes WHERE job = ? AND episode >= 50', (sys.argv[2],)); c.commit()",
+            unfinished.to_str().unwrap(),
+            &winner,
+        ])
+        .status()
+        .unwrap();
+    assert!(cut.success(), "python3's sqlite3 failed");
+    let status =
+        String::from_utf8(farm_ok(&["status", "--db", unfinished.to_str().unwrap()]).stdout)
+            .unwrap();
+    assert!(
+        status.contains("rung 1 (budget 30): 9 trial(s), 9 reached it; decided, 3 promoted")
+            && status.contains("rung 2 (budget 90): 3 trial(s), 2 reached it; open"),
+        "{status}"
+    );
+    let json = search_json(&unfinished, &[]);
+    let trial = json[0]["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["key"] == winner.as_str())
+        .unwrap();
+    assert_eq!(trial["state"], "running", "{trial}");
 }

@@ -118,11 +118,11 @@ pub fn status(args: &StatusArgs) -> Result<()> {
             jobs.len(),
             count("done"),
             count("running"),
-            if search.is_some() {
-                format!("{} stopped early, ", count("pending") - pending)
-            } else {
-                String::new()
-            },
+            search.as_ref().map_or(String::new(), |s| format!(
+                "{} {}, ",
+                count("pending") - pending,
+                s.stopped_name()
+            )),
             count("failed"),
             steps
         )?;
@@ -202,7 +202,17 @@ pub fn status(args: &StatusArgs) -> Result<()> {
             )?;
         }
         if let Some(search) = &search {
-            search.status_lines(&mut out)?;
+            let stored = jobs
+                .iter()
+                .map(|j| {
+                    let units = match search.plan.search.budget {
+                        crate::farm::search::BudgetUnit::Episodes => j.episodes,
+                        crate::farm::search::BudgetUnit::EnvSteps => j.env_steps,
+                    };
+                    (j.key.as_str(), units.max(0) as u64)
+                })
+                .collect();
+            search.status_lines(&stored, &mut out)?;
         }
         let checkpoints = super::common::checkpoint_dir(&args.db);
         for job in jobs.iter().filter(|j| j.status == "running") {

@@ -279,11 +279,14 @@ pub fn run(args: &RunArgs) -> Result<()> {
     // A search's trials stopped for good are pending in the store but will not run.
     let (stopped, stopped_note) = match &search {
         Some(_) => {
-            let keys = super::search_view::view(&store, &manifest.name)?
+            let view = super::search_view::view(&store, &manifest.name)?;
+            let keys = view
+                .as_ref()
                 .map(|view| view.stopped_early())
                 .unwrap_or_default();
+            let name = view.as_ref().map_or("stopped early", |v| v.stopped_name());
             let stopped = store.pending_among(&manifest.name, args.shard, &keys)?;
-            (stopped, format!(", {stopped} stopped early"))
+            (stopped, format!(", {stopped} {name}"))
         }
         None => (0, String::new()),
     };

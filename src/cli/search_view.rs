@@ -18,6 +18,8 @@ pub struct SearchView {
     pub progress: Vec<Progress>,
     /// A PBT search's members and generations (its trials are the first segments).
     pub population: Option<Population>,
+    /// Whether each trial is running now.
+    pub running: Vec<bool>,
 }
 
 /// The search of `sweep`, if its stored manifest has one.
@@ -37,15 +39,22 @@ pub fn view(store: &Store, sweep: &str) -> Result<Option<SearchView>> {
             (none, vec![Progress::Pending; trials], Some(population))
         }
         _ => {
-            let (decisions, progress) = search::read_decisions(store, &plan)?;
+            let (decisions, progress) = search::read_decisions_as_stored(store, &plan)?;
             (decisions, progress, None)
         }
     };
+    let statuses = store.statuses()?;
+    let running = plan
+        .jobs
+        .iter()
+        .map(|j| statuses.get(&j.key).map(String::as_str) == Some("running"))
+        .collect();
     Ok(Some(SearchView {
         plan,
         decisions,
         progress,
         population,
+        running,
     }))
 }
 
@@ -168,6 +177,7 @@ impl SearchView {
     fn pbt_status_lines(
         &self,
         population: &Population,
+        stored: &std::collections::BTreeMap<&str, u64>,
         out: &mut impl Write,
     ) -> std::io::Result<()> {
         writeln!(
@@ -193,7 +203,7 @@ impl SearchView {
                 self.plan.trials.len()
             )?;
         }
-        Ok(())
+        self.progress_line(stored, out)
     }
 
     fn pbt_report(
@@ -352,6 +362,7 @@ impl SearchView {
                     (_, Some((r, _))) if r.decided && r.budget == full => {
                         "ran to the full budget".to_string()
                     }
+                    _ if self.running[t] => "running".to_string(),
                     (Progress::Paused { .. }, _) => "waiting for its rung".to_string(),
                     _ => "to run".to_string(),
                 };
@@ -484,6 +495,56 @@ impl SearchView {
         )
     }
 
+    /// The units a finished search gives its trials in all: each rung's trials their
+    /// budget beyond the rung before (a PBT search: every member the full budget).
+    pub fn planned(&self) -> u64 {
+        if self.population.is_some() {
+            return self.plan.max_budget * self.plan.trials.len() as u64;
+        }
+        self.plan
+            .brackets
+            .iter()
+            .flat_map(|b| {
+                b.budgets
+                    .iter()
+                    .zip(&b.sizes)
+                    .scan(0, |before, (&budget, &size)| {
+                        let more = (budget - *before) * size as u64;
+                        *before = budget;
+                        Some(more)
+                    })
+            })
+            .sum()
+    }
+
+    /// The units the trials have run of what the search gives them so far: each trial's
+    /// stored units (`stored`, by key) up to its highest rung's budget.
+    pub fn run_so_far(&self, stored: &std::collections::BTreeMap<&str, u64>) -> u64 {
+        let units = |key: &str| stored.get(key).copied().unwrap_or(0);
+        // A PBT segment's rows are its whole lineage's: a member has run what its
+        // current segment holds.
+        if let Some(population) = &self.population {
+            let current: Vec<&str> = match population.generations.last() {
+                Some(g) => g
+                    .segments
+                    .iter()
+                    .map(|&s| population.segments[s].job.key.as_str())
+                    .collect(),
+                None => self.plan.jobs.iter().map(|j| j.key.as_str()).collect(),
+            };
+            return current
+                .into_iter()
+                .map(|key| units(key).min(self.plan.max_budget))
+                .sum();
+        }
+        self.plan
+            .jobs
+            .iter()
+            .enumerate()
+            .map(|(t, job)| units(&job.key).min(self.budget_given(t)))
+            .sum()
+    }
+
     /// The trials the search has stopped for good (PBT: the segments replaced by a
     /// copy), by key: pending in the store, they will not run again.
     pub fn stopped_early(&self) -> std::collections::BTreeSet<String> {
@@ -510,10 +571,25 @@ impl SearchView {
             .collect()
     }
 
-    /// `farm status`'s lines: one per rung (a PBT search: one per generation).
-    pub fn status_lines(&self, out: &mut impl Write) -> std::io::Result<()> {
+    /// What [`SearchView::stopped_early`]'s trials are called: a PBT search stops none
+    /// early, it replaces segments by copies.
+    pub fn stopped_name(&self) -> &'static str {
+        if self.population.is_some() {
+            "replaced by a copy"
+        } else {
+            "stopped early"
+        }
+    }
+
+    /// `farm status`'s lines: one per rung (a PBT search: one per generation). `stored`
+    /// holds each job's stored units (episodes or env steps, as the search counts).
+    pub fn status_lines(
+        &self,
+        stored: &std::collections::BTreeMap<&str, u64>,
+        out: &mut impl Write,
+    ) -> std::io::Result<()> {
         if let Some(population) = &self.population {
-            return self.pbt_status_lines(population, out);
+            return self.pbt_status_lines(population, stored, out);
         }
         let states: Vec<String> = self
             .trials()
@@ -543,12 +619,22 @@ impl SearchView {
                 r.bracket, r.rung, r.budget, r.trials, r.reached
             )?;
         }
-        let (spent, full) = self.compute();
+        self.progress_line(stored, out)
+    }
+
+    /// How far the search has run of what it gives, and what that is of the full grid.
+    fn progress_line(
+        &self,
+        stored: &std::collections::BTreeMap<&str, u64>,
+        out: &mut impl Write,
+    ) -> std::io::Result<()> {
+        let (run, planned, full) = (self.run_so_far(stored), self.planned(), self.compute().1);
         writeln!(
             out,
-            "    {spent} {} given to the trials so far, of {full} for every trial at the full budget ({:.0} %)",
+            "    {run} of the {planned} {} the search gives its trials have run ({:.0} %); it gives {:.0} % of the {full} that every trial at the full budget takes",
             self.unit(),
-            100.0 * spent as f64 / full.max(1) as f64
+            100.0 * run as f64 / planned.max(1) as f64,
+            100.0 * planned as f64 / full.max(1) as f64
         )?;
         Ok(())
     }

@@ -451,7 +451,7 @@ pub fn read_population(
         if unread.is_empty() {
             return Ok(population);
         }
-        let (progress, mut episodes) = crate::search::read_progress(store, &unread, unit)?;
+        let (progress, mut episodes) = crate::search::read_progress(store, &unread, unit, false)?;
         for (i, (key, p)) in unread.into_iter().zip(progress).enumerate() {
             known.insert(key, (p, episodes.remove(&i)));
         }

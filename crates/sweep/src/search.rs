@@ -692,8 +692,29 @@ pub fn read_decisions(
     store: &crate::store::Store,
     plan: &crate::manifest::SearchPlan,
 ) -> Result<(Decisions, Vec<Progress>), crate::store::StoreError> {
+    decisions_from(store, plan, false)
+}
+
+/// [`read_decisions`] as a reader shows them while trials run: a running trial has
+/// reached as far as its stored rows go. Rows within a budget never change once stored
+/// (a run resumed after a kill stores the same ones again), so a rung every trial's rows
+/// have passed is decided, even while the trials promoted from it run on. Writers
+/// decide only from paused and finished trials: a trial still running may not yet have
+/// written the checkpoint it pauses at.
+pub fn read_decisions_as_stored(
+    store: &crate::store::Store,
+    plan: &crate::manifest::SearchPlan,
+) -> Result<(Decisions, Vec<Progress>), crate::store::StoreError> {
+    decisions_from(store, plan, true)
+}
+
+fn decisions_from(
+    store: &crate::store::Store,
+    plan: &crate::manifest::SearchPlan,
+    running_as_stored: bool,
+) -> Result<(Decisions, Vec<Progress>), crate::store::StoreError> {
     let keys = plan.keys();
-    let (progress, episodes) = read_progress(store, &keys, plan.search.budget)?;
+    let (progress, episodes) = read_progress(store, &keys, plan.search.budget, running_as_stored)?;
     let metric = &plan.search.metric;
     let decisions = decide(
         &plan.brackets,
@@ -727,17 +748,36 @@ pub type ScoredEpisodes = Vec<(u64, f64, bool)>;
 
 /// Where each of `keys` stands (progress in `unit`), and the episodes of those that
 /// reached somewhere (paused or done), by index into `keys`. Read by key, whatever sweep
-/// lists the job now.
+/// lists the job now. With `running_as_stored`, a running job counts as paused where its
+/// stored rows end ([`read_decisions_as_stored`]).
 pub fn read_progress(
     store: &crate::store::Store,
     keys: &[String],
     unit: BudgetUnit,
+    running_as_stored: bool,
 ) -> Result<(Vec<Progress>, BTreeMap<usize, ScoredEpisodes>), crate::store::StoreError> {
     let statuses = store.statuses()?;
     let pauses = store.all_pauses()?;
+    let mut running_rows = BTreeMap::new();
+    if running_as_stored {
+        for key in keys {
+            if statuses.get(key).map(String::as_str) == Some("running") {
+                running_rows.insert(key.as_str(), store.episodes(key)?);
+            }
+        }
+    }
     let progress: Vec<Progress> = keys
         .iter()
         .map(|key| match statuses.get(key).map(String::as_str) {
+            Some("running") => match running_rows.get(key.as_str()) {
+                Some(rows) if !rows.is_empty() => Progress::Paused {
+                    reached: match unit {
+                        BudgetUnit::Episodes => rows.len() as u64,
+                        BudgetUnit::EnvSteps => rows.last().map_or(0, |e| e.env_steps),
+                    },
+                },
+                _ => Progress::Pending,
+            },
             Some("done") => Progress::Done,
             Some("failed") => Progress::Failed,
             Some("pending") => match pauses.get(key) {
@@ -756,7 +796,10 @@ pub fn read_progress(
     let mut episodes = BTreeMap::new();
     for (t, p) in progress.iter().enumerate() {
         if matches!(p, Progress::Done | Progress::Paused { .. }) {
-            let rows = store.episodes(&keys[t])?;
+            let rows = match running_rows.remove(keys[t].as_str()) {
+                Some(rows) => rows,
+                None => store.episodes(&keys[t])?,
+            };
             episodes.insert(
                 t,
                 rows.iter()

@@ -336,7 +336,7 @@ fn search_figure(
     if matches!(plan.search.method, search::Method::Pbt(_)) {
         return pbt_figure(store, &plan, smoothing);
     }
-    let (decisions, _) = search::read_decisions(store, &plan)?;
+    let (decisions, _) = search::read_decisions_as_stored(store, &plan)?;
     let keys = plan.keys();
     let winner = decisions.winner(&plan.brackets, &plan.search.metric, &keys);
     let unit = plan.search.budget;
