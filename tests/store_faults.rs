@@ -252,6 +252,89 @@ fn a_store_cut_short_before_its_first_migration_is_migrated_onward() {
     assert!(stderr.contains("another program"), "{stderr}");
 }
 
+/// A first run killed while SQLite wrote the new file's first pages leaves a hot journal
+/// (the test's own `farm run` hit it under `kill -9`), which a read-only connection
+/// cannot roll back: `farm run` refused its own new store as "not an SQLite database".
+/// Now a reader says what happened and what undoes it, and `farm run` rolls the
+/// transaction back (the file is empty again, a new store) and runs. Another program's
+/// database with a hot journal is rolled back the same way and still refused.
+#[test]
+fn a_hot_journal_left_by_a_killed_first_run_is_rolled_back_by_the_next() {
+    let dir = scratch("hot-journal");
+    let manifest = tiny_manifest(&dir);
+    // A process that dies mid-transaction after SQLite spilled pages into the file.
+    let killed_mid_transaction = |db: &Path| {
+        let status = Command::new("python3")
+            .args([
+                "-c",
+                "import sqlite3, os, sys\nc = sqlite3.connect(sys.argv[1], isolation_level=None)\n\
+                 c.execute('PRAGMA cache_size=2')\nc.execute('BEGIN')\nc.execute('CREATE TABLE t (x)')\n\
+                 for i in range(3000): c.execute('INSERT INTO t VALUES (?)', (os.urandom(200),))\n\
+                 os._exit(0)",
+            ])
+            .arg(db)
+            .status()
+            .unwrap();
+        assert!(status.success());
+        let mut journal = db.as_os_str().to_os_string();
+        journal.push("-journal");
+        assert!(Path::new(&journal).exists(), "no hot journal was left");
+    };
+    let new = dir.join("new.sqlite");
+    killed_mid_transaction(&new);
+    let status = farm()
+        .args(["status", "--db", new.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&status.stderr);
+    assert_eq!(status.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("a process was killed while writing it")
+            && stderr.contains("`farm run` on this store undoes it"),
+        "{stderr}"
+    );
+    let output = run(&manifest, &new);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert_eq!(
+        Store::open_read_only(&new)
+            .unwrap()
+            .counts("tiny", None)
+            .unwrap()
+            .done,
+        4
+    );
+
+    // Another program's database: its last commit has a table, and it stays foreign.
+    let other = dir.join("other.sqlite");
+    tamper(
+        &other,
+        &["CREATE TABLE theirs (y)", "INSERT INTO theirs VALUES (1)"],
+    );
+    killed_mid_transaction(&other);
+    let output = run(&manifest, &other);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("another program"), "{stderr}");
+    let rows = Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3, sys; c = sqlite3.connect(sys.argv[1]); \
+             print([r[0] for r in c.execute(\"SELECT name FROM sqlite_master\")], c.execute('SELECT y FROM theirs').fetchall())",
+        ])
+        .arg(&other)
+        .output()
+        .unwrap();
+    assert_eq!(
+        String::from_utf8_lossy(&rows.stdout).trim(),
+        "['theirs'] [(1,)]",
+        "the killed transaction is undone and nothing of farm's is in it"
+    );
+}
+
 /// A writer killed between creating a checkpoint temporary and renaming it leaves the
 /// temporary behind. The next `farm run` removes those no live process holds, in the
 /// store's checkpoint directory and the shared one older farms wrote, and never one

@@ -176,11 +176,25 @@ fn refuse_foreign(runtime: &tokio::runtime::Runtime, path: &Path) -> Result<(), 
     runtime.block_on(async {
         use sqlx::{ConnectOptions, Connection};
         let mut conn = options
+            .clone()
             .connect()
             .await
             .map_err(|e| refuse(format!("cannot be opened as an SQLite database ({e})")))?;
-        let counts: Result<(i64, i64), sqlx::Error> =
+        let mut counts: Result<(i64, i64), sqlx::Error> =
             sqlx::query_as(TABLE_COUNTS).fetch_one(&mut conn).await;
+        if counts.as_ref().is_err_and(is_hot_journal) {
+            // A process killed mid-transaction (a first run, say, while SQLite wrote the
+            // new file's first page) left a hot journal, which a read-only connection
+            // cannot roll back. Any writer's first read rolls it back, restoring the file
+            // as it was before that transaction; nothing of farm's is written by it.
+            let _ = conn.close().await;
+            conn = options
+                .read_only(false)
+                .connect()
+                .await
+                .map_err(|e| refuse(format!("cannot be opened as an SQLite database ({e})")))?;
+            counts = sqlx::query_as(TABLE_COUNTS).fetch_one(&mut conn).await;
+        }
         let verdict = match counts {
             Err(e) => Err(refuse(format!("not an SQLite database ({e})"))),
             Ok((0, _)) => Ok(()),
@@ -193,6 +207,13 @@ fn refuse_foreign(runtime: &tokio::runtime::Runtime, path: &Path) -> Result<(), 
         let _ = conn.close().await;
         verdict
     })
+}
+
+/// Whether `e` is SQLite's SQLITE_READONLY_ROLLBACK: the file has a hot journal (a
+/// transaction of a killed process) that a read-only connection cannot roll back.
+fn is_hot_journal(e: &sqlx::Error) -> bool {
+    const SQLITE_READONLY_ROLLBACK: &str = "776";
+    matches!(e, sqlx::Error::Database(db) if db.code().as_deref() == Some(SQLITE_READONLY_ROLLBACK))
 }
 
 /// Whether a database is a farm store cut short while its schema was being made: sqlx
@@ -341,7 +362,16 @@ impl Store {
             .map_err(|e| refuse(format!("cannot be opened as an SQLite database ({e})")))?;
         let (_, farm_tables): (i64, i64) = runtime
             .block_on(sqlx::query_as(TABLE_COUNTS).fetch_one(&pool))
-            .map_err(|e| refuse(format!("not an SQLite database ({e})")))?;
+            .map_err(|e| {
+                refuse(if is_hot_journal(&e) {
+                    "a process was killed while writing it, and its unfinished transaction \
+                     (a hot journal) cannot be undone read-only: `farm run` on this store \
+                     undoes it"
+                        .into()
+                } else {
+                    format!("not an SQLite database ({e})")
+                })
+            })?;
         if farm_tables < FARM_TABLES {
             return Err(refuse(
                 "not a farm store (it lacks farm's tables); `farm run MANIFEST --db PATH` makes one".into(),
