@@ -879,64 +879,114 @@ fn a_rung_stays_decided_while_its_promoted_trials_run() {
         .unwrap()
         .key;
     drop(store);
-    let claimed = Command::new("python3")
-        .args([
-            "-c",
-            "import sqlite3, sys; c = sqlite3.connect(sys.argv[1]); \
-             c.execute(\"UPDATE jobs SET status = 'running', owner = 'elsewhere', heartbeat = 0 WHERE key = ?\", (sys.argv[2],)); \
-             c.execute('DELETE FROM summaries WHERE job = ?', (sys.argv[2],)); \
-             c.execute('DELETE FROM pauses WHERE job = ?', (sys.argv[2],)); c.commit()",
-            db.to_str().unwrap(),
-            &winner,
-        ])
-        .status()
-        .unwrap();
-    assert!(claimed.success(), "python3's sqlite3 failed");
-    let status =
-        String::from_utf8(farm_ok(&["status", "--db", db.to_str().unwrap()]).stdout).unwrap();
+    // As a claim leaves it: running elsewhere, its summary and pause row gone.
+    sql(
+        &db,
+        "UPDATE jobs SET status = 'running', owner = 'elsewhere', heartbeat = 0 WHERE key = ?1;
+         DELETE FROM summaries WHERE job = ?1; DELETE FROM pauses WHERE job = ?1;",
+        &winner,
+    );
+    let status = |db: &Path| {
+        String::from_utf8(farm_ok(&["status", "--db", db.to_str().unwrap()]).stdout).unwrap()
+    };
+    let state = |db: &Path| {
+        search_json(db, &[])[0]["trials"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|t| t["key"] == winner.as_str())
+            .unwrap()["state"]
+            .clone()
+    };
+    let running = status(&db);
     for rung in [
         "rung 0 (budget 10): 27 trial(s), 27 reached it; decided, 9 promoted",
         "rung 1 (budget 30): 9 trial(s), 9 reached it; decided, 3 promoted",
         "rung 2 (budget 90): 3 trial(s), 3 reached it; decided, 1 promoted",
     ] {
-        assert!(status.contains(rung), "{rung}: {status}");
+        assert!(running.contains(rung), "{rung}: {running}");
     }
+    assert_eq!(state(&db), "winner", "its rows reach the full budget");
+
+    // Only the first 50 of its 270 episodes stored: rung 2 (90) is open again.
+    let unfinished = dir.join("unfinished.sqlite");
+    std::fs::copy(&db, &unfinished).unwrap();
+    sql(
+        &unfinished,
+        "DELETE FROM episodes WHERE job = ?1 AND episode >= 50;",
+        &winner,
+    );
+    let open = status(&unfinished);
+    assert!(
+        open.contains("rung 1 (budget 30): 9 trial(s), 9 reached it; decided, 3 promoted")
+            && open.contains("rung 2 (budget 90): 3 trial(s), 2 reached it; open"),
+        "{open}"
+    );
+    assert_eq!(state(&unfinished), "running");
+
+    // A last rung of three: while one finalist still runs, the other two have run to
+    // the full budget and wait for no one (they were "to run" before).
+    let finals = synthetic_manifest(
+        &dir,
+        "finals",
+        r#"{"rate": 0.05, "noise": 0.0}"#,
+        r#"{"successive_halving": {"trials": 9, "eta": 3, "min_budget": 90}}"#,
+        "max",
+    );
+    let db = dir.join("finals.sqlite");
+    run_search(&finals, &db, "2");
+    let done: Vec<String> = Store::open_read_only(&db)
+        .unwrap()
+        .jobs("finals")
+        .unwrap()
+        .into_iter()
+        .filter(|j| j.status == "done")
+        .map(|j| j.key)
+        .collect();
+    assert_eq!(done.len(), 3);
+    sql(
+        &db,
+        "UPDATE jobs SET status = 'running', owner = 'elsewhere', heartbeat = 0 WHERE key = ?1;
+         DELETE FROM summaries WHERE job = ?1; DELETE FROM episodes WHERE job = ?1 AND episode >= 200;",
+        &done[0],
+    );
     let json = search_json(&db, &[]);
-    let trial = json[0]["trials"]
+    let states: Vec<(String, String)> = json[0]["trials"]
         .as_array()
         .unwrap()
         .iter()
-        .find(|t| t["key"] == winner.as_str())
-        .unwrap();
-    assert_eq!(trial["state"], "winner", "its rows reach the full budget");
-    let unfinished = dir.join("unfinished.sqlite");
-    std::fs::copy(&db, &unfinished).unwrap();
-    // Only the first 50 of its 270 episodes stored: rung 2 (90) is open again.
-    let cut = Command::new("python3")
+        .filter(|t| done.iter().any(|k| t["key"] == k.as_str()))
+        .map(|t| {
+            (
+                t["key"].as_str().unwrap().to_string(),
+                t["state"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    for (key, state) in states {
+        let expected = if key == done[0] {
+            "running"
+        } else {
+            "ran to the full budget"
+        };
+        assert_eq!(state, expected, "{key}");
+    }
+    assert!(json[0]["winner"].is_null());
+}
+
+/// Runs `statements` on the store file with Python's sqlite3, `?1` bound to `key` (the
+/// farm's own API cannot put a store in the state a claim in another process leaves).
+fn sql(db: &Path, statements: &str, key: &str) {
+    let done = Command::new("python3")
         .args([
             "-c",
             "import sqlite3, sys; c = sqlite3.connect(sys.argv[1]); \
-             c.execute('DELETE FROM episodes WHERE job = ? AND episode >= 50', (sys.argv[2],)); c.commit()",
-            unfinished.to_str().unwrap(),
-            &winner,
+             [c.execute(s, (sys.argv[3],)) for s in sys.argv[2].split(';') if s.strip()]; c.commit()",
+            db.to_str().unwrap(),
+            statements,
+            key,
         ])
         .status()
         .unwrap();
-    assert!(cut.success(), "python3's sqlite3 failed");
-    let status =
-        String::from_utf8(farm_ok(&["status", "--db", unfinished.to_str().unwrap()]).stdout)
-            .unwrap();
-    assert!(
-        status.contains("rung 1 (budget 30): 9 trial(s), 9 reached it; decided, 3 promoted")
-            && status.contains("rung 2 (budget 90): 3 trial(s), 2 reached it; open"),
-        "{status}"
-    );
-    let json = search_json(&unfinished, &[]);
-    let trial = json[0]["trials"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|t| t["key"] == winner.as_str())
-        .unwrap();
-    assert_eq!(trial["state"], "running", "{trial}");
+    assert!(done.success(), "python3's sqlite3 failed");
 }

@@ -363,6 +363,8 @@ impl SearchView {
                         "ran to the full budget".to_string()
                     }
                     _ if self.running[t] => "running".to_string(),
+                    // At the full budget before the last rung is decided.
+                    (Progress::Done, _) => "ran to the full budget".to_string(),
                     (Progress::Paused { .. }, _) => "waiting for its rung".to_string(),
                     _ => "to run".to_string(),
                 };
