@@ -28,6 +28,24 @@ fn run(manifest: &Path, db: &Path) -> Output {
     run_command(manifest, db, "3").output().unwrap()
 }
 
+/// Runs the tiny manifest into `db`, which must succeed with all four jobs done.
+fn runs_all_four(manifest: &Path, db: &Path) {
+    let output = run(manifest, db);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert_eq!(
+        Store::open_read_only(db)
+            .unwrap()
+            .counts("tiny", None)
+            .unwrap()
+            .done,
+        4
+    );
+}
+
 fn keys(manifest: &Path) -> Vec<String> {
     Manifest::parse(&std::fs::read_to_string(manifest).unwrap())
         .unwrap()
@@ -223,20 +241,7 @@ fn a_store_cut_short_before_its_first_migration_is_migrated_onward() {
     let create = "CREATE TABLE _sqlx_migrations (version BIGINT PRIMARY KEY, description TEXT NOT NULL, installed_on TIMESTAMP NOT NULL DEFAULT CURRENT_TIMESTAMP, success BOOLEAN NOT NULL, checksum BLOB NOT NULL, execution_time BIGINT NOT NULL)";
     let torn = dir.join("torn.sqlite");
     tamper(&torn, &[create]);
-    let output = run(&manifest, &torn);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    assert_eq!(
-        Store::open_read_only(&torn)
-            .unwrap()
-            .counts("tiny", None)
-            .unwrap()
-            .done,
-        4
-    );
+    runs_all_four(&manifest, &torn);
 
     let other = dir.join("other.sqlite");
     tamper(
@@ -293,20 +298,7 @@ fn a_hot_journal_left_by_a_killed_first_run_is_rolled_back_by_the_next() {
             && stderr.contains("`farm run` on this store undoes it"),
         "{stderr}"
     );
-    let output = run(&manifest, &new);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    assert_eq!(
-        Store::open_read_only(&new)
-            .unwrap()
-            .counts("tiny", None)
-            .unwrap()
-            .done,
-        4
-    );
+    runs_all_four(&manifest, &new);
 
     // Another program's database: its last commit has a table, and it stays foreign.
     let other = dir.join("other.sqlite");
