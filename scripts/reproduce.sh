@@ -115,8 +115,14 @@ for search in tuned_ppo_search tuned_appo_search; do
 done
 "$farm" merge --into "$tuned_db" --sweep paper_comparison_ten_seeds "$db"
 "$farm" run experiments/tuned_comparison.json --db "$tuned_db" "$@"
-# SAC's search, in a store of its own (about ten times a PPO search).
+# SAC's search, in a store of its own (about ten times a PPO search), and its winner on
+# seeds 0-9 beside the tuned reading's other groups and SAC at its defaults (seeds 0-4 are
+# the first store's), one sweep in one more store.
 "$farm" run experiments/tuned_sac_search.json --db "${FARM_TUNED_SAC_DB:-results/tuned_sac.sqlite}" "$@"
+tuned_sac_cmp_db=${FARM_TUNED_SAC_COMPARISON_DB:-results/tuned_sac_comparison.sqlite}
+"$farm" merge --into "$tuned_sac_cmp_db" --sweep tuned_comparison "$tuned_db"
+"$farm" merge --into "$tuned_sac_cmp_db" --sweep paper_comparison "$db"
+"$farm" run experiments/tuned_sac_comparison.json --db "$tuned_sac_cmp_db" "$@"
 # PBT over epsilon, one population per seed, against APPO and PPO (issue 36).
 for seed in 0 1 2 3 4 5 6 7 8 9; do
     "$farm" run "experiments/pbt_eps/pbt_eps_s$seed.json" --db "${FARM_PBT_EPS_DB:-results/pbt_eps.sqlite}" "$@"

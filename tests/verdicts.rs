@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{farm, run_command, scratch};
+use common::{farm, farm_ok, run_command, scratch};
 use std::path::Path;
 
 /// `farm verdicts` decides each claim of a claims file by the rule of
@@ -123,4 +123,121 @@ fn the_reproduction_verdicts_table_is_the_committed_stores() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("+183 ["), "{stderr}");
+}
+
+/// The tuned reading runs each search's winner: every job of a tuned variant has the
+/// resolved config of its search's winning trial but for the seed, on a seed the search
+/// never trained on, and the committed stores hold the committed manifests. A search
+/// with no winner yet has no tuned variant, so a finished search that the comparison
+/// does not follow fails here.
+#[test]
+fn the_tuned_comparisons_run_their_searches_winners() {
+    use farm::farm::store::Store;
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    // (comparison manifest, its store, variant, search sweep, the search's store)
+    let tuned = [
+        (
+            "tuned_comparison",
+            "tuned.sqlite",
+            "ppo_tuned",
+            "tuned_ppo_search",
+            "tuned.sqlite",
+        ),
+        (
+            "tuned_comparison",
+            "tuned.sqlite",
+            "appo_tuned",
+            "tuned_appo_search",
+            "tuned.sqlite",
+        ),
+        (
+            "tuned_sac_comparison",
+            "tuned_sac_comparison.sqlite",
+            "ppo_tuned",
+            "tuned_ppo_search",
+            "tuned.sqlite",
+        ),
+        (
+            "tuned_sac_comparison",
+            "tuned_sac_comparison.sqlite",
+            "appo_tuned",
+            "tuned_appo_search",
+            "tuned.sqlite",
+        ),
+        (
+            "tuned_sac_comparison",
+            "tuned_sac_comparison.sqlite",
+            "sac_tuned",
+            "tuned_sac_search",
+            "tuned_sac.sqlite",
+        ),
+    ];
+    let without_seed = |config: &str| {
+        let mut config: serde_json::Value = serde_json::from_str(config).unwrap();
+        let seed = config["seed"].as_i64().unwrap();
+        config.as_object_mut().unwrap().remove("seed");
+        (config, seed)
+    };
+    for (comparison, comparison_db, variant, search, search_db) in tuned {
+        let output = farm_ok(&[
+            "report",
+            "--search",
+            "--db",
+            root.join("results").join(search_db).to_str().unwrap(),
+            "--sweep",
+            search,
+            "--format",
+            "json",
+        ]);
+        let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+        let winner = &report[0]["winner"];
+        let manifest_path = root.join(format!("experiments/{comparison}.json"));
+        let manifest: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&manifest_path).unwrap()).unwrap();
+        let in_manifest = manifest["variants"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|v| v["name"] == variant);
+        if winner.is_null() {
+            assert!(
+                !in_manifest,
+                "{comparison} runs {variant}, but {search} has no winner yet"
+            );
+            continue;
+        }
+        assert!(
+            in_manifest,
+            "{search} has a winner; {comparison} should run it as {variant}"
+        );
+        let search_store = Store::open_read_only(&root.join("results").join(search_db)).unwrap();
+        let key = winner["key"].as_str().unwrap();
+        let (_, winner_config) = search_store.jobs_by_key_prefix(key).unwrap().remove(0);
+        let (winner_config, tuning_seed) = without_seed(&winner_config);
+
+        let store = Store::open_read_only(&root.join("results").join(comparison_db)).unwrap();
+        let stored: serde_json::Value =
+            serde_json::from_str(&store.manifest(comparison).unwrap().unwrap()).unwrap();
+        assert_eq!(
+            stored, manifest,
+            "{comparison_db} holds another {comparison} than experiments/{comparison}.json: \
+             rerun it with farm run"
+        );
+        let jobs: Vec<_> = store
+            .jobs(comparison)
+            .unwrap()
+            .into_iter()
+            .filter(|j| j.variant.as_deref() == Some(variant))
+            .collect();
+        assert_eq!(jobs.len(), 10, "{comparison}'s {variant} runs ten seeds");
+        for job in jobs {
+            let (_, config) = store.jobs_by_key_prefix(&job.key).unwrap().remove(0);
+            let (config, seed) = without_seed(&config);
+            assert_eq!(
+                config, winner_config,
+                "{comparison}'s {variant} seed {seed} is not {search}'s winner"
+            );
+            assert_ne!(seed, tuning_seed, "{variant} runs on the tuning seed");
+        }
+    }
 }
