@@ -861,42 +861,11 @@ fn a_pbt_winners_schedule_run_as_one_job_stores_the_winners_rows() {
 #[test]
 fn a_rung_stays_decided_while_its_promoted_trials_run() {
     let dir = scratch("search-running");
-    let manifest = synthetic_manifest(
-        &dir,
-        "halving",
-        r#"{"rate": 0.05, "noise": 0.0}"#,
-        r#"{"successive_halving": {"trials": 27, "eta": 3, "min_budget": 10}}"#,
-        "max",
-    );
-    let db = dir.join("halving.sqlite");
-    run_search(&manifest, &db, "2");
-    let store = Store::open_read_only(&db).unwrap();
-    let winner = store
-        .jobs("halving")
-        .unwrap()
-        .into_iter()
-        .find(|j| j.status == "done")
-        .unwrap()
-        .key;
-    drop(store);
-    // As a claim leaves it: running elsewhere, its summary and pause row gone.
-    sql(
-        &db,
-        "UPDATE jobs SET status = 'running', owner = 'elsewhere', heartbeat = 0 WHERE key = ?1;
-         DELETE FROM summaries WHERE job = ?1; DELETE FROM pauses WHERE job = ?1;",
-        &winner,
-    );
+    let (db, done) = finished_halving(&dir, "halving", 27, 10);
+    let winner = &done[0];
+    claimed_elsewhere(&db, winner);
     let status = |db: &Path| {
         String::from_utf8(farm_ok(&["status", "--db", db.to_str().unwrap()]).stdout).unwrap()
-    };
-    let state = |db: &Path| {
-        search_json(db, &[])[0]["trials"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|t| t["key"] == winner.as_str())
-            .unwrap()["state"]
-            .clone()
     };
     let running = status(&db);
     for rung in [
@@ -906,7 +875,11 @@ fn a_rung_stays_decided_while_its_promoted_trials_run() {
     ] {
         assert!(running.contains(rung), "{rung}: {running}");
     }
-    assert_eq!(state(&db), "winner", "its rows reach the full budget");
+    assert_eq!(
+        trial_state(&db, winner),
+        "winner",
+        "its rows reach the full budget"
+    );
 
     // Only the first 50 of its 270 episodes stored: rung 2 (90) is open again.
     let unfinished = dir.join("unfinished.sqlite");
@@ -914,7 +887,7 @@ fn a_rung_stays_decided_while_its_promoted_trials_run() {
     sql(
         &unfinished,
         "DELETE FROM episodes WHERE job = ?1 AND episode >= 50;",
-        &winner,
+        winner,
     );
     let open = status(&unfinished);
     assert!(
@@ -922,56 +895,80 @@ fn a_rung_stays_decided_while_its_promoted_trials_run() {
             && open.contains("rung 2 (budget 90): 3 trial(s), 2 reached it; open"),
         "{open}"
     );
-    assert_eq!(state(&unfinished), "running");
+    assert_eq!(trial_state(&unfinished, winner), "running");
 
     // A last rung of three: while one finalist still runs, the other two have run to
     // the full budget and wait for no one (they were "to run" before).
-    let finals = synthetic_manifest(
-        &dir,
-        "finals",
+    let (db, done) = finished_halving(&dir, "finals", 9, 90);
+    assert_eq!(done.len(), 3);
+    claimed_elsewhere(&db, &done[0]);
+    sql(
+        &db,
+        "DELETE FROM episodes WHERE job = ?1 AND episode >= 200;",
+        &done[0],
+    );
+    for key in &done {
+        let expected = if key == &done[0] {
+            "running"
+        } else {
+            "ran to the full budget"
+        };
+        assert_eq!(trial_state(&db, key), expected, "{key}");
+    }
+    assert!(search_json(&db, &[])[0]["winner"].is_null());
+}
+
+/// A noiseless synthetic successive-halving search `name` of `trials` trials from
+/// `min_budget` episodes, run to its end in a store of its own: the store and the keys of
+/// the trials that ran to the full budget.
+fn finished_halving(
+    dir: &Path,
+    name: &str,
+    trials: usize,
+    min_budget: u64,
+) -> (PathBuf, Vec<String>) {
+    let manifest = synthetic_manifest(
+        dir,
+        name,
         r#"{"rate": 0.05, "noise": 0.0}"#,
-        r#"{"successive_halving": {"trials": 9, "eta": 3, "min_budget": 90}}"#,
+        &format!(
+            r#"{{"successive_halving": {{"trials": {trials}, "eta": 3, "min_budget": {min_budget}}}}}"#
+        ),
         "max",
     );
-    let db = dir.join("finals.sqlite");
-    run_search(&finals, &db, "2");
-    let done: Vec<String> = Store::open_read_only(&db)
+    let db = dir.join(format!("{name}.sqlite"));
+    run_search(&manifest, &db, "2");
+    let done = Store::open_read_only(&db)
         .unwrap()
-        .jobs("finals")
+        .jobs(name)
         .unwrap()
         .into_iter()
         .filter(|j| j.status == "done")
         .map(|j| j.key)
         .collect();
-    assert_eq!(done.len(), 3);
+    (db, done)
+}
+
+/// Sets trial `key` back to running as a claim by another process leaves it: its
+/// summary and pause row gone, its rows kept.
+fn claimed_elsewhere(db: &Path, key: &str) {
     sql(
-        &db,
+        db,
         "UPDATE jobs SET status = 'running', owner = 'elsewhere', heartbeat = 0 WHERE key = ?1;
-         DELETE FROM summaries WHERE job = ?1; DELETE FROM episodes WHERE job = ?1 AND episode >= 200;",
-        &done[0],
+         DELETE FROM summaries WHERE job = ?1; DELETE FROM pauses WHERE job = ?1;",
+        key,
     );
-    let json = search_json(&db, &[]);
-    let states: Vec<(String, String)> = json[0]["trials"]
+}
+
+/// Trial `key`'s state in `farm report --search --format json`.
+fn trial_state(db: &Path, key: &str) -> serde_json::Value {
+    search_json(db, &[])[0]["trials"]
         .as_array()
         .unwrap()
         .iter()
-        .filter(|t| done.iter().any(|k| t["key"] == k.as_str()))
-        .map(|t| {
-            (
-                t["key"].as_str().unwrap().to_string(),
-                t["state"].as_str().unwrap().to_string(),
-            )
-        })
-        .collect();
-    for (key, state) in states {
-        let expected = if key == done[0] {
-            "running"
-        } else {
-            "ran to the full budget"
-        };
-        assert_eq!(state, expected, "{key}");
-    }
-    assert!(json[0]["winner"].is_null());
+        .find(|t| t["key"] == key)
+        .unwrap()["state"]
+        .clone()
 }
 
 /// Runs `statements` on the store file with Python's sqlite3, `?1` bound to `key` (the

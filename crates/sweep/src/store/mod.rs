@@ -173,13 +173,10 @@ fn refuse_foreign(runtime: &tokio::runtime::Runtime, path: &Path) -> Result<(), 
         .read_only(true)
         .create_if_missing(false)
         .busy_timeout(Duration::from_secs(60));
+    let unopenable = |e| refuse(format!("cannot be opened as an SQLite database ({e})"));
     runtime.block_on(async {
         use sqlx::{ConnectOptions, Connection};
-        let mut conn = options
-            .clone()
-            .connect()
-            .await
-            .map_err(|e| refuse(format!("cannot be opened as an SQLite database ({e})")))?;
+        let mut conn = options.clone().connect().await.map_err(unopenable)?;
         let mut counts: Result<(i64, i64), sqlx::Error> =
             sqlx::query_as(TABLE_COUNTS).fetch_one(&mut conn).await;
         if counts.as_ref().is_err_and(is_hot_journal) {
@@ -192,7 +189,7 @@ fn refuse_foreign(runtime: &tokio::runtime::Runtime, path: &Path) -> Result<(), 
                 .read_only(false)
                 .connect()
                 .await
-                .map_err(|e| refuse(format!("cannot be opened as an SQLite database ({e})")))?;
+                .map_err(unopenable)?;
             counts = sqlx::query_as(TABLE_COUNTS).fetch_one(&mut conn).await;
         }
         let verdict = match counts {
