@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{farm, long_jobs_manifest, run_command, scratch};
+use common::{farm, long_jobs_manifest, run_command, scratch, sql};
 use farm::farm::manifest::Manifest;
 use farm::farm::store::Store;
 use std::path::{Path, PathBuf};
@@ -612,6 +612,67 @@ fn status_and_report_summarise_the_store() {
     let csv = String::from_utf8_lossy(&by_seed.stdout);
     assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
     assert!(csv.starts_with("sweep,seed,seeds_done"));
+}
+
+/// `farm status`'s time left: each unfinished job at its algorithm's mean, shared among the
+/// workers running now (live heartbeats), whatever else the store's finish times say.
+#[test]
+fn status_shares_the_time_left_among_the_workers_running_now() {
+    let dir = scratch("status_time_left");
+    let manifest = manifest(&dir, 2048);
+    let db = dir.join("status.sqlite");
+    assert!(run(&manifest, &db, "2").status.success());
+    let jobs = Store::open(&db).unwrap().jobs("tiny").unwrap();
+    let ppo: Vec<&str> = jobs
+        .iter()
+        .filter(|j| j.algorithm == "ppo")
+        .map(|j| j.key.as_str())
+        .collect();
+    // The one PPO job left finished took 1000 s, in a run two days ago; two PPO jobs
+    // run from their start, with owners alive now.
+    sql(
+        &db,
+        "UPDATE summaries SET wall_seconds = 1000 WHERE job = ?1;
+         UPDATE jobs SET finished_at = unixepoch() - 172800 WHERE key = ?1",
+        ppo[2],
+    );
+    let restart = |key: &str, heartbeat_age: u32| {
+        sql(
+            &db,
+            &format!(
+                "DELETE FROM summaries WHERE job = ?1; DELETE FROM episodes WHERE job = ?1;
+                 UPDATE jobs SET status = 'running', finished_at = NULL,
+                     heartbeat = unixepoch() - {heartbeat_age} WHERE key = ?1"
+            ),
+            key,
+        )
+    };
+    restart(ppo[0], 0);
+    restart(ppo[1], 0);
+    let status = || {
+        let out = farm()
+            .args(["status", "--db", db.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let text = status();
+    assert!(
+        text.contains("2 left ≈ 2000 s of worker time")
+            && text.contains("≈ 1000 s of wall time with the 2 jobs running now"),
+        "{text}"
+    );
+    // An owner not heard from for an hour is gone: one worker is left to run both.
+    restart(ppo[1], 3600);
+    let text = status();
+    assert!(
+        text.contains("≈ 2000 s of wall time with the 1 job running now"),
+        "{text}"
+    );
+    restart(ppo[0], 3600);
+    let text = status();
+    assert!(text.contains("no wall time: no job is running"), "{text}");
 }
 
 #[test]

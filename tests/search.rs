@@ -4,10 +4,10 @@
 
 mod common;
 
-use common::{farm_ok, run_command, scratch};
+use common::{farm_ok, run_command, scratch, sql};
 use farm::farm::store::Store;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
 /// Successive halving over the learner and PPO's step size on Pendulum: 8 trials, rungs
@@ -969,21 +969,4 @@ fn trial_state(db: &Path, key: &str) -> serde_json::Value {
         .find(|t| t["key"] == key)
         .unwrap()["state"]
         .clone()
-}
-
-/// Runs `statements` on the store file with Python's sqlite3, `?1` bound to `key` (the
-/// farm's own API cannot put a store in the state a claim in another process leaves).
-fn sql(db: &Path, statements: &str, key: &str) {
-    let done = Command::new("python3")
-        .args([
-            "-c",
-            "import sqlite3, sys; c = sqlite3.connect(sys.argv[1]); \
-             [c.execute(s, (sys.argv[3],)) for s in sys.argv[2].split(';') if s.strip()]; c.commit()",
-            db.to_str().unwrap(),
-            statements,
-            key,
-        ])
-        .status()
-        .unwrap();
-    assert!(done.success(), "python3's sqlite3 failed");
 }

@@ -1,6 +1,7 @@
 //! `farm status` and `farm report`: what ran, and the table behind the paper's Fig. 5.
 
 use super::common::{BootstrapArgs, chosen_sweeps, dimensions, open_existing};
+use crate::farm::runner::RunOptions;
 use crate::farm::store::JobRow;
 use crate::page;
 use crate::plot::{self, FigureOptions};
@@ -126,93 +127,75 @@ pub fn status(args: &StatusArgs) -> Result<()> {
             count("failed"),
             steps
         )?;
-        // Throughput of the finished jobs, and an ETA for the rest at that rate per job.
+        // Throughput of the finished jobs, and the time the rest will take.
         let finished: Vec<&JobRow> = jobs.iter().filter(|j| j.summary.is_some()).collect();
-        let first_start = jobs
-            .iter()
-            .filter_map(|j| j.started_at)
-            .fold(f64::INFINITY, f64::min);
-        let last_end = jobs
-            .iter()
-            .filter_map(|j| j.finished_at)
-            .fold(0.0f64, f64::max);
-        if !finished.is_empty() && last_end > first_start {
-            // Up to now while jobs run; up to the last finish once the sweep is idle.
-            let end = if count("running") > 0 { now } else { last_end };
-            let rate = steps as f64 / (end - first_start).max(1e-9);
-            let per_job: f64 = finished
+        if !finished.is_empty() {
+            fn timed<'a>(j: &&'a JobRow) -> crate::report::TimedJob<'a> {
+                crate::report::TimedJob {
+                    algorithm: j.algorithm.as_str(),
+                    env_steps: j.env_steps as f64,
+                    wall_seconds: j.summary.as_ref().map_or(0.0, |m| m.wall_seconds),
+                }
+            }
+            // Per worker, from the finished jobs' own wall times: a span of start and
+            // finish times would count the days between a shared or merged job and
+            // this run's.
+            let finished_steps: f64 = finished.iter().map(|j| j.env_steps as f64).sum();
+            let finished_wall: f64 = finished.iter().map(|j| timed(j).wall_seconds).sum();
+            let per_job = finished_wall / finished.len() as f64;
+            let unfinished: Vec<&JobRow> = jobs
                 .iter()
-                .map(|j| j.summary.as_ref().unwrap().wall_seconds)
-                .sum::<f64>()
-                / finished.len() as f64;
-            let left = pending + count("running");
-            // Wall time at the rate jobs have lately been finishing (all workers, claims
-            // and writes included), which is what a person waits for.
-            let finish_times: Vec<f64> = finished.iter().filter_map(|j| j.finished_at).collect();
-            let timed: Vec<(&str, f64)> = finished
-                .iter()
-                .map(|j| {
-                    (
-                        j.algorithm.as_str(),
-                        j.summary.as_ref().unwrap().wall_seconds,
-                    )
-                })
+                .filter(|j| waits(j) || j.status == "running")
                 .collect();
-            let estimate = crate::report::worker_time_left(
-                &timed,
-                jobs.iter()
-                    .filter(|j| waits(j) || j.status == "running")
-                    .map(|j| j.algorithm.as_str()),
-            );
+            let left = unfinished.len();
+            let finished_timed: Vec<_> = finished.iter().map(timed).collect();
+            let estimate =
+                crate::report::worker_time_left(&finished_timed, unfinished.iter().map(timed));
             let unestimated: Vec<String> = estimate
                 .unestimated
                 .iter()
                 .map(|(algorithm, n)| format!("{n} {algorithm}"))
                 .collect();
-            // The recent finishing rate is of other algorithms' jobs where one has none
-            // finished, so it says nothing of how long the sweep will take.
-            let wall = match crate::report::recent_job_rate(&finish_times) {
+            // Wall time if the workers running now go on: a job whose owner has not
+            // been heard from within the runner's staleness limit has none.
+            let stale_before = now - RunOptions::default().stale_after.as_secs_f64();
+            let workers = jobs
+                .iter()
+                .filter(|j| j.status == "running" && j.heartbeat.is_some_and(|h| h >= stale_before))
+                .count();
+            let wall = match workers {
+                _ if left == 0 => "nothing to wait for".to_string(),
                 _ if !unestimated.is_empty() => "wall time: unknown".to_string(),
-                Some(jobs_per_second) => format!(
-                    "≈ {:.0} s of wall time at the rate of the last {} finishes ({:.3} jobs/s)",
-                    left as f64 / jobs_per_second,
-                    finish_times.len().min(crate::report::RATE_WINDOW),
-                    jobs_per_second
+                0 => "no wall time: no job is running".to_string(),
+                n => format!(
+                    "≈ {:.0} s of wall time with the {n} job{} running now",
+                    estimate.seconds / n as f64,
+                    if n == 1 { "" } else { "s" }
                 ),
-                None => "wall time: estimating… (needs two finishes apart in time)".to_string(),
             };
             let worker = if unestimated.is_empty() {
                 format!(
-                    "≈ {:.0} s of worker time (each at its algorithm's mean)",
+                    "≈ {:.0} s of worker time (each at its algorithm's mean, less what it has run)",
                     estimate.seconds
                 )
             } else {
                 let timed_jobs = left - estimate.unestimated.values().sum::<usize>();
                 format!(
                     "≈ {:.0} s of worker time for {timed_jobs} of them (each at its \
-                     algorithm's mean) and unknown for {}, of algorithms none of whose \
-                     jobs has finished yet",
+                     algorithm's mean, less what it has run) and unknown for {}, of \
+                     algorithms none of whose jobs has finished yet",
                     estimate.seconds,
                     unestimated.join(", ")
                 )
             };
             writeln!(
                 out,
-                "  throughput {rate:.0} env steps/s overall; {per_job:.1} s per job; {left} left {worker}, {wall}",
+                "  throughput {:.0} env steps/s per worker (the finished jobs' steps over their wall time); {per_job:.1} s per job; {left} left {worker}, {wall}",
+                finished_steps / finished_wall.max(1e-9)
             )?;
         }
         if let Some(search) = &search {
-            let stored = jobs
-                .iter()
-                .map(|j| {
-                    let units = match search.plan.search.budget {
-                        crate::farm::search::BudgetUnit::Episodes => j.episodes,
-                        crate::farm::search::BudgetUnit::EnvSteps => j.env_steps,
-                    };
-                    (j.key.as_str(), units.max(0) as u64)
-                })
-                .collect();
-            search.status_lines(&stored, &mut out)?;
+            search.status_lines(&search.stored_units(&jobs), &mut out)?;
         }
         let checkpoints = super::common::checkpoint_dir(&args.db);
         for job in jobs.iter().filter(|j| j.status == "running") {

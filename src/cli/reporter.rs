@@ -3,6 +3,7 @@
 //! events only, as cargo-nextest's reporter does.
 
 use crate::farm::runner::RunEvent;
+use crate::farm::search::BudgetUnit;
 use crate::farm::store::Summary;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::collections::BTreeMap;
@@ -21,6 +22,51 @@ pub(crate) struct Reporter {
     done_before: u64,
     total: u64,
     started: Instant,
+    /// A search's progress, which the overall bar and the ETA count instead of jobs.
+    search: Option<SearchWork>,
+}
+
+/// A search's work in its budget unit: most of its trials stop early, so jobs finished
+/// of jobs in all would count them as work still to do (at a search's last trial it said
+/// "ETA 15h 40m").
+pub(crate) struct SearchWork {
+    pub unit: BudgetUnit,
+    /// The units the search gives its trials in all (of this shard's share).
+    pub planned: u64,
+    /// The units they had run before this run.
+    pub run_before: u64,
+    /// Per job of this run, (its units when this run first heard of it, its latest).
+    seen: BTreeMap<String, (u64, u64)>,
+}
+
+impl SearchWork {
+    pub(crate) fn new(unit: BudgetUnit, planned: u64, run_before: u64) -> Self {
+        SearchWork {
+            unit,
+            planned,
+            run_before,
+            seen: BTreeMap::new(),
+        }
+    }
+
+    fn observe(&mut self, key: &str, episode: &crate::algo::EpisodeRecord) {
+        let (before, after) = match self.unit {
+            BudgetUnit::Episodes => (episode.index, episode.index + 1),
+            BudgetUnit::EnvSteps => (
+                episode.env_steps.saturating_sub(episode.length.into()),
+                episode.env_steps,
+            ),
+        };
+        self.seen
+            .entry(key.to_string())
+            .or_insert((before, after))
+            .1 = after;
+    }
+
+    /// The units run by this run.
+    fn run_here(&self) -> u64 {
+        self.seen.values().map(|(first, last)| last - first).sum()
+    }
 }
 
 /// The sweep's time left, from the work this run has done: a finished job counts 1, a
@@ -53,19 +99,23 @@ fn human(duration: Duration) -> String {
 }
 
 impl Reporter {
-    pub(crate) fn new(total: u64, done: u64, quiet: bool) -> Self {
+    pub(crate) fn new(total: u64, done: u64, search: Option<SearchWork>, quiet: bool) -> Self {
         let bars = (!quiet && std::io::stderr().is_terminal()).then(|| {
             let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
-            let overall = multi.add(ProgressBar::new(total));
+            let (len, position, unit) = match &search {
+                Some(work) => (work.planned, work.run_before, work.unit.as_str()),
+                None => (total, done, "jobs"),
+            };
+            let overall = multi.add(ProgressBar::new(len));
             overall.set_style(
-                ProgressStyle::with_template(
-                    "{prefix:.bold} [{bar:30}] {pos}/{len} jobs  {elapsed_precise} elapsed, {msg}",
-                )
+                ProgressStyle::with_template(&format!(
+                    "{{prefix:.bold}} [{{bar:30}}] {{pos}}/{{len}} {unit}  {{elapsed_precise}} elapsed, {{msg}}"
+                ))
                 .expect("valid template")
                 .progress_chars("=> "),
             );
-            overall.set_prefix("sweep");
-            overall.set_position(done);
+            overall.set_prefix(if search.is_some() { "search" } else { "sweep" });
+            overall.set_position(position);
             overall.set_message("ETA estimating…");
             overall.enable_steady_tick(Duration::from_millis(500));
             (multi, overall)
@@ -78,6 +128,7 @@ impl Reporter {
             done_before: done,
             total,
             started: Instant::now(),
+            search,
         }
     }
 
@@ -105,6 +156,12 @@ impl Reporter {
                 self.running.insert(key, (label, bar, Vec::new(), budget));
             }
             RunEvent::JobProgress { key, episode } => {
+                if let Some(work) = &mut self.search {
+                    work.observe(&key, &episode);
+                    if let Some((_, overall)) = &self.bars {
+                        overall.set_position(work.run_before + work.run_here());
+                    }
+                }
                 if let Some((label, bar, returns, budget)) = self.running.get_mut(&key) {
                     returns.push(episode.episode_return);
                     let of_episodes = budget
@@ -137,10 +194,11 @@ impl Reporter {
                 let label = self.close(&key);
                 let eta = self.eta_text();
                 self.line(format!(
-                    "{}; sweep {eta}",
-                    finished_line(self.done, self.total, &label, &key, &summary)
+                    "{}; {} {eta}",
+                    finished_line(self.done, self.total, &label, &key, &summary),
+                    self.whole()
                 ));
-                if let Some((_, overall)) = &self.bars {
+                if let (Some((_, overall)), None) = (&self.bars, &self.search) {
                     overall.inc(1);
                 }
                 self.show_eta();
@@ -161,9 +219,11 @@ impl Reporter {
             RunEvent::JobPaused { key, episodes } => {
                 self.progress.remove(&key);
                 let label = self.close(&key);
+                let eta = self.eta_text();
                 self.line(format!(
-                    "farm: trial {label} ({}) paused after episode {episodes}, its rung's budget",
-                    &key[..12]
+                    "farm: trial {label} ({}) paused after episode {episodes}, its rung's budget; {} {eta}",
+                    &key[..12],
+                    self.whole()
                 ));
             }
             RunEvent::JobResumed { key, episodes } => {
@@ -186,16 +246,34 @@ impl Reporter {
     }
 
     fn eta_text(&self) -> String {
-        time_left(
-            self.total,
-            self.done_before,
-            self.done - self.done_before,
-            self.progress.values().copied(),
-            self.started.elapsed(),
-        )
+        match &self.search {
+            Some(work) => time_left(
+                work.planned,
+                work.run_before,
+                0,
+                std::iter::once(work.run_here() as f64),
+                self.started.elapsed(),
+            ),
+            None => time_left(
+                self.total,
+                self.done_before,
+                self.done - self.done_before,
+                self.progress.values().copied(),
+                self.started.elapsed(),
+            ),
+        }
         .map_or("ETA estimating…".into(), |left| {
             format!("ETA {}", human(left))
         })
+    }
+
+    /// What the ETA is of: the sweep, or the search with its trials stopped early.
+    fn whole(&self) -> &'static str {
+        if self.search.is_some() {
+            "search"
+        } else {
+            "sweep"
+        }
     }
 
     fn show_eta(&self) {
@@ -247,6 +325,49 @@ fn finished_line(done: u64, total: u64, label: &str, key: &str, summary: &Summar
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn episode(index: u64, env_steps: u64, length: u32) -> crate::algo::EpisodeRecord {
+        crate::algo::EpisodeRecord {
+            index,
+            env_steps,
+            episode_return: 0.0,
+            length,
+            outcome: crate::env::Outcome::Timeout,
+            reward_terms: [0.0; crate::env::MAX_REWARD_TERMS],
+            targets_reached: 0,
+        }
+    }
+
+    #[test]
+    fn a_search_counts_the_units_this_run_runs_from_where_each_trial_was() {
+        // A trial resumed after episode 9 runs to its rung at 27, then on after its
+        // promotion; another starts from nothing.
+        let mut work = SearchWork::new(BudgetUnit::Episodes, 300, 40);
+        for index in 9..27 {
+            work.observe("a", &episode(index, 0, 10));
+        }
+        assert_eq!(work.run_here(), 18);
+        for index in 27..30 {
+            work.observe("a", &episode(index, 0, 10));
+        }
+        work.observe("b", &episode(0, 0, 10));
+        assert_eq!(work.run_here(), 21 + 1);
+        // The time left is the search's units left at this run's rate: 22 units in 11 s,
+        // 300 - 40 - 22 to go.
+        let left = time_left(
+            work.planned,
+            work.run_before,
+            0,
+            std::iter::once(work.run_here() as f64),
+            Duration::from_secs(11),
+        );
+        assert_eq!(left, Some(Duration::from_secs(119)));
+        // In env steps, a trial's first episode seen counts its own steps.
+        let mut work = SearchWork::new(BudgetUnit::EnvSteps, 10_000, 0);
+        work.observe("a", &episode(5, 1200, 200));
+        work.observe("a", &episode(6, 1350, 150));
+        assert_eq!(work.run_here(), 350);
+    }
 
     #[test]
     fn time_left_counts_running_jobs_and_waits_for_a_basis() {

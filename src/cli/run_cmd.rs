@@ -97,6 +97,28 @@ fn parse_interval(text: &str) -> Result<Interval, String> {
     }
 }
 
+/// Where a search stands in its budget unit, for the progress display: the units it gives
+/// its trials and those they have run, of this shard's share (`shard_jobs` of `all_jobs`)
+/// when sharded, a share that is only approximate, as a shard's trials are promoted or
+/// stopped by the others' scores too.
+fn search_work(
+    store: &Store,
+    sweep: &str,
+    shard_jobs: u64,
+    all_jobs: u64,
+) -> Result<Option<super::reporter::SearchWork>> {
+    let Some(view) = super::search_view::view(store, sweep)? else {
+        return Ok(None);
+    };
+    let jobs = store.jobs(sweep)?;
+    let share = |units: u64| (units as u128 * shard_jobs as u128 / all_jobs.max(1) as u128) as u64;
+    Ok(Some(super::reporter::SearchWork::new(
+        view.plan.search.budget,
+        share(view.planned()),
+        share(view.run_so_far(&view.stored_units(&jobs))),
+    )))
+}
+
 /// Set by a first Ctrl-C or SIGTERM (stop at the next episode boundary, or with
 /// checkpoints at the next point a job can resume from, writing one); a second exits at
 /// once.
@@ -239,7 +261,11 @@ pub fn run(args: &RunArgs) -> Result<()> {
         .transpose()?;
     options.forward_records = live.is_some();
     let started = Instant::now();
-    let mut reporter = super::reporter::Reporter::new(total, before.done, args.quiet);
+    let search_work = match &search {
+        Some(_) => search_work(&store, &manifest.name, total, jobs.len() as u64)?,
+        None => None,
+    };
+    let mut reporter = super::reporter::Reporter::new(total, before.done, search_work, args.quiet);
     let mut run_pool = |store: &Store| {
         runner::run(
             store,

@@ -519,6 +519,23 @@ impl SearchView {
             .sum()
     }
 
+    /// Every job's stored units of the search's budget (episodes or env steps), by key:
+    /// what [`SearchView::run_so_far`] and [`SearchView::status_lines`] read.
+    pub fn stored_units<'a>(
+        &self,
+        jobs: &'a [crate::farm::store::JobRow],
+    ) -> std::collections::BTreeMap<&'a str, u64> {
+        jobs.iter()
+            .map(|j| {
+                let units = match self.plan.search.budget {
+                    crate::farm::search::BudgetUnit::Episodes => j.episodes,
+                    crate::farm::search::BudgetUnit::EnvSteps => j.env_steps,
+                };
+                (j.key.as_str(), units.max(0) as u64)
+            })
+            .collect()
+    }
+
     /// The units the trials have run of what the search gives them so far: each trial's
     /// stored units (`stored`, by key) up to its highest rung's budget.
     pub fn run_so_far(&self, stored: &std::collections::BTreeMap<&str, u64>) -> u64 {

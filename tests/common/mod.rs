@@ -94,3 +94,20 @@ pub fn run_command(manifest: &Path, db: &Path, jobs: &str) -> Command {
     ]);
     command
 }
+
+/// Runs `statements` on the store file with Python's sqlite3, `?1` bound to `key` (for a store in a state
+/// the farm's own API cannot make, such as another process's claim).
+pub fn sql(db: &Path, statements: &str, key: &str) {
+    let done = Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3, sys; c = sqlite3.connect(sys.argv[1]); \
+             [c.execute(s, (sys.argv[3],)) for s in sys.argv[2].split(';') if s.strip()]; c.commit()",
+            db.to_str().unwrap(),
+            statements,
+            key,
+        ])
+        .status()
+        .unwrap();
+    assert!(done.success(), "python3's sqlite3 failed");
+}

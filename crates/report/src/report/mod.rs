@@ -210,24 +210,9 @@ fn readable_label(dims: &[String], varying: &[usize], g: &Group<'_>) -> String {
     parts.join(", ")
 }
 
-/// Jobs finished per second lately: over the last [`RATE_WINDOW`] finish times (seconds
-/// since the epoch, any order). Not over the sweep's whole life: a sweep paused for a day,
-/// or sharing jobs done long ago by another sweep, would otherwise promise days for what
-/// its workers finish in minutes. `None` with fewer than two finishes apart in time.
-pub fn recent_job_rate(finished_at: &[f64]) -> Option<f64> {
-    let mut times = finished_at.to_vec();
-    times.sort_by(f64::total_cmp);
-    let recent = &times[times.len().saturating_sub(RATE_WINDOW)..];
-    let span = recent.last()? - recent.first()?;
-    (span > 0.0).then(|| (recent.len() - 1) as f64 / span)
-}
-
-/// How many of the latest finishes [`recent_job_rate`] looks at.
-pub const RATE_WINDOW: usize = 20;
-
 /// The worker time the unfinished jobs of a sweep will take, each at the mean wall time of
 /// the finished jobs of its own algorithm (a SAC job takes ten times a PPO one: the sweep's
-/// mean would promise minutes for hours).
+/// mean would promise minutes for hours), less the share of it already run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WorkerTimeLeft {
     /// Seconds for the jobs whose algorithm has finished jobs.
@@ -236,30 +221,49 @@ pub struct WorkerTimeLeft {
     pub unestimated: std::collections::BTreeMap<String, usize>,
 }
 
-/// [`WorkerTimeLeft`] of the jobs `left` (their algorithms), from the `finished` jobs'
-/// algorithms and wall seconds.
+/// A job as [`worker_time_left`] times it: its algorithm, and its env steps (a finished
+/// job's in all, an unfinished one's stored so far) with, when finished, its wall seconds.
+#[derive(Debug, Clone, Copy)]
+pub struct TimedJob<'a> {
+    pub algorithm: &'a str,
+    pub env_steps: f64,
+    pub wall_seconds: f64,
+}
+
+/// [`WorkerTimeLeft`] of the jobs `left` from the `finished` ones. An unfinished job that
+/// has stored steps (running, stopped, or a search's paused trial) needs only the rest:
+/// its algorithm's mean wall time times the share of the mean finished job's env steps it
+/// has still to go. Steps, not episodes, because time goes with steps (an update per step
+/// for SAC) and a budget may be in either.
 pub fn worker_time_left<'a>(
-    finished: &[(&str, f64)],
-    left: impl IntoIterator<Item = &'a str>,
+    finished: &[TimedJob<'_>],
+    left: impl IntoIterator<Item = TimedJob<'a>>,
 ) -> WorkerTimeLeft {
     // A fold from +0: an empty f64 sum is −0, printed "-0 s".
     let mut estimate = WorkerTimeLeft {
         seconds: 0.0,
         unestimated: Default::default(),
     };
-    for algorithm in left {
-        let (count, total) = finished
+    for job in left {
+        let (count, wall, steps) = finished
             .iter()
-            .filter(|(a, _)| *a == algorithm)
-            .fold((0usize, 0.0f64), |(n, sum), (_, s)| (n + 1, sum + s));
+            .filter(|f| f.algorithm == job.algorithm)
+            .fold((0usize, 0.0f64, 0.0f64), |(n, wall, steps), f| {
+                (n + 1, wall + f.wall_seconds, steps + f.env_steps)
+            });
         if count == 0 {
             *estimate
                 .unestimated
-                .entry(algorithm.to_string())
+                .entry(job.algorithm.to_string())
                 .or_default() += 1;
-        } else {
-            estimate.seconds += total / count as f64;
+            continue;
         }
+        let to_go = if steps > 0.0 {
+            (1.0 - job.env_steps / (steps / count as f64)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        estimate.seconds += wall / count as f64 * to_go;
     }
     estimate
 }
@@ -460,24 +464,6 @@ pub fn statistics(jobs: &[JobRow], dims: &[String], bootstrap: &stats::Bootstrap
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_job_rate_looks_at_recent_finishes_only() {
-        // Three jobs done two days ago, then the current run finishing one every 10 s.
-        let long_ago = 1.0e9;
-        let mut finishes = vec![long_ago, long_ago + 5.0, long_ago + 9.0];
-        let now = long_ago + 2.0 * 86_400.0;
-        finishes.extend((0..RATE_WINDOW).map(|i| now + 10.0 * i as f64));
-        let rate = recent_job_rate(&finishes).unwrap();
-        assert!((rate - 0.1).abs() < 1e-12, "{rate}");
-        // Order does not matter; two finishes are enough; one, or two at once, are not.
-        finishes.reverse();
-        assert!((recent_job_rate(&finishes).unwrap() - 0.1).abs() < 1e-12);
-        assert_eq!(recent_job_rate(&[5.0, 9.0]), Some(0.25));
-        assert_eq!(recent_job_rate(&[5.0]), None);
-        assert_eq!(recent_job_rate(&[5.0, 5.0]), None);
-        assert_eq!(recent_job_rate(&[]), None);
-    }
-
     fn job(key: &str, variant: Option<&str>, difficulty: &str, axis: Option<&str>) -> JobRow {
         let mut axes = serde_json::Map::new();
         if let Some(d) = axis {
@@ -501,21 +487,51 @@ mod tests {
             summary: None,
             started_at: None,
             finished_at: None,
+            heartbeat: None,
+        }
+    }
+
+    fn timed(algorithm: &str, env_steps: f64, wall_seconds: f64) -> TimedJob<'_> {
+        TimedJob {
+            algorithm,
+            env_steps,
+            wall_seconds,
         }
     }
 
     #[test]
     fn worker_time_left_times_each_job_by_its_own_algorithm() {
-        let finished = [("ppo", 100.0), ("ppo", 300.0), ("appo", 50.0)];
-        let estimate = worker_time_left(&finished, ["ppo", "appo", "ppo"]);
+        let finished = [
+            timed("ppo", 1000.0, 100.0),
+            timed("ppo", 3000.0, 300.0),
+            timed("appo", 500.0, 50.0),
+        ];
+        let fresh = |algorithm| timed(algorithm, 0.0, 0.0);
+        let estimate = worker_time_left(&finished, [fresh("ppo"), fresh("appo"), fresh("ppo")]);
         assert_eq!(estimate.seconds, 200.0 + 50.0 + 200.0);
         assert!(estimate.unestimated.is_empty());
         // SAC has no finished job: it is not timed at PPO's pace but counted apart.
-        let estimate = worker_time_left(&finished, ["sac", "ppo", "sac"]);
+        let estimate = worker_time_left(&finished, [fresh("sac"), fresh("ppo"), fresh("sac")]);
         assert_eq!(estimate.seconds, 200.0);
         assert_eq!(estimate.unestimated.get("sac"), Some(&2));
         let none = worker_time_left(&finished, []);
         assert!(none.seconds == 0.0 && none.seconds.is_sign_positive());
+    }
+
+    #[test]
+    fn worker_time_left_counts_only_what_a_started_job_has_still_to_run() {
+        // The mean PPO job ran 2000 steps in 200 s: one at 500 steps has 150 s to go,
+        // one past the mean none (not a negative time).
+        let finished = [timed("ppo", 1000.0, 100.0), timed("ppo", 3000.0, 300.0)];
+        let estimate = worker_time_left(
+            &finished,
+            [timed("ppo", 500.0, 0.0), timed("ppo", 2500.0, 0.0)],
+        );
+        assert_eq!(estimate.seconds, 150.0);
+        // Finished jobs that stored no steps (a budget shorter than an episode) give
+        // no share: the job counts whole.
+        let estimate = worker_time_left(&[timed("sac", 0.0, 40.0)], [timed("sac", 7.0, 0.0)]);
+        assert_eq!(estimate.seconds, 40.0);
     }
 
     /// A base group that does not sweep the difficulty still shows the one it ran on,

@@ -47,6 +47,9 @@ pub struct JobRow {
     pub started_at: Option<f64>,
     /// When it finished (unix s).
     pub finished_at: Option<f64>,
+    /// A running job's owner's last sign of life (unix s): older than the runner's
+    /// `stale_after`, the owner is gone and the job waits to be taken back.
+    pub heartbeat: Option<f64>,
 }
 
 /// Episodes per window of [`Summary::best100_success`] (the summaries' last-100 window).
@@ -415,7 +418,7 @@ impl Store {
                             CASE WHEN j.status = 'done' AND j.episodes IS NOT NULL THEN j.episodes
                                  ELSE (SELECT COUNT(*) FROM episodes e WHERE e.job = j.key) END,
                             m.last100_mean, m.last100_var, m.success_rate, m.collision_rate, m.episodes,
-                            m.env_steps, m.eval_steps, m.wall_seconds, {best}
+                            m.env_steps, m.eval_steps, m.wall_seconds, {best}, j.heartbeat
                      FROM jobs j JOIN sweep_jobs s ON s.key = j.key LEFT JOIN summaries m ON m.job = j.key
                      WHERE s.sweep = ? ORDER BY s.position",
                     // Stores before schema 5 lack the column; their best windows are
@@ -505,6 +508,7 @@ impl Store {
                     env_steps: r.get(13),
                     episodes: r.get(14),
                     summary,
+                    heartbeat: r.get(24),
                 }
             })
             .collect())
