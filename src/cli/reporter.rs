@@ -57,10 +57,13 @@ impl SearchWork {
                 episode.env_steps,
             ),
         };
-        self.seen
-            .entry(key.to_string())
-            .or_insert((before, after))
-            .1 = after;
+        // Episodes come often: a key is copied only the first time it is seen.
+        match self.seen.get_mut(key) {
+            Some(seen) => seen.1 = after,
+            None => {
+                self.seen.insert(key.to_string(), (before, after));
+            }
+        }
     }
 
     /// The units run by this run.
