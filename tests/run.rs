@@ -614,8 +614,9 @@ fn status_and_report_summarise_the_store() {
     assert!(csv.starts_with("sweep,seed,seeds_done"));
 }
 
-/// `farm status`'s time left: each unfinished job at its algorithm's mean, shared among the
-/// workers running now (live heartbeats), whatever else the store's finish times say.
+/// `farm status`'s time left: each unfinished job at its variant's (or algorithm's)
+/// mean, shared among the workers running now (live heartbeats), whatever else the
+/// store's finish times say.
 #[test]
 fn status_shares_the_time_left_among_the_workers_running_now() {
     let dir = scratch("status_time_left");

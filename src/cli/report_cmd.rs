@@ -133,6 +133,7 @@ pub fn status(args: &StatusArgs) -> Result<()> {
             fn timed<'a>(j: &&'a JobRow) -> crate::report::TimedJob<'a> {
                 crate::report::TimedJob {
                     algorithm: j.algorithm.as_str(),
+                    variant: j.variant.as_deref(),
                     env_steps: j.env_steps as f64,
                     wall_seconds: j.summary.as_ref().map_or(0.0, |m| m.wall_seconds),
                 }
@@ -175,14 +176,14 @@ pub fn status(args: &StatusArgs) -> Result<()> {
             };
             let worker = if unestimated.is_empty() {
                 format!(
-                    "≈ {:.0} s of worker time (each at its algorithm's mean, less what it has run)",
+                    "≈ {:.0} s of worker time (each at the mean of its variant's finished jobs, or its algorithm's, less what it has run)",
                     estimate.seconds
                 )
             } else {
                 let timed_jobs = left - estimate.unestimated.values().sum::<usize>();
                 format!(
                     "≈ {:.0} s of worker time for {timed_jobs} of them (each at its \
-                     algorithm's mean, less what it has run) and unknown for {}, of \
+                     variant's or algorithm's mean, less what it has run) and unknown for {}, of \
                      algorithms none of whose jobs has finished yet",
                     estimate.seconds,
                     unestimated.join(", ")

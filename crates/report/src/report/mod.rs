@@ -221,20 +221,24 @@ pub struct WorkerTimeLeft {
     pub unestimated: std::collections::BTreeMap<String, usize>,
 }
 
-/// A job as [`worker_time_left`] times it: its algorithm, and its env steps (a finished
-/// job's in all, an unfinished one's stored so far) with, when finished, its wall seconds.
+/// A job as [`worker_time_left`] times it: its algorithm and variant, and its env steps (a
+/// finished job's in all, an unfinished one's stored so far) with, when finished, its wall
+/// seconds.
 #[derive(Debug, Clone, Copy)]
 pub struct TimedJob<'a> {
     pub algorithm: &'a str,
+    pub variant: Option<&'a str>,
     pub env_steps: f64,
     pub wall_seconds: f64,
 }
 
 /// [`WorkerTimeLeft`] of the jobs `left` from the `finished` ones. An unfinished job that
 /// has stored steps (running, stopped, or a search's paused trial) needs only the rest:
-/// its algorithm's mean wall time times the share of the mean finished job's env steps it
-/// has still to go. Steps, not episodes, because time goes with steps (an update per step
-/// for SAC) and a budget may be in either.
+/// its peers' mean wall time times the share of their mean env steps it has still to go.
+/// Its peers are the finished jobs of its variant, or of its algorithm while none of the
+/// variant's has finished: a tuned SAC runs a quarter more steps a job than SAC's defaults,
+/// and timed by them a job with 15 minutes to go had "65 s" left. Steps, not episodes,
+/// because time goes with steps (an update per step for SAC) and a budget may be in either.
 pub fn worker_time_left<'a>(
     finished: &[TimedJob<'_>],
     left: impl IntoIterator<Item = TimedJob<'a>>,
@@ -245,12 +249,19 @@ pub fn worker_time_left<'a>(
         unestimated: Default::default(),
     };
     for job in left {
-        let (count, wall, steps) = finished
-            .iter()
-            .filter(|f| f.algorithm == job.algorithm)
-            .fold((0usize, 0.0f64, 0.0f64), |(n, wall, steps), f| {
-                (n + 1, wall + f.wall_seconds, steps + f.env_steps)
-            });
+        let peers = |same_variant: bool| {
+            finished
+                .iter()
+                .filter(|f| f.algorithm == job.algorithm)
+                .filter(move |f| !same_variant || f.variant == job.variant)
+                .fold((0usize, 0.0f64, 0.0f64), |(n, wall, steps), f| {
+                    (n + 1, wall + f.wall_seconds, steps + f.env_steps)
+                })
+        };
+        let (count, wall, steps) = match peers(true) {
+            (0, ..) => peers(false),
+            variant => variant,
+        };
         if count == 0 {
             *estimate
                 .unestimated
@@ -494,6 +505,7 @@ mod tests {
     fn timed(algorithm: &str, env_steps: f64, wall_seconds: f64) -> TimedJob<'_> {
         TimedJob {
             algorithm,
+            variant: None,
             env_steps,
             wall_seconds,
         }
@@ -514,6 +526,23 @@ mod tests {
         let estimate = worker_time_left(&finished, [fresh("sac"), fresh("ppo"), fresh("sac")]);
         assert_eq!(estimate.seconds, 200.0);
         assert_eq!(estimate.unestimated.get("sac"), Some(&2));
+        // A variant's job is timed by its variant's finished jobs, and by its algorithm's
+        // while its variant has none.
+        let of = |variant, env_steps, wall_seconds| TimedJob {
+            variant: Some(variant),
+            ..timed("sac", env_steps, wall_seconds)
+        };
+        let finished = [of("sac", 1000.0, 100.0), of("sac_tuned", 2000.0, 400.0)];
+        let estimate = worker_time_left(
+            &finished,
+            [
+                of("sac_tuned", 1500.0, 0.0),
+                of("sac", 500.0, 0.0),
+                of("new", 0.0, 0.0),
+            ],
+        );
+        // Timed by the algorithm alone: 0 + 166.7 + 250.
+        assert_eq!(estimate.seconds, 100.0 + 50.0 + 250.0);
         let none = worker_time_left(&finished, []);
         assert!(none.seconds == 0.0 && none.seconds.is_sign_positive());
     }
