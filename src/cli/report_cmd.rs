@@ -174,17 +174,15 @@ pub fn status(args: &StatusArgs) -> Result<()> {
                     if n == 1 { "" } else { "s" }
                 ),
             };
+            const TIMED_BY: &str =
+                "each at its variant's mean, or its algorithm's, less what it has run";
             let worker = if unestimated.is_empty() {
-                format!(
-                    "≈ {:.0} s of worker time (each at the mean of its variant's finished jobs, or its algorithm's, less what it has run)",
-                    estimate.seconds
-                )
+                format!("≈ {:.0} s of worker time ({TIMED_BY})", estimate.seconds)
             } else {
                 let timed_jobs = left - estimate.unestimated.values().sum::<usize>();
                 format!(
-                    "≈ {:.0} s of worker time for {timed_jobs} of them (each at its \
-                     variant's or algorithm's mean, less what it has run) and unknown for {}, of \
-                     algorithms none of whose jobs has finished yet",
+                    "≈ {:.0} s of worker time for {timed_jobs} of them ({TIMED_BY}) and unknown \
+                     for {}, of algorithms none of whose jobs has finished yet",
                     estimate.seconds,
                     unestimated.join(", ")
                 )

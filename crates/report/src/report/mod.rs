@@ -512,7 +512,7 @@ mod tests {
     }
 
     #[test]
-    fn worker_time_left_times_each_job_by_its_own_algorithm() {
+    fn worker_time_left_times_each_job_by_its_variant_or_algorithm() {
         let finished = [
             timed("ppo", 1000.0, 100.0),
             timed("ppo", 3000.0, 300.0),
